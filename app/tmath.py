@@ -1,0 +1,129 @@
+"""numpy mirror of the T math in shaders/include/t_encoding.glsl and t_projection.glsl.
+
+Arrays broadcast over leading axes: v_I is (..., 4), CoCg is (..., 2). The model's own form
+(ALGORITHM.md section 1) is V = (v, ambient) with energy w = |v| + ambient; the stored form
+keeps Y = w in the 4th component, so plain weighted sums of stored T are the T operator.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+PROJECTIONS = ("document", "quarter", "hemisphere")  # index = GLSL PROJECTION define
+
+
+class T(NamedTuple):
+    v_I: np.ndarray
+    CoCg: np.ndarray
+
+
+def _length(v: np.ndarray) -> np.ndarray:
+    return np.sqrt(np.sum(v * v, axis=-1))
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.sum(a * b, axis=-1)
+
+
+def T_rgb(L: T) -> np.ndarray:
+    Y = L.v_I[..., 3]
+    t = Y - L.CoCg[..., 1] * 0.5
+    B = t - L.CoCg[..., 0] * 0.5
+    return np.stack([B + L.CoCg[..., 0], L.CoCg[..., 1] + t, B], axis=-1)
+
+
+def project_T_irradiance(L: T, N: np.ndarray) -> np.ndarray:
+    """The document's projection, +1e-3 included."""
+    Y = L.v_I[..., 3]
+    v = L.v_I[..., :3]
+    factor = (np.maximum(_dot(v, N), 0.0) + (Y - _length(v))) / (Y + 1e-3)
+    return np.maximum(T_rgb(L) * factor[..., None], 0.0)
+
+
+def irradiance_to_T(irradiance: np.ndarray, direction: np.ndarray) -> T:
+    Co = irradiance[..., 0] - irradiance[..., 2]
+    t = irradiance[..., 2] + Co * 0.5
+    Cg = irradiance[..., 1] - t
+    Y = np.maximum(t + Cg * 0.5, 0.0)
+    return T(np.concatenate([direction * Y[..., None], Y[..., None]], axis=-1),
+             np.stack([Co, Cg], axis=-1))
+
+
+def mix_T(a: T, b: T, s: float | np.ndarray) -> T:
+    s = np.asarray(s)
+    return T(a.v_I + (b.v_I - a.v_I) * s[..., None], a.CoCg + (b.CoCg - a.CoCg) * s[..., None])
+
+
+def init_T(shape: tuple[int, ...] = ()) -> T:
+    return T(np.zeros((*shape, 4)), np.zeros((*shape, 2)))
+
+
+def scale_T(A: T, x: float | np.ndarray) -> T:
+    x = np.asarray(x)
+    return T(A.v_I * x[..., None], A.CoCg * x[..., None])
+
+
+def accumulate_T(accum: T, b: T, scale: float | np.ndarray) -> T:
+    """Functional form of the GLSL `inout` version: returns accum + b * scale."""
+    scale = np.asarray(scale)
+    return T(accum.v_I + b.v_I * scale[..., None], accum.CoCg + b.CoCg * scale[..., None])
+
+
+def T_chroma(L: T) -> np.ndarray:
+    Y = L.v_I[..., 3:4]
+    safe = np.where(Y > 0.0, Y, 1.0)
+    return np.where(Y > 0.0, T_rgb(L) / safe, 0.0)
+
+
+def project_T_irradiance_quarter(L: T, N: np.ndarray) -> np.ndarray:
+    Y = L.v_I[..., 3]
+    v = L.v_I[..., :3]
+    luma = np.maximum(_dot(v, N), 0.0) + 0.25 * (Y - np.minimum(_length(v), Y))
+    return np.maximum(T_chroma(L) * luma[..., None], 0.0)
+
+
+def hemisphere_split(v: np.ndarray, Y: np.ndarray, Ng: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(a*u, b): one direction plus a uniform hemisphere around Ng (ALGORITHM.md section 4)."""
+    len2 = np.minimum(_dot(v, v), Y * Y)
+    p = 2.0 * Y - _dot(v, Ng)
+    disc = np.maximum(p * p - 3.0 * (Y * Y - len2), 0.0)
+    q = p + np.sqrt(disc)
+    safe_q = np.where(q > 0.0, q, 1.0)
+    b = np.where(q > 0.0, np.clip(2.0 * (Y * Y - len2) / safe_q, 0.0, Y), 0.0)
+    return v - 0.5 * b[..., None] * Ng, b
+
+
+def project_T_irradiance_hemisphere(L: T, N: np.ndarray, Ng: np.ndarray) -> np.ndarray:
+    a_u, b = hemisphere_split(L.v_I[..., :3], L.v_I[..., 3], Ng)
+    luma = np.maximum(_dot(a_u, N), 0.0) + 0.25 * b * (1.0 + _dot(Ng, N))
+    return np.maximum(T_chroma(L) * luma[..., None], 0.0)
+
+
+def project_irradiance(L: T, N: np.ndarray, Ng: np.ndarray, projection: str) -> np.ndarray:
+    if projection == "document":
+        return project_T_irradiance(L, N)
+    if projection == "quarter":
+        return project_T_irradiance_quarter(L, N)
+    if projection == "hemisphere":
+        return project_T_irradiance_hemisphere(L, N, Ng)
+    raise ValueError(f"projection: expected one of {PROJECTIONS}, got {projection!r}")
+
+
+# The model's operator on samples V_i = (v_i, ambient_i), ALGORITHM.md section 1.
+
+def energy(V: np.ndarray) -> np.ndarray:
+    """w(V) = |v| + ambient."""
+    return _length(V[..., :3]) + V[..., 3]
+
+
+def combine(V: np.ndarray) -> np.ndarray:
+    """T(V) = (sum v_i, sum w(V_i) - |sum v_i|) over the first axis of V (n, 4)."""
+    v = V[:, :3].sum(axis=0)
+    return np.concatenate([v, [energy(V).sum() - _length(v)]])
+
+
+def to_stored(V: np.ndarray) -> np.ndarray:
+    """(v, ambient) -> the stored (v, Y) with Y = w(V)."""
+    return np.concatenate([V[..., :3], energy(V)[..., None]], axis=-1)

@@ -1,0 +1,44 @@
+"""One GL context for the whole session, a shader cache, and GL error checks per test."""
+
+from __future__ import annotations
+
+import moderngl
+import pytest
+
+from app.gl.context import ContextError, create_context
+from app.gl.shaders import ProgramCache
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption("--backend", default="egl", choices=["egl", "osmesa", "auto"],
+                     help="GL backend for the suite (default egl)")
+    parser.addoption("--regenerate-goldens", action="store_true",
+                     help="rewrite tests/golden/*.exr from the current renderer")
+
+
+@pytest.fixture(scope="session")
+def backend(request: pytest.FixtureRequest) -> str:
+    return request.config.getoption("--backend")
+
+
+@pytest.fixture(scope="session")
+def ctx(backend: str) -> moderngl.Context:
+    try:
+        context = create_context(backend)
+    except ContextError as exc:
+        pytest.fail(str(exc))
+    yield context
+    context.release()
+
+
+@pytest.fixture(scope="session")
+def programs(ctx: moderngl.Context) -> ProgramCache:
+    return ProgramCache(ctx)
+
+
+@pytest.fixture(autouse=True)
+def no_gl_error_left(request: pytest.FixtureRequest) -> None:
+    yield
+    if "ctx" in request.fixturenames:
+        context: moderngl.Context = request.getfixturevalue("ctx")
+        assert context.error == "GL_NO_ERROR", f"GL error left pending: {context.error}"

@@ -1,0 +1,145 @@
+"""The T library: GLSL equals the numpy mirror, and the document's three properties of T."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from app import tmath
+from app.gl.shaders import ProgramCache
+
+N_ITEMS = 512
+
+
+def _unit(rng: np.random.Generator, n: int) -> np.ndarray:
+    v = rng.normal(size=(n, 3))
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+def _inputs(seed: int) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    n = N_ITEMS
+    return {
+        "rgb_a": rng.uniform(0, 20, (n, 3)), "dir_a": _unit(rng, n),
+        "rgb_b": rng.uniform(0, 20, (n, 3)), "dir_b": _unit(rng, n),
+        "N": _unit(rng, n), "Ng": _unit(rng, n),
+        "s": rng.uniform(0, 1, n), "scale": rng.uniform(0.1, 2, n),
+    }
+
+
+def _run_glsl(ctx, programs: ProgramCache, x: dict[str, np.ndarray], fp32: bool):
+    n = len(x["s"])
+    packed = np.zeros((n, 8, 4), np.float32)
+    for slot, key in enumerate(["rgb_a", "dir_a", "rgb_b", "dir_b", "N", "Ng"]):
+        packed[:, slot, :3] = x[key]
+    packed[:, 6, 0], packed[:, 6, 1] = x["s"], x["scale"]
+    dtype = "f4" if fp32 else "f2"
+    v_I = ctx.texture((n, 4), 4, dtype=dtype)
+    CoCg = ctx.texture((n, 4), 2, dtype=dtype)
+    inputs = ctx.buffer(packed.tobytes())
+    outputs = ctx.buffer(reserve=n * 3 * 16)
+    inputs.bind_to_storage_buffer(0)
+    outputs.bind_to_storage_buffer(1)
+    v_I.bind_to_image(0, read=True, write=True)
+    CoCg.bind_to_image(1, read=True, write=True)
+    for stage in (0, 1):
+        shader = programs.compute("tests/t_functions.comp",
+                                  {"STAGE": stage, "T_PRECISION_FP32": fp32})
+        shader["count"] = n
+        shader.run((n + 63) // 64)
+        ctx.memory_barrier()
+    stored_v_I = np.frombuffer(v_I.read(), np.float16 if not fp32 else np.float32)
+    stored_CoCg = np.frombuffer(CoCg.read(), np.float16 if not fp32 else np.float32)
+    projected = np.frombuffer(outputs.read(), np.float32).reshape(n, 3, 4)[:, :, :3]
+    for obj in (v_I, CoCg, inputs, outputs):
+        obj.release()
+    return (stored_v_I.reshape(4, n, 4).astype(np.float64),
+            stored_CoCg.reshape(4, n, 2).astype(np.float64), projected)
+
+
+def _numpy_reference(x: dict[str, np.ndarray], storage: type):
+    a = tmath.irradiance_to_T(x["rgb_a"], x["dir_a"])
+    b = tmath.irradiance_to_T(x["rgb_b"], x["dir_b"])
+    acc = tmath.accumulate_T(tmath.accumulate_T(tmath.init_T((len(x["s"]),)), a, x["scale"]),
+                             b, 1.0)
+    rows = [a, tmath.mix_T(a, b, x["s"]), acc, tmath.scale_T(acc, x["scale"])]
+    return tmath.T(*(np.stack(parts).astype(storage).astype(np.float64)
+                     for parts in zip(*rows, strict=True)))
+
+
+def _numpy_projections(stored: tmath.T, x: dict[str, np.ndarray]) -> np.ndarray:
+    return np.stack([tmath.project_T_irradiance(stored, x["N"]),
+                     tmath.project_T_irradiance_quarter(stored, x["N"]),
+                     tmath.project_T_irradiance_hemisphere(stored, x["N"], x["Ng"])], axis=1)
+
+
+@pytest.mark.parametrize("fp32", [True, False], ids=["fp32", "fp16"])
+def test_glsl_matches_numpy(ctx, programs, fp32: bool) -> None:
+    x = _inputs(seed=1)
+    v_I, CoCg, projected = _run_glsl(ctx, programs, x, fp32)
+    ref = _numpy_reference(x, np.float32 if fp32 else np.float16)
+    # Stored values: fp32 agrees to rounding; fp16 may differ by one half-precision ulp
+    # where GPU and numpy round an fp32 intermediate on opposite sides of a tie.
+    rtol = 1e-5 if fp32 else 2 ** -10
+    np.testing.assert_allclose(v_I, ref.v_I, rtol=rtol, atol=1e-5)
+    np.testing.assert_allclose(CoCg, ref.CoCg, rtol=rtol, atol=1e-4 if fp32 else 0.02)
+    # Projections run in fp32 on both sides from the same stored T (the GPU's, so that a
+    # one-ulp storage difference is not amplified by the cancellation in Y - |v|).
+    gpu_acc = tmath.T(v_I[2], CoCg[2])
+    np.testing.assert_allclose(projected, _numpy_projections(gpu_acc, x), rtol=1e-4, atol=1e-4)
+
+
+def _random_samples(rng: np.random.Generator, n: int) -> np.ndarray:
+    """Model-form samples (v, ambient) with ambient >= 0."""
+    return np.concatenate([rng.normal(size=(n, 3)) * 3, rng.uniform(0, 2, (n, 1))], axis=1)
+
+
+def test_energy_conservation() -> None:
+    rng = np.random.default_rng(2)
+    for n in (1, 2, 7, 100):
+        V = _random_samples(rng, n)
+        np.testing.assert_allclose(tmath.energy(tmath.combine(V)), tmath.energy(V).sum(),
+                                   rtol=1e-12)
+
+
+def test_associativity() -> None:
+    rng = np.random.default_rng(3)
+    x = _random_samples(rng, 1)
+    V = _random_samples(rng, 9)
+    whole = tmath.combine(np.concatenate([x, V]))
+    nested = tmath.combine(np.concatenate([x, tmath.combine(V)[None]]))
+    np.testing.assert_allclose(whole, nested, rtol=1e-12, atol=1e-12)
+
+
+def test_linearity() -> None:
+    rng = np.random.default_rng(4)
+    x = _random_samples(rng, 1)
+    for n in (1, 3, 50):
+        np.testing.assert_allclose(tmath.combine(np.repeat(x, n, axis=0)), n * x[0], rtol=1e-12)
+
+
+def test_stored_form_blending_is_the_T_operator() -> None:
+    """Summing stored (v, Y) is T (ALGORITHM.md section 2), so SVGF can blend T linearly."""
+    rng = np.random.default_rng(5)
+    V = _random_samples(rng, 20)
+    np.testing.assert_allclose(tmath.to_stored(V).sum(axis=0),
+                               tmath.to_stored(tmath.combine(V)), rtol=1e-12)
+    # The ambient part of the combination is never below the inputs' (triangle inequality).
+    assert tmath.combine(V)[3] >= V[:, 3].sum() - 1e-12
+
+
+def test_projections_of_one_direction_are_exact() -> None:
+    """A single sample projects to its exact irradiance I*max(d.N, 0) in every variant."""
+    rng = np.random.default_rng(6)
+    rgb = rng.uniform(0.5, 3, (256, 3))
+    d = _unit(rng, 256)
+    N = _unit(rng, 256)
+    t = tmath.irradiance_to_T(rgb, d)
+    exact = rgb * np.maximum(np.sum(d * N, axis=1), 0)[:, None]
+    np.testing.assert_allclose(tmath.project_T_irradiance_quarter(t, N), exact, atol=1e-9)
+    np.testing.assert_allclose(tmath.project_T_irradiance_hemisphere(t, N, d), exact,
+                               atol=1e-9)
+    # The document's form is exact up to its +1e-3 in the denominator.
+    Y = t.v_I[:, 3:4]
+    np.testing.assert_allclose(tmath.project_T_irradiance(t, N), exact * Y / (Y + 1e-3),
+                               rtol=1e-9, atol=1e-12)
