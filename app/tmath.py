@@ -11,7 +11,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-PROJECTIONS = ("document", "quarter", "hemisphere")  # index = GLSL PROJECTION define
+from app.settings import PROJECTIONS
 
 
 class T(NamedTuple):

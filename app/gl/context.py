@@ -13,7 +13,8 @@ REQUIRED_GL = 430  # compute shaders and image load/store
 
 # Debian package that provides each backend's library, for the error message.
 _PACKAGE_HINT = {
-    "egl": "libegl1 libegl-mesa0 libgl1-mesa-dri (apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri)",
+    "egl": "libegl1 libegl-mesa0 libgl1-mesa-dri "
+           "(apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri)",
     "osmesa": "libosmesa6 (apt-get install libosmesa6)",
 }
 

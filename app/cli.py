@@ -1,0 +1,162 @@
+"""`tlight` command line: render a scene to a multi-layer EXR and a tonemapped PNG."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time as wallclock
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from app.gl.context import ContextError, create_context, describe
+from app.gl.shaders import ShaderError
+from app.output import tonemap, write_exr, write_png
+from app.renderer import Renderer, RenderError
+from app.scene import SceneError, load_scene
+from app.settings import PROJECTIONS, RenderSettings
+
+
+class UsageError(RuntimeError):
+    pass
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(part) for part in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WxH such as 256x256, got {text!r}") from None
+    return w, h
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
+def _non_negative(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="tlight", description=__doc__)
+    commands = parser.add_subparsers(dest="command", required=True)
+    render = commands.add_parser("render", help="render a scene to EXR + PNG")
+    render.add_argument("scene", type=Path, help="scene TOML file")
+    render.add_argument("-o", "--output", type=Path, help="output EXR (a PNG is written beside)")
+    render.add_argument("--size", type=_size, help="WxH (default: the scene's [render] size)")
+    render.add_argument("--frames", type=_positive, help="frames to render; the last is written")
+    render.add_argument("--spp", type=_positive, help="lighting samples per pixel per frame")
+    render.add_argument("--bounces", type=_non_negative, help="diffuse bounces")
+    render.add_argument("--seed", type=_non_negative, help="RNG seed (same seed, same image)")
+    render.add_argument("--accumulate", action="store_true",
+                        help="average all frames in T space at one animation time: the "
+                             "converged reference of this renderer")
+    render.add_argument("--time", type=float, default=0.0,
+                        help="animation time in seconds for --accumulate (default 0)")
+    render.add_argument("--projection", choices=PROJECTIONS,
+                        help="how T is projected onto the normal (default: document)")
+    render.add_argument("--precision", choices=("fp16", "fp32"), help="T storage precision")
+    render.add_argument("--exposure", type=float, help="pre-exposure (default: automatic)")
+    render.add_argument("--backend", choices=("egl", "osmesa", "auto"), default="auto")
+    render.add_argument("--explain", action="store_true",
+                        help="print each effect (on/off and why) and the passes, then exit")
+    render.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    return parser
+
+
+def settings_from_args(base: RenderSettings, args: argparse.Namespace) -> RenderSettings:
+    changes = {name: getattr(args, name) for name in
+               ("frames", "spp", "bounces", "seed", "projection", "precision", "exposure")
+               if getattr(args, name, None) is not None}
+    if args.size is not None:
+        changes["width"], changes["height"] = args.size
+    if args.exposure is not None and not (np.isfinite(args.exposure) and args.exposure > 0):
+        raise UsageError(f"--exposure: expected a positive finite number, got {args.exposure}")
+    if not np.isfinite(args.time):
+        raise UsageError(f"--time: expected a finite number of seconds, got {args.time}")
+    return dataclasses.replace(base, **changes)
+
+
+def _summary(renderer: Renderer, seconds: float) -> str:
+    frames = renderer.frame_index
+    w, h = renderer.size
+    gpu = renderer.timers.median_ms()
+    wall = renderer.stats.wall_ms[1:] or renderer.stats.wall_ms
+    lines = [f"{frames} frame{'s' if frames != 1 else ''} at {w}x{h} in {seconds:.2f} s; "
+             f"median {np.median(wall):.1f} ms/frame wall"
+             + (" (first frame, with shader JIT, left out)" if frames > 1 else ""),
+             "GPU ms/frame per pass (timer queries, median): "
+             + ", ".join(f"{k} {v:.2f}" for k, v in gpu.items())]
+    if renderer.lighting is not None and gpu.get("lighting", 0) > 0:
+        rays_per_frame = renderer.stats.rays / frames
+        lines.append(f"rays: {rays_per_frame:.0f}/frame, "
+                     f"{rays_per_frame / (gpu['lighting'] * 1e-3) / 1e6:.3f} Mrays/s in the "
+                     "lighting pass")
+    return "\n".join(lines)
+
+
+def command_render(args: argparse.Namespace) -> int:
+    scene = load_scene(args.scene)
+    settings = settings_from_args(scene.settings, args)
+    if args.explain:
+        from app.features import explain, plan_frame
+        print(explain(scene, plan_frame(scene, settings, args.accumulate)))
+        return 0
+    if args.output is None:
+        raise UsageError("-o/--output: required unless --explain is given")
+    if args.output.suffix.lower() != ".exr":
+        raise UsageError(f"-o {args.output}: expected a path ending in .exr")
+    ctx = create_context(args.backend)
+    renderer = Renderer(ctx, scene, settings, accumulate=args.accumulate)
+    if not args.quiet:
+        print(f"{describe(ctx)}; exposure {renderer.exposure:.4g}", file=sys.stderr)
+    start = wallclock.perf_counter()
+    progress = tqdm(total=settings.frames, desc="frames", unit="frame", disable=args.quiet,
+                    file=sys.stderr)
+    renderer.run(settings.frames, time=args.time if args.accumulate else None,
+                 on_frame=progress.update)
+    progress.close()
+    seconds = wallclock.perf_counter() - start
+    layers = renderer.layers()
+    write_exr(args.output, layers)
+    png = args.output.with_suffix(".png")
+    write_png(png, tonemap(layers["beauty"][0]))
+    if not args.quiet:
+        print(_summary(renderer, seconds), file=sys.stderr)
+        print(f"wrote {args.output} and {png}", file=sys.stderr)
+    renderer.release()
+    ctx.release()
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return command_render(args)
+    except (SceneError, ContextError, RenderError, UsageError) as exc:
+        print(f"tlight: error: {exc}", file=sys.stderr)
+        return 2
+    except ShaderError as exc:  # a bug in our shaders, reported where it is
+        print(f"tlight: shader error:\n{exc}", file=sys.stderr)
+        return 3
+    except OSError as exc:
+        print(f"tlight: error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,214 @@
+"""The scene on the GPU: vertex buffers for rasterisation, and BVH, materials and lights
+as storage buffers for ray tracing (world space, rebuilt only when something moves)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import moderngl
+import numpy as np
+import trimesh
+from PIL import Image
+
+from app.bvh import build_bvh
+from app.scene import Material, Mesh, Scene, SceneError
+
+LUMA = np.array([0.25, 0.5, 0.25])  # the Y of YCoCg, as irradiance_to_T computes it
+
+
+@dataclass
+class GpuMesh:
+    """One draw: buffers, its material and the mesh id written to the G-buffer."""
+
+    mesh_id: int
+    material: Material
+    positions: moderngl.Buffer
+    normals: moderngl.Buffer
+    uvs: moderngl.Buffer
+    indices: moderngl.Buffer
+    source: Mesh | None          # None for light geometry (static, world space)
+    one_sided_emitter: bool      # quad lights emit only on their front face
+    albedo_texture: moderngl.Texture | None = None
+    normal_texture: moderngl.Texture | None = None
+
+    def model_at(self, time: float) -> np.ndarray:
+        return np.eye(4) if self.source is None else self.source.transform.matrix_at(time)
+
+
+def _luma(rgb: np.ndarray) -> float:
+    return float(np.dot(LUMA, rgb))
+
+
+def _load_texture(ctx: moderngl.Context, path, mode: str) -> tuple[moderngl.Texture, np.ndarray]:
+    """A mipmapped RGBA8 texture (rows flipped for GL) and the image's mean colour (0..1)."""
+    try:
+        image = Image.open(path).convert("RGBA")
+    except OSError as exc:
+        raise SceneError(f"{path}: cannot read image ({exc})") from None
+    pixels = np.asarray(image.transpose(Image.Transpose.FLIP_TOP_BOTTOM))
+    texture = ctx.texture(image.size, 4, pixels.tobytes())
+    texture.build_mipmaps()
+    texture.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
+    mean = pixels[..., :3].reshape(-1, 3).mean(axis=0) / 255.0
+    if mode == "srgb":
+        mean = np.where(mean <= 0.04045, mean / 12.92, ((mean + 0.055) / 1.055) ** 2.4)
+    return texture, mean
+
+
+def _light_meshes(scene: Scene) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, bool,
+                                               np.ndarray]]:
+    """Rasterisable geometry of the lights: (positions, normals, indices, one-sided, radiance)."""
+    out = []
+    for quad in scene.quad_lights:
+        c, u, v = quad.corner, quad.edge_u, quad.edge_v
+        positions = np.array([c, c + u, c + u + v, c + v], np.float32)
+        normal = np.cross(u, v)
+        normals = np.repeat((normal / np.linalg.norm(normal))[None], 4, axis=0)
+        out.append((positions, normals.astype(np.float32),
+                    np.array([[0, 1, 2], [0, 2, 3]], np.uint32), True, quad.radiance))
+    for sphere in scene.sphere_lights:
+        ico = trimesh.creation.icosphere(subdivisions=3, radius=float(sphere.radius))
+        out.append(((ico.vertices + sphere.center).astype(np.float32),
+                    ico.vertex_normals.astype(np.float32), ico.faces.astype(np.uint32), False,
+                    sphere.radiance))
+    return out
+
+
+class GpuScene:
+    def __init__(self, ctx: moderngl.Context, scene: Scene) -> None:
+        self.ctx = ctx
+        self.scene = scene
+        self.bounce_albedo: list[np.ndarray] = []
+        self.meshes: list[GpuMesh] = []
+        self._textures: list[moderngl.Texture] = []
+        for index, mesh in enumerate(scene.meshes):
+            self.meshes.append(self._upload_mesh(index, mesh))
+        self._add_light_geometry()
+        self.materials = ctx.buffer(self._material_block())
+        self.lights = ctx.buffer(self._light_block())
+        self.extent = self._scene_extent()
+        self.bvh_nodes: moderngl.Buffer | None = None
+        self.bvh_triangles: moderngl.Buffer | None = None
+        self._bvh_time: float | None = None
+        self.animated_geometry = any(m.transform.animated for m in scene.meshes)
+        self.triangle_count = 0
+
+    # --- rasterisation -------------------------------------------------------------------
+    def _buffers(self, positions, normals, uvs, indices):
+        uvs = np.zeros((len(positions), 2), np.float32) if uvs is None else uvs
+        return (self.ctx.buffer(np.ascontiguousarray(positions, np.float32).tobytes()),
+                self.ctx.buffer(np.ascontiguousarray(normals, np.float32).tobytes()),
+                self.ctx.buffer(np.ascontiguousarray(uvs, np.float32).tobytes()),
+                self.ctx.buffer(np.ascontiguousarray(indices, np.uint32).tobytes()))
+
+    def _upload_mesh(self, index: int, mesh: Mesh) -> GpuMesh:
+        material = self.scene.materials[mesh.material]
+        gpu = GpuMesh(index, material, *self._buffers(mesh.positions, mesh.normals, mesh.uvs,
+                                                      mesh.indices), mesh, False)
+        needs_uv = material.albedo_texture is not None or (
+            material.normal_map is not None and material.normal_map.kind == "texture")
+        if needs_uv and mesh.uvs is None:
+            raise SceneError(f"{self.scene.path}: meshes[{index}]: material {material.name!r} "
+                             "uses a texture but the mesh has no UVs")
+        if material.albedo_texture is not None:
+            gpu.albedo_texture, mean = _load_texture(self.ctx, material.albedo_texture, "srgb")
+            self._textures.append(gpu.albedo_texture)
+        else:
+            mean = np.ones(3)
+        if material.normal_map is not None and material.normal_map.kind == "texture":
+            gpu.normal_texture, _ = _load_texture(self.ctx, material.normal_map.texture, "linear")
+            self._textures.append(gpu.normal_texture)
+        # Bounce rays see the material's albedo times its texture's mean colour.
+        self.bounce_albedo.append(material.albedo * mean)
+        return gpu
+
+    def _add_light_geometry(self) -> None:
+        for positions, normals, indices, one_sided, radiance in _light_meshes(self.scene):
+            material = Material(name="light", albedo=np.zeros(3, np.float32),
+                                emission=np.asarray(radiance, np.float32), albedo_texture=None,
+                                normal_map=None)
+            self.meshes.append(GpuMesh(len(self.meshes), material,
+                                       *self._buffers(positions, normals, None, indices),
+                                       None, one_sided))
+
+    def sky_uniforms(self) -> dict[str, tuple]:
+        sky = self.scene.sky
+        if sky is None:
+            return {}
+        return {"u_sky_zenith": tuple(sky.zenith), "u_sky_horizon": tuple(sky.horizon),
+                "u_sky_ground": tuple(sky.ground)}
+
+    # --- ray tracing ---------------------------------------------------------------------
+    def _material_block(self) -> bytes:
+        rows = [np.concatenate([[*albedo, 0.0], [*m.emission, 0.0]])
+                for albedo, m in zip(self.bounce_albedo, self.scene.materials, strict=False)]
+        # Materials used by no mesh still need a row, so material indices stay valid.
+        for m in self.scene.materials[len(rows):]:
+            rows.append(np.concatenate([[*m.albedo, 0.0], [*m.emission, 0.0]]))
+        return np.asarray(rows or [np.zeros(8)], np.float32).tobytes()
+
+    def area_light_power(self) -> np.ndarray:
+        quads = [_luma(q.radiance) * np.linalg.norm(np.cross(q.edge_u, q.edge_v))
+                 for q in self.scene.quad_lights]
+        spheres = [_luma(s.radiance) * 4.0 * np.pi * s.radius ** 2
+                   for s in self.scene.sphere_lights]
+        return np.maximum(np.array(quads + spheres, np.float64), 1e-12)
+
+    def _light_block(self) -> bytes:
+        """Area lights, quads first: 4 vec4 each (see shaders/include/lights.glsl)."""
+        power = self.area_light_power()
+        cdf = np.cumsum(power) / power.sum() if len(power) else power
+        rows = []
+        for i, q in enumerate(self.scene.quad_lights):
+            area = np.linalg.norm(np.cross(q.edge_u, q.edge_v))
+            rows.append([*q.corner, area, *q.edge_u, 0, *q.edge_v, 0, *q.radiance, cdf[i]])
+        offset = len(self.scene.quad_lights)
+        for i, s in enumerate(self.scene.sphere_lights):
+            rows.append([*s.center, s.radius, 0, 0, 0, 0, 0, 0, 0, 0, *s.radiance, cdf[offset + i]])
+        if rows:
+            rows[-1][-1] = 1.0  # guard the last bin against rounding
+        return np.asarray(rows or [np.zeros(16)], np.float32).tobytes()
+
+    def _scene_extent(self) -> float:
+        points = [mesh.transform.matrix_at(0.0)[:3, :3] @ mesh.positions.T
+                  + mesh.transform.matrix_at(0.0)[:3, 3:4] for mesh in self.scene.meshes]
+        if not points:
+            return 1.0
+        cloud = np.concatenate(points, axis=1)
+        return float(max(np.linalg.norm(cloud.max(axis=1) - cloud.min(axis=1)), 1e-6))
+
+    def world_triangles(self, time: float) -> tuple[np.ndarray, np.ndarray]:
+        tris, materials = [], []
+        for mesh in self.scene.meshes:
+            m = mesh.transform.matrix_at(time)
+            world = mesh.positions.astype(np.float64) @ m[:3, :3].T + m[:3, 3]
+            tris.append(world[mesh.indices])
+            materials.append(np.full(len(mesh.indices), mesh.material, np.int32))
+        if not tris:
+            return np.zeros((0, 3, 3), np.float32), np.zeros(0, np.int32)
+        return np.concatenate(tris).astype(np.float32), np.concatenate(materials)
+
+    def update_bvh(self, time: float) -> None:
+        """Build the BVH once, or again each frame when geometry is animated."""
+        if self._bvh_time is not None and (not self.animated_geometry or self._bvh_time == time):
+            return
+        triangles, materials = self.world_triangles(time)
+        self.triangle_count = len(triangles)
+        for buffer in (self.bvh_nodes, self.bvh_triangles):
+            if buffer is not None:
+                buffer.release()
+        if len(triangles) == 0:  # nothing to hit: a zero-area triangle is never hit
+            triangles, materials = np.zeros((1, 3, 3), np.float32), np.zeros(1, np.int32)
+        bvh = build_bvh(triangles)
+        self.bvh_nodes = self.ctx.buffer(bvh.node_buffer())
+        self.bvh_triangles = self.ctx.buffer(bvh.triangle_buffer(materials))
+        self._bvh_time = time
+
+    def release(self) -> None:
+        for mesh in self.meshes:
+            for buffer in (mesh.positions, mesh.normals, mesh.uvs, mesh.indices):
+                buffer.release()
+        for obj in [*self._textures, self.materials, self.lights, self.bvh_nodes,
+                    self.bvh_triangles]:
+            if obj is not None:
+                obj.release()

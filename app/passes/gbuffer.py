@@ -1,0 +1,118 @@
+"""G-buffer raster pass: every mesh and light drawn once into seven targets."""
+
+from __future__ import annotations
+
+import moderngl
+import numpy as np
+
+from app.camera import gl_matrix
+from app.gl.shaders import ProgramCache
+from app.gpu_scene import GpuMesh, GpuScene
+from app.passes.base import FrameState, Pass, Resource, TexturePool
+
+NORMAL_MAP_KIND = {None: 0, "bumps": 1, "texture": 2}
+
+
+class GBufferPass(Pass):
+    name = "gbuffer"
+    inputs: dict[str, str] = {}
+    outputs = {
+        "position": Resource("rgba32f", "world position for ray origins: fp16 would misplace "
+                             "them by centimetres; w = mesh id + 1 (exact in fp32)"),
+        "normal_geometric": Resource("rgba16f", "unit vector: fp16 is ample"),
+        "normal_shading": Resource("rgba16f", "unit vector, with normal-map detail"),
+        "albedo": Resource("rgba16f", "linear reflectance in [0, 1]"),
+        "emission": Resource("rgba16f", "linear radiance (HDR)"),
+        "linear_depth": Resource("rg32f", "view depth and its screen derivative, for SVGF's "
+                                 "depth test: fp32 keeps far depth differences"),
+        "motion": Resource("rg16f", "pixel offsets, |x| < 65504"),
+        "depth": Resource("depth", "z-buffer"),
+    }
+    _COLOR_TARGETS = ("position", "normal_geometric", "normal_shading", "albedo", "emission",
+                      "linear_depth", "motion")
+
+    def __init__(self, ctx: moderngl.Context, programs: ProgramCache, scene: GpuScene,
+                 motion_vectors: bool) -> None:
+        self.ctx = ctx
+        self.scene = scene
+        self.motion_vectors = motion_vectors
+        self._vaos: list[tuple[GpuMesh, moderngl.Program, moderngl.VertexArray]] = []
+        for mesh in scene.meshes:
+            program = programs.program("gbuffer/gbuffer.vert", "gbuffer/gbuffer.frag",
+                                       self._defines(mesh))
+            vao = ctx.vertex_array(program, [(mesh.positions, "3f", "in_position"),
+                                             (mesh.normals, "3f", "in_normal"),
+                                             (mesh.uvs, "2f", "in_uv")],
+                                   index_buffer=mesh.indices, index_element_size=4,
+                                   skip_errors=True)
+            self._vaos.append((mesh, program, vao))
+        self._framebuffer: moderngl.Framebuffer | None = None
+
+    def _defines(self, mesh: GpuMesh) -> dict[str, int]:
+        normal_map = mesh.material.normal_map
+        return {"MOTION_VECTORS": int(self.motion_vectors),
+                "NORMAL_MAP": NORMAL_MAP_KIND[normal_map.kind if normal_map else None],
+                "ALBEDO_TEXTURE": int(mesh.albedo_texture is not None)}
+
+    def _framebuffer_for(self, pool: TexturePool) -> moderngl.Framebuffer:
+        if self._framebuffer is None:
+            self._framebuffer = self.ctx.framebuffer(
+                color_attachments=[pool[name] for name in self._COLOR_TARGETS],
+                depth_attachment=pool["depth"])
+        return self._framebuffer
+
+    def run(self, pool: TexturePool, frame: FrameState) -> None:
+        fbo = self._framebuffer_for(pool)
+        fbo.use()
+        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        self.ctx.enable(moderngl.DEPTH_TEST)
+        self.ctx.disable(moderngl.CULL_FACE)
+        view, previous = frame.view, frame.previous_view or frame.view
+        for mesh, program, vao in self._vaos:
+            model = mesh.model_at(frame.time)
+            self._set(program, "u_model", gl_matrix(model))
+            self._set(program, "u_normal_matrix", gl_matrix(np.linalg.inv(model[:3, :3]).T))
+            self._set(program, "u_view", gl_matrix(view.view))
+            self._set(program, "u_view_projection", gl_matrix(view.view_projection))
+            if self.motion_vectors:
+                previous_model = mesh.model_at(frame.previous_time)
+                self._set(program, "u_previous_model", gl_matrix(previous_model))
+                self._set(program, "u_previous_view_projection",
+                          gl_matrix(previous.view_projection))
+            program["u_camera_position"].value = tuple(view.position)
+            program["u_albedo"].value = tuple(mesh.material.albedo)
+            program["u_emission"].value = tuple(mesh.material.emission)
+            program["u_one_sided_emitter"].value = mesh.one_sided_emitter
+            program["u_mesh_id"].value = float(mesh.mesh_id)
+            self._set_optional(program, "u_viewport", pool.size)
+            normal_map = mesh.material.normal_map
+            if normal_map is not None:
+                program["u_normal_strength"].value = normal_map.strength
+                self._set_optional(program, "u_bump_frequency", normal_map.frequency)
+            if mesh.albedo_texture is not None:
+                mesh.albedo_texture.use(0)
+                program["u_albedo_texture"].value = 0
+            if mesh.normal_texture is not None:
+                mesh.normal_texture.use(1)
+                program["u_normal_texture"].value = 1
+            vao.render(moderngl.TRIANGLES)
+        self.ctx.disable(moderngl.DEPTH_TEST)
+
+    @staticmethod
+    def _set(program: moderngl.Program, name: str, data: bytes) -> None:
+        if name in program:
+            program[name].write(data)
+
+    @staticmethod
+    def _set_optional(program: moderngl.Program, name: str, value: object) -> None:
+        if name in program:
+            program[name].value = value
+
+    def release(self) -> None:
+        for _, _, vao in self._vaos:
+            vao.release()
+        if self._framebuffer is not None:
+            # Unbind first: moderngl would otherwise rebind the deleted name when the next
+            # framebuffer is created (GL_INVALID_OPERATION).
+            self.ctx.detect_framebuffer(0).use()
+            self._framebuffer.release()

@@ -1,0 +1,93 @@
+"""Stochastic lighting pass (compute): noisy incident light per pixel, encoded as T."""
+
+from __future__ import annotations
+
+import math
+
+import moderngl
+import numpy as np
+
+from app.gl.shaders import ProgramCache
+from app.gpu_scene import GpuScene
+from app.passes.base import FrameState, Pass, Resource, TexturePool, groups, set_uniforms
+from app.scene import Scene
+
+LUMA = np.array([0.25, 0.5, 0.25])
+
+
+def t_formats(precision: str) -> tuple[str, str]:
+    return ("rgba32f", "rg32f") if precision == "fp32" else ("rgba16f", "rg16f")
+
+
+def auto_exposure(scene: Scene) -> float:
+    """Pre-exposure that maps the brightest irradiance the scene can deliver to about 1.
+
+    Bounds per source: a sun gives its irradiance, a sky of radiance L at most pi*L, an
+    area light of radiance L at most pi*L (when it fills the hemisphere). Stored T is then
+    of order 1 and a sun of 1e5 does not overflow fp16 (65504).
+    """
+    bounds = [float(np.dot(LUMA, light.radiance)) * math.pi
+              for light in (*scene.quad_lights, *scene.sphere_lights)]
+    if scene.sun is not None:
+        bounds.append(float(np.dot(LUMA, scene.sun.irradiance)))
+    if scene.sky is not None:
+        brightest = max(float(np.dot(LUMA, c))
+                        for c in (scene.sky.zenith, scene.sky.horizon, scene.sky.ground))
+        bounds.append(brightest * math.pi)
+    bounds.extend(float(np.dot(LUMA, m.emission)) * math.pi for m in scene.materials)
+    peak = max(bounds, default=0.0)
+    return 1.0 / peak if peak > 0.0 else 1.0
+
+
+class LightingPass(Pass):
+    name = "lighting"
+    inputs = {"position": "rgba32f", "normal_geometric": "rgba16f"}
+
+    def __init__(self, ctx: moderngl.Context, programs: ProgramCache, scene: GpuScene,
+                 defines: dict[str, int], precision: str, seed: int, exposure: float) -> None:
+        vi, cocg = t_formats(precision)
+        self.outputs = {
+            "T_noisy.v_I": Resource(vi, "(Y*dir, Y): the document's mediump layout, or fp32"),
+            "T_noisy.CoCg": Resource(cocg, "chroma (Co, Cg) beside v_I"),
+        }
+        self.ctx = ctx
+        self.scene = scene
+        self.shader = programs.compute("lighting/lighting.comp", defines)
+        self.seed = seed
+        self.exposure = exposure
+        self.counter = ctx.buffer(reserve=4)
+        self.rays_total = 0
+        sun = scene.scene.sun
+        self._uniforms: dict[str, object] = {
+            "u_seed": seed, "u_exposure": exposure,
+            "u_ray_epsilon": 1e-4 * scene.extent,
+        }
+        if sun is not None:
+            self._uniforms.update(u_sun_direction=tuple(sun.direction),
+                                  u_sun_irradiance=tuple(sun.irradiance),
+                                  u_sun_cos_radius=math.cos(math.radians(sun.angular_radius_deg)))
+        self._uniforms.update(scene.sky_uniforms())
+
+    def run(self, pool: TexturePool, frame: FrameState) -> None:
+        self.scene.update_bvh(frame.time)
+        set_uniforms(self.shader, {**self._uniforms, "u_frame": frame.index})
+        pool.use_textures("position", "normal_geometric")
+        pool["T_noisy.v_I"].bind_to_image(0, read=False, write=True)
+        pool["T_noisy.CoCg"].bind_to_image(1, read=False, write=True)
+        self.scene.bvh_nodes.bind_to_storage_buffer(4)
+        self.scene.bvh_triangles.bind_to_storage_buffer(5)
+        self.scene.materials.bind_to_storage_buffer(6)
+        self.scene.lights.bind_to_storage_buffer(7)
+        self.counter.write(np.zeros(1, np.uint32).tobytes())
+        self.counter.bind_to_storage_buffer(8)
+        self.shader.run(*groups(pool.size))
+        self.ctx.memory_barrier()
+
+    def collect_rays(self) -> int:
+        """Rays traced in the last frame (read after the GPU finished it)."""
+        rays = int(np.frombuffer(self.counter.read(), np.uint32)[0])
+        self.rays_total += rays
+        return rays
+
+    def release(self) -> None:
+        self.counter.release()

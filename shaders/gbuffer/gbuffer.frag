@@ -1,0 +1,98 @@
+#version 430
+// G-buffer raster pass. Geometric normals come from screen-space derivatives of the world
+// position (exact for flat triangles), flipped to face the camera: geometry is two-sided.
+// NORMAL_MAP: 0 none, 1 procedural bumps, 2 tangent-space texture. ALBEDO_TEXTURE: 0/1.
+#include "include/color.glsl"
+
+in vec3 v_world;
+in vec3 v_object;
+in vec3 v_normal;
+in vec2 v_uv;
+in float v_view_depth;
+#if MOTION_VECTORS
+in vec4 v_previous_clip;
+in vec4 v_clip;
+#endif
+
+uniform vec3 u_camera_position;
+uniform vec3 u_albedo;
+uniform vec3 u_emission;
+uniform bool u_one_sided_emitter;
+uniform float u_mesh_id;
+uniform vec2 u_viewport;
+#if ALBEDO_TEXTURE
+uniform sampler2D u_albedo_texture;
+#endif
+#if NORMAL_MAP
+uniform float u_normal_strength;
+uniform float u_bump_frequency;
+uniform mat3 u_normal_matrix;  // also in the vertex stage
+#endif
+#if NORMAL_MAP == 2
+uniform sampler2D u_normal_texture;
+#endif
+
+layout(location = 0) out vec4 out_position;        // world xyz, w = mesh id + 1 (0 = sky)
+layout(location = 1) out vec4 out_normal_geometric;
+layout(location = 2) out vec4 out_normal_shading;
+layout(location = 3) out vec4 out_albedo;
+layout(location = 4) out vec4 out_emission;
+layout(location = 5) out vec2 out_linear_depth;    // view depth, its screen-space derivative
+layout(location = 6) out vec2 out_motion;          // pixels from here to the previous frame
+
+// Egg-crate height field h = cos(kx) + cos(ky) + cos(kz) in object space, so bumps stick to
+// moving objects; its gradient tilts the normal.
+vec3 bump_normal(vec3 n) {
+#if NORMAL_MAP == 1
+    float k = 6.28318530718 * u_bump_frequency;
+    vec3 gradient = u_normal_matrix * (-sin(k * v_object));
+    vec3 tangential = gradient - dot(gradient, n) * n;
+    return normalize(n - u_normal_strength * tangential);
+#elif NORMAL_MAP == 2
+    // Cotangent frame from derivatives: no precomputed tangents needed.
+    vec3 dp1 = dFdx(v_world), dp2 = dFdy(v_world);
+    vec2 duv1 = dFdx(v_uv), duv2 = dFdy(v_uv);
+    vec3 dp2perp = cross(dp2, n), dp1perp = cross(n, dp1);
+    vec3 t = dp2perp * duv1.x + dp1perp * duv2.x;
+    vec3 b = dp2perp * duv1.y + dp1perp * duv2.y;
+    float invmax = inversesqrt(max(max(dot(t, t), dot(b, b)), 1e-30));
+    vec3 m = texture(u_normal_texture, v_uv).xyz * 2.0 - 1.0;
+    m.xy *= u_normal_strength;
+    vec3 perturbed = mat3(t * invmax, b * invmax, n) * m;
+    return dot(perturbed, perturbed) > 1e-12 ? normalize(perturbed) : n;
+#else
+    return n;
+#endif
+}
+
+void main() {
+    vec3 to_camera = u_camera_position - v_world;
+    vec3 ng = cross(dFdx(v_world), dFdy(v_world));
+    // Degenerate (zero-area) fragments fall back to the interpolated normal.
+    ng = dot(ng, ng) > 0.0 ? normalize(ng) : normalize(v_normal + vec3(0.0, 1e-20, 0.0));
+    bool front = dot(ng, to_camera) >= 0.0;
+    ng = front ? ng : -ng;
+    vec3 ns = dot(v_normal, v_normal) > 0.0 ? normalize(v_normal) : ng;
+    ns = dot(ns, ng) >= 0.0 ? ns : -ns;
+    ns = bump_normal(ns);
+
+    vec3 albedo = u_albedo;
+#if ALBEDO_TEXTURE
+    albedo *= srgb_to_linear(texture(u_albedo_texture, v_uv).rgb);
+#endif
+    bool emits = !u_one_sided_emitter || gl_FrontFacing;
+
+    out_position = vec4(v_world, u_mesh_id + 1.0);
+    out_normal_geometric = vec4(ng, 0.0);
+    out_normal_shading = vec4(ns, 0.0);
+    out_albedo = vec4(albedo, 1.0);
+    out_emission = vec4(emits ? u_emission : vec3(0.0), 1.0);
+    out_linear_depth = vec2(v_view_depth, max(abs(dFdx(v_view_depth)), abs(dFdy(v_view_depth))));
+#if MOTION_VECTORS
+    vec2 ndc = v_clip.xy / v_clip.w;
+    vec2 previous_ndc = v_previous_clip.xy / v_previous_clip.w;
+    out_motion = (previous_ndc - ndc) * 0.5 * u_viewport;
+#else
+    out_motion = vec2(0.0);
+#endif
+}

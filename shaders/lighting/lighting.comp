@@ -1,0 +1,144 @@
+#version 430
+// Stochastic lighting pass: per pixel and frame, samples incident light and encodes each
+// sample as T with irradiance_to_T(L / pdf, dir), summed with accumulate_T
+// (ALGORITHM.md section 2, step 1). Effects compile in only when the scene has them:
+// NUM_AREA_LIGHTS (NUM_QUAD_LIGHTS of them quads), HAS_SUN, HAS_SKY, BOUNCES,
+// HAS_EMISSIVE_MESHES; HEMISPHERE_RAYS is on when any of the last three needs rays.
+layout(local_size_x = 8, local_size_y = 8) in;
+
+#include "include/t_storage.glsl"
+#include "include/rng.glsl"
+#include "include/sampling.glsl"
+#include "include/bvh.glsl"
+#if NUM_AREA_LIGHTS > 0
+#include "include/lights.glsl"
+#endif
+#if HAS_SKY
+#include "include/sky.glsl"
+#endif
+
+layout(binding = 0) uniform sampler2D gb_position;   // inputs via texture units
+layout(binding = 1) uniform sampler2D gb_normal_geometric;
+layout(binding = 0, T_VI_FORMAT) writeonly uniform image2D out_v_I;
+layout(binding = 1, T_COCG_FORMAT) writeonly uniform image2D out_CoCg;
+
+struct Material { vec4 albedo; vec4 emission; };
+layout(std430, binding = 6) readonly buffer Materials { Material materials[]; };
+layout(std430, binding = 8) buffer RayCounter { uint rays_traced; };
+
+uniform uint u_frame;
+uniform uint u_seed;
+uniform float u_exposure;       // pre-exposure: keeps stored fp16 values near 1
+uniform float u_ray_epsilon;    // origin offset along the geometric normal, scene-scaled
+#if HAS_SUN
+uniform vec3 u_sun_direction;   // toward the sun
+uniform vec3 u_sun_irradiance;
+uniform float u_sun_cos_radius;
+#endif
+
+const float RAY_FAR = 1e30;
+uint ray_count = 0u;
+
+bool occluded(vec3 origin, vec3 dir, float dist) {
+    ++ray_count;
+    return trace_any(origin, dir, dist);
+}
+
+// Next-event estimation: one sample per light kind, each with its direction and L / pdf.
+#if NUM_AREA_LIGHTS > 0
+bool area_light_sample(vec3 origin, vec3 ng, inout Rng rng, out vec3 dir, out vec3 value) {
+    vec3 u = vec3(rng_next(rng), rng_next(rng), rng_next(rng));
+    float dist;
+    if (!sample_area_light(origin, u, dir, dist, value) || dot(dir, ng) <= 0.0) return false;
+    return !occluded(origin, dir, dist * (1.0 - 1e-4));
+}
+#endif
+
+#if HAS_SUN
+bool sun_sample(vec3 origin, vec3 ng, inout Rng rng, out vec3 dir, out vec3 value) {
+    dir = sample_cone(u_sun_direction, u_sun_cos_radius, vec2(rng_next(rng), rng_next(rng)));
+    value = u_sun_irradiance;  // radiance / pdf of a uniform cone = its irradiance
+    return dot(dir, ng) > 0.0 && !occluded(origin, dir, RAY_FAR);
+}
+#endif
+
+#if HEMISPHERE_RAYS
+// Irradiance at a path vertex from next-event estimation (lights and sun).
+vec3 direct_irradiance(vec3 origin, vec3 n, inout Rng rng) {
+    vec3 irradiance = vec3(0.0);
+    vec3 dir, value;
+#if NUM_AREA_LIGHTS > 0
+    if (area_light_sample(origin, n, rng, dir, value)) irradiance += value * dot(dir, n);
+#endif
+#if HAS_SUN
+    if (sun_sample(origin, n, rng, dir, value)) irradiance += value * dot(dir, n);
+#endif
+    return irradiance;
+}
+
+// Radiance arriving along a ray: sky on a miss, mesh emission on a hit, and up to BOUNCES
+// diffuse bounces with next-event estimation at each. Area lights are not in the BVH:
+// they are reached only by next-event estimation, so nothing is counted twice.
+vec3 incident_radiance(vec3 origin, vec3 dir, inout Rng rng) {
+    vec3 radiance = vec3(0.0);
+    vec3 throughput = vec3(1.0);
+    for (int bounce = 0; ; ++bounce) {
+        Hit hit;
+        ++ray_count;
+        if (!trace_closest(origin, dir, RAY_FAR, hit)) {
+#if HAS_SKY
+            radiance += throughput * sky_radiance(dir);
+#endif
+            break;
+        }
+        Material material = materials[triangle_material(hit.triangle)];
+#if HAS_EMISSIVE_MESHES
+        radiance += throughput * material.emission.rgb;
+#endif
+        if (bounce >= BOUNCES) break;
+        vec3 n = triangle_normal(hit.triangle);
+        n = dot(n, dir) < 0.0 ? n : -n;
+        origin = origin + hit.t * dir + n * u_ray_epsilon;
+        throughput *= material.albedo.rgb;  // Lambert with cosine sampling: f cos / pdf = albedo
+        radiance += throughput * direct_irradiance(origin, n, rng) * (1.0 / PI);
+        dir = sample_cosine(n, vec2(rng_next(rng), rng_next(rng)));
+    }
+    return radiance;
+}
+#endif
+
+void add_sample(inout T accum, vec3 value, vec3 dir) {
+    accumulate_T(accum, irradiance_to_T(value * u_exposure, dir), 1.0 / float(SPP));
+}
+
+void main() {
+    ivec2 pixel = ivec2(gl_GlobalInvocationID.xy);
+    if (any(greaterThanEqual(pixel, imageSize(out_v_I)))) return;
+    vec4 position = texelFetch(gb_position, pixel, 0);
+    T accum = init_T();
+    if (position.w > 0.0) {
+        vec3 ng = texelFetch(gb_normal_geometric, pixel, 0).xyz;
+        vec3 origin = position.xyz + ng * u_ray_epsilon;
+        Rng rng = rng_init(uvec2(pixel), u_frame, u_seed);
+        for (int s = 0; s < SPP; ++s) {
+            vec3 dir, value;
+#if NUM_AREA_LIGHTS > 0
+            if (area_light_sample(origin, ng, rng, dir, value)) add_sample(accum, value, dir);
+#endif
+#if HAS_SUN
+            if (sun_sample(origin, ng, rng, dir, value)) add_sample(accum, value, dir);
+#endif
+#if HEMISPHERE_RAYS
+            dir = sample_cosine(ng, vec2(rng_next(rng), rng_next(rng)));
+            float cos_theta = dot(dir, ng);
+            if (cos_theta > 1e-6) {
+                add_sample(accum, incident_radiance(origin, dir, rng) * (PI / cos_theta), dir);
+            }
+#endif
+        }
+    }
+    T stored = storable_T(accum);
+    imageStore(out_v_I, pixel, stored.v_I);
+    imageStore(out_CoCg, pixel, vec4(stored.CoCg, 0.0, 0.0));
+    if (ray_count > 0u) atomicAdd(rays_traced, ray_count);
+}

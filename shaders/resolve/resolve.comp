@@ -1,0 +1,53 @@
+#version 430
+// Resolve pass: project T onto the shading normal (ALGORITHM.md section 2, step 4),
+// Lambert: radiance = albedo / pi * irradiance + emission. Sky pixels show the sky.
+layout(local_size_x = 8, local_size_y = 8) in;
+#include "include/t_storage.glsl"
+#include "include/t_projection.glsl"
+#if HAS_SKY
+#include "include/sky.glsl"
+#endif
+
+// Inputs are read through texture units (texelFetch), outputs through image units:
+// GL 4.3 guarantees only 8 image units to a compute shader.
+layout(binding = 0) uniform sampler2D in_v_I;
+layout(binding = 1) uniform sampler2D in_CoCg;
+layout(binding = 2) uniform sampler2D gb_position;
+layout(binding = 3) uniform sampler2D gb_normal_geometric;
+layout(binding = 4) uniform sampler2D gb_normal_shading;
+layout(binding = 5) uniform sampler2D gb_albedo;
+layout(binding = 6) uniform sampler2D gb_emission;
+layout(binding = 0, rgba32f) writeonly uniform image2D out_beauty;
+layout(binding = 1, rgba32f) writeonly uniform image2D out_irradiance;
+
+uniform float u_inverse_exposure;
+uniform mat4 u_inverse_view_projection;
+
+const float INV_PI = 0.318309886183791;
+
+void main() {
+    ivec2 pixel = ivec2(gl_GlobalInvocationID.xy);
+    ivec2 size = imageSize(out_beauty);
+    if (any(greaterThanEqual(pixel, size))) return;
+    vec4 position = texelFetch(gb_position, pixel, 0);
+    vec3 beauty = vec3(0.0), irradiance = vec3(0.0);
+    if (position.w > 0.0) {
+#if STOCHASTIC
+        T lighting = T(texelFetch(in_v_I, pixel, 0), texelFetch(in_CoCg, pixel, 0).xy);
+        vec3 ns = texelFetch(gb_normal_shading, pixel, 0).xyz;
+        vec3 ng = texelFetch(gb_normal_geometric, pixel, 0).xyz;
+        irradiance = project_irradiance(lighting, ns, ng) * u_inverse_exposure;
+#endif
+        beauty = texelFetch(gb_albedo, pixel, 0).rgb * INV_PI * irradiance
+               + texelFetch(gb_emission, pixel, 0).rgb;
+    } else {
+#if HAS_SKY
+        vec2 ndc = (vec2(pixel) + 0.5) / vec2(size) * 2.0 - 1.0;
+        vec4 far_point = u_inverse_view_projection * vec4(ndc, 1.0, 1.0);
+        vec4 near_point = u_inverse_view_projection * vec4(ndc, -1.0, 1.0);
+        beauty = sky_radiance(normalize(far_point.xyz / far_point.w - near_point.xyz / near_point.w));
+#endif
+    }
+    imageStore(out_beauty, pixel, vec4(beauty, 1.0));
+    imageStore(out_irradiance, pixel, vec4(irradiance, 1.0));
+}

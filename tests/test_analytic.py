@@ -1,0 +1,107 @@
+"""Converged lighting (--accumulate) against closed forms.
+
+1. A plane under a constant sky of radiance L receives E = pi*L. The hemisphere projection
+   must give it; the document's projection gives 2*pi*L (its ambient weight of 1,
+   ALGORITHM.md section 4) and the quarter projection 1.25*pi*L: both are checked, so a
+   change in either shows.
+2. A sphere light of radius r and radiance L seen from a plane point at distance d, angle
+   theta: E = pi * L * (r/d)^2 * cos(theta) (exact while the sphere is above the horizon).
+   Every projection is exact for light from one direction except for the document's
+   +1e-3, which darkens it by Y / (Y + 1e-3) at exposed luma Y: checked as such.
+
+Tolerances are 1% of the expected irradiance except where stated. Under the sky the
+ambient part Y - |v| of a finite mean is biased low, because |mean of v| is biased high by
+the noise of v's tangential components (+4.6% at 96 samples per pixel, shrinking as 1/n);
+the document's and quarter projections weigh that part by 1 and 1/4, so they get 2% at 512
+samples per pixel. That bias is a property of T, not of the renderer.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from tests.helpers import render_layers, write_scene
+
+SKY_L = 0.5
+LUMA = np.array([0.25, 0.5, 0.25])
+
+SKY_SCENE = f"""
+[render]
+size = [24, 24]
+bounces = 0
+[camera]
+position = [0.0, 3.0, 0.001]
+target = [0.0, 0.0, 0.0]
+fov = 30.0
+[materials.grey]
+albedo = [0.5, 0.5, 0.5]
+[[meshes]]
+primitive = "plane"
+size = [6.0, 6.0]
+material = "grey"
+[sky]
+type = "constant"
+radiance = [{SKY_L}, {SKY_L}, {SKY_L}]
+"""
+
+
+@pytest.mark.parametrize(("projection", "factor", "tolerance"), [
+    ("hemisphere", 1.0, 0.01), ("quarter", 1.25, 0.02), ("document", 2.0, 0.02)])
+def test_plane_under_constant_sky(ctx, tmp_path, projection: str, factor: float,
+                                  tolerance: float) -> None:
+    layers = render_layers(ctx, write_scene(tmp_path, SKY_SCENE), accumulate=True,
+                           frames=64, spp=8, projection=projection, precision="fp32")
+    assert (layers["mesh_id"] == 0).all(), "the camera must see only the plane"
+    mean = layers["irradiance"].mean(axis=(0, 1))
+    expected = factor * math.pi * SKY_L
+    np.testing.assert_allclose(mean, expected, rtol=tolerance)
+
+
+SPHERE = {"center": np.array([0.0, 1.0, 0.0]), "radius": 0.05, "radiance": 100.0}
+SPHERE_SCENE = f"""
+[render]
+size = [24, 24]
+bounces = 0
+[camera]
+position = [0.0, 4.0, 0.001]
+target = [0.0, 0.0, 0.0]
+fov = 40.0
+[materials.grey]
+albedo = [0.5, 0.5, 0.5]
+[[meshes]]
+primitive = "plane"
+size = [8.0, 8.0]
+material = "grey"
+[[lights]]
+type = "sphere"
+center = [0.0, 1.0, 0.0]
+radius = {SPHERE["radius"]}
+radiance = [{SPHERE["radiance"]}, {SPHERE["radiance"]}, {SPHERE["radiance"]}]
+"""
+
+
+def _sphere_irradiance(points: np.ndarray) -> np.ndarray:
+    to_light = SPHERE["center"] - points
+    d = np.linalg.norm(to_light, axis=-1)
+    cos_theta = to_light[..., 1] / d
+    return math.pi * SPHERE["radiance"] * (SPHERE["radius"] / d) ** 2 * cos_theta
+
+
+@pytest.mark.parametrize("projection", ["hemisphere", "quarter", "document"])
+def test_sphere_light_irradiance(ctx, tmp_path, projection: str) -> None:
+    layers = render_layers(ctx, write_scene(tmp_path, SPHERE_SCENE), accumulate=True,
+                           frames=32, projection=projection, precision="fp32")
+    on_plane = layers["mesh_id"][..., 0] == 0  # the light's own pixels are left out
+    assert on_plane.mean() > 0.9
+    measured = layers["irradiance"][on_plane][:, 1]  # white light: any channel
+    points = layers["position"][on_plane]
+    expected = _sphere_irradiance(points)
+    if projection == "document":
+        # Its +1e-3 acts on the pre-exposed luma Y (exposure = 1 / (pi * L) here).
+        Y = layers["T.v_I"][on_plane][:, 3] / (math.pi * SPHERE["radiance"])
+        expected = expected * Y / (Y + 1e-3)
+    ratio = measured.sum() / expected.sum()
+    assert abs(ratio - 1.0) < 0.01, f"{projection}: measured/expected = {ratio:.4f}"
