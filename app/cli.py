@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import sys
 import time as wallclock
 from pathlib import Path
@@ -109,6 +110,16 @@ def _summary(renderer: Renderer, seconds: float) -> str:
     return "\n".join(lines)
 
 
+def _check_writable(path: Path) -> None:
+    """Fail before rendering, not after, when the output cannot be written."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"-o {path}: cannot create its folder ({exc.strerror})") from None
+    if not os.access(path.parent, os.W_OK):
+        raise UsageError(f"-o {path}: its folder is not writable")
+
+
 def command_render(args: argparse.Namespace) -> int:
     scene = load_scene(args.scene)
     settings = settings_from_args(scene.settings, args)
@@ -120,6 +131,7 @@ def command_render(args: argparse.Namespace) -> int:
         raise UsageError("-o/--output: required unless --explain is given")
     if args.output.suffix.lower() != ".exr":
         raise UsageError(f"-o {args.output}: expected a path ending in .exr")
+    _check_writable(args.output)
     ctx = create_context(args.backend)
     renderer = Renderer(ctx, scene, settings, accumulate=args.accumulate)
     if not args.quiet:

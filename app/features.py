@@ -45,8 +45,9 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False)
     direct_sources = n_quads + n_spheres > 0 or sun or sky or emissive
     effects = (
         Effect("area lights", n_quads + n_spheres > 0,
-               f"{_count(n_quads, 'quad light')}, {_count(n_spheres, 'sphere light')}; "
-               "next-event estimation with shadow rays"),
+               f"{_count(n_quads, 'quad light')}, {_count(n_spheres, 'sphere light')}: "
+               "next-event estimation with shadow rays" if n_quads + n_spheres
+               else "no [[lights]]: light sampling not compiled"),
         Effect("sun", sun, "[sun] present: cone sampling with shadow rays" if sun
                else "no [sun] table: sun code not compiled"),
         Effect("sky", sky, f"[sky] {scene.sky.kind}: cosine rays with visibility" if sky

@@ -116,8 +116,9 @@ def _failure(stage_sources: Mapping[str, ComposedSource], exc: Exception) -> Sha
 class ProgramCache:
     """Compiles each (shader files, defines) permutation once per context."""
 
-    def __init__(self, ctx: moderngl.Context) -> None:
+    def __init__(self, ctx: moderngl.Context, root: Path = SHADER_DIR) -> None:
         self.ctx = ctx
+        self.root = root
         self._programs: dict[tuple, moderngl.ComputeShader | moderngl.Program] = {}
 
     @staticmethod
@@ -127,7 +128,7 @@ class ProgramCache:
     def compute(self, name: str, defines: Defines | None = None) -> moderngl.ComputeShader:
         key = self._key((name,), defines)
         if key not in self._programs:
-            source = compose(name, defines)
+            source = compose(name, defines, self.root)
             try:
                 self._programs[key] = self.ctx.compute_shader(source.text)
             except moderngl.Error as exc:
@@ -138,7 +139,8 @@ class ProgramCache:
                 ) -> moderngl.Program:
         key = self._key((vertex, fragment), defines)
         if key not in self._programs:
-            sources = {"vertex": compose(vertex, defines), "fragment": compose(fragment, defines)}
+            sources = {"vertex": compose(vertex, defines, self.root),
+                       "fragment": compose(fragment, defines, self.root)}
             try:
                 self._programs[key] = self.ctx.program(
                     vertex_shader=sources["vertex"].text, fragment_shader=sources["fragment"].text)

@@ -1,0 +1,1 @@
+float helper_ok() { return 2.0; }
