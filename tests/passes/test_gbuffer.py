@@ -1,0 +1,68 @@
+"""G-buffer: motion vectors reproject to where a point was, depth is view depth, normals are
+unit and face the camera."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from app.paths import SCENE_DIR
+from app.renderer import Renderer
+from app.scene import load_scene
+
+SIZE = (48, 32)
+
+
+def _pixel_of(view_projection: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Pixel coordinates (x right, y down from the top row) of world points."""
+    clip = np.concatenate([points, np.ones((*points.shape[:-1], 1))], -1) @ view_projection.T
+    ndc = clip[..., :2] / clip[..., 3:4]
+    w, h = SIZE
+    return np.stack([(ndc[..., 0] + 1) * 0.5 * w, (1 - ndc[..., 1]) * 0.5 * h], -1)
+
+
+def test_motion_vectors_match_a_known_camera_motion(ctx) -> None:
+    scene = load_scene(SCENE_DIR / "animated.toml")
+    renderer = Renderer(ctx, scene, dataclasses.replace(scene.settings, width=SIZE[0],
+                                                        height=SIZE[1]))
+    try:
+        t0, t1 = 0.5, 0.6
+        renderer.render(t0)
+        renderer.render(t1)
+        layers = {k: v for k, (v, _) in renderer.layers().items()}
+        previous = renderer.camera_at(t0).view_projection
+    finally:
+        renderer.release()
+    covered = layers["mesh_id"][..., 0] >= 0
+    ys, xs = np.mgrid[0:SIZE[1], 0:SIZE[0]]
+    centres = np.stack([xs + 0.5, ys + 0.5], -1)
+    expected = _pixel_of(previous, layers["position"].astype(np.float64)) - centres
+    motion = layers["motion"].copy()
+    motion[..., 1] *= -1  # the layer is in GL's y-up pixel space
+    assert np.abs(expected[covered]).max() > 1.0, "the camera must move by pixels"
+    np.testing.assert_allclose(motion[covered], expected[covered], atol=0.05)
+
+
+def test_depth_and_normals(ctx) -> None:
+    scene = load_scene(SCENE_DIR / "cornell.toml")
+    renderer = Renderer(ctx, scene, dataclasses.replace(scene.settings, width=SIZE[0],
+                                                        height=SIZE[1]))
+    try:
+        renderer.render(0.0)
+        layers = {k: v for k, (v, _) in renderer.layers().items()}
+        camera = renderer.camera_at(0.0)
+    finally:
+        renderer.release()
+    covered = layers["mesh_id"][..., 0] >= 0
+    assert covered.mean() > 0.5  # a wide frame sees past the box's open front
+    view_depth = -(np.concatenate([layers["position"], np.ones((*SIZE[::-1], 1))], -1)
+                   @ camera.view.T)[..., 2]
+    np.testing.assert_allclose(layers["depth"][..., 0][covered], view_depth[covered], rtol=1e-4)
+    for name in ("normal", "normal_geometric"):
+        lengths = np.linalg.norm(layers[name][covered], axis=-1)
+        np.testing.assert_allclose(lengths, 1.0, atol=2e-3)
+    to_camera = camera.position - layers["position"]
+    facing = np.sum(layers["normal_geometric"] * to_camera, axis=-1)
+    assert (facing[covered] > 0).all()
+    assert (layers["motion"] == 0).all()  # nothing moves in the Cornell box: no motion work
