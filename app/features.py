@@ -7,8 +7,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from app.passes.signal import signal_defines
 from app.scene import Scene
 from app.settings import RenderSettings
+
+
+class PlanError(ValueError):
+    """Settings that do not go together; one line naming the option."""
 
 
 @dataclass(frozen=True)
@@ -72,13 +77,18 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False)
         "BOUNCES": bounces if direct_sources else 0,
         "HEMISPHERE_RAYS": int(hemisphere and direct_sources),
         "SPP": settings.spp,
-        "T_PRECISION_FP32": int(settings.precision == "fp32"),
+        **signal_defines(settings.encoding, settings.precision),
     }
+    if settings.variance == "t" and settings.encoding == "rgb":
+        raise PlanError("--variance t: needs --encoding t or sh (rgb has no direction)")
     passes = ["gbuffer"]
     if stochastic:
         passes.append("lighting")
         if accumulate:
             passes.append("accumulate")
+        elif settings.denoise == "svgf":
+            passes += ["temporal", "variance",
+                       *(f"atrous[{i}]" for i in range(settings.atrous_iterations))]
     passes.append("resolve")
     return Plan(effects, lighting_defines, scene.animated, stochastic, tuple(passes))
 
@@ -90,6 +100,8 @@ def explain(scene: Scene, plan: Plan) -> str:
         lines.append(f"  {effect.name:<{width}}  {'on ' if effect.on else 'off'}  {effect.reason}")
     if not plan.stochastic:
         lines.append("  no stochastic light: lighting pass skipped, nothing to denoise")
+    elif "temporal" not in plan.passes:
+        lines.append("  denoiser off (--denoise none or --accumulate)")
     defines = " ".join(f"{k}={v}" for k, v in plan.lighting_defines.items())
     lines.append(f"lighting defines: {defines}")
     lines.append(f"passes: {' -> '.join(plan.passes)}")

@@ -9,17 +9,22 @@ from dataclasses import dataclass
 import moderngl
 import numpy as np
 
+from app import tmath
 from app.camera import CameraState, camera_state
-from app.features import Plan, plan_frame
+from app.features import Plan, PlanError, plan_frame
 from app.gl.shaders import ProgramCache
 from app.gpu_scene import GpuScene
 from app.passes.accumulate import AccumulatePass
+from app.passes.atrous import atrous_chain
 from app.passes.base import FrameState, GpuTimers, Pass, TexturePool
 from app.passes.gbuffer import GBufferPass
-from app.passes.lighting import LightingPass, auto_exposure, t_formats
+from app.passes.lighting import LightingPass, auto_exposure
 from app.passes.resolve import ResolvePass
+from app.passes.temporal import TemporalPass
+from app.passes.variance import VariancePass
 from app.scene import Scene
 from app.settings import RenderSettings
+from app.tmath import signal_irradiance
 
 
 class RenderError(RuntimeError):
@@ -40,7 +45,10 @@ class Renderer:
         self.settings = settings
         self.size = (settings.width, settings.height)
         _check_size(ctx, self.size)
-        self.plan: Plan = plan_frame(scene, settings, accumulate)
+        try:
+            self.plan: Plan = plan_frame(scene, settings, accumulate)
+        except PlanError as exc:
+            raise RenderError(str(exc)) from None
         self.programs = ProgramCache(ctx)
         self.gpu_scene = GpuScene(ctx, scene)
         self.exposure = settings.exposure or auto_exposure(scene)
@@ -54,22 +62,31 @@ class Renderer:
         self.stats = FrameStats([], 0)
 
     def _build_passes(self, accumulate: bool) -> list[Pass]:
+        """The frame, in order; plan.passes names the same list."""
         s, plan = self.settings, self.plan
         passes: list[Pass] = [GBufferPass(self.ctx, self.programs, self.gpu_scene,
                                           plan.motion_vectors)]
-        t_source, t_fmt = None, t_formats(s.precision)
+        source, source_precision = None, s.precision
         if plan.stochastic:
             self.lighting = LightingPass(self.ctx, self.programs, self.gpu_scene,
-                                         plan.lighting_defines, s.precision, s.seed,
-                                         self.exposure)
+                                         plan.lighting_defines, s, self.exposure)
             passes.append(self.lighting)
-            t_source = "T_noisy"
-            if accumulate:
-                passes.append(AccumulatePass(self.ctx, self.programs, s.precision))
-                t_source, t_fmt = "T_mean", t_formats("fp32")
-        self.t_source = t_source  # the T that the resolve projects: T_noisy, T_mean or None
-        passes.append(ResolvePass(self.ctx, self.programs, t_source, t_fmt,
-                                  s.projection, self.gpu_scene, self.exposure))
+            source = "T_noisy"
+        if "accumulate" in plan.passes:
+            passes.append(AccumulatePass(self.ctx, self.programs, s.encoding, s.precision))
+            source, source_precision = "T_mean", "fp32"
+        if "temporal" in plan.passes:
+            feedback_from_first = s.feedback == "atrous" and s.atrous_iterations > 0
+            passes.append(TemporalPass(self.ctx, self.programs, s,
+                                       "T_feedback" if feedback_from_first else "T_temporal"))
+            passes.append(VariancePass(self.ctx, self.programs, s))
+            steps = atrous_chain(self.ctx, self.programs, s, feedback_from_first)
+            passes += steps
+            source = steps[-1].target if steps else "T_temporal"
+        self.t_source = source  # the signal the resolve projects (None: no stochastic light)
+        passes.append(ResolvePass(self.ctx, self.programs, source, source_precision, s,
+                                  self.gpu_scene, self.exposure))
+        assert tuple(p.name for p in passes) == plan.passes
         return passes
 
     def _allocate_and_check(self) -> None:
@@ -81,12 +98,16 @@ class Renderer:
                     if produced.get(name) != fmt:
                         raise RuntimeError(f"pass {p.name}: input {name} ({fmt}) has no producer "
                                            f"(have {produced.get(name)})")
-                for name, resource in p.outputs.items():
+                for name, resource in {**p.outputs, **p.history}.items():
                     self.pool.allocate(name, resource.format)
                     produced[name] = resource.format
         except moderngl.Error as exc:
             raise RenderError(f"--size {self.size[0]}x{self.size[1]}: the GL implementation "
                               f"cannot allocate the frame's textures ({exc})") from None
+
+    def reset_history(self) -> None:
+        """A camera cut: the next frame starts every pixel's history over."""
+        self._previous = None
 
     def camera_at(self, time: float) -> CameraState:
         cam = self.scene.camera
@@ -100,6 +121,8 @@ class Renderer:
         view = self.camera_at(time)
         previous_time, previous_view = self._previous or (time, None)
         frame = FrameState(self.frame_index, time, previous_time, view, previous_view)
+        for p in self.passes:
+            p.begin_frame(self.pool, reset=previous_view is None)
         for p in self.passes:
             with self.timers.measure(p.name):
                 p.run(self.pool, frame)
@@ -127,18 +150,23 @@ class Renderer:
         w, h = self.size
         return data.reshape(h, w, texture.components)[::-1]
 
-    def layers(self) -> dict[str, tuple[np.ndarray, tuple[str, ...] | None]]:
-        """Every layer the EXR holds; T in physical units (pre-exposure divided out)."""
-        read = self.read
+    def _signal(self, name: str | None) -> tuple[np.ndarray, np.ndarray]:
+        """A signal's v_I and CoCg in physical units (pre-exposure divided out)."""
         h, w = self.size[1], self.size[0]
-        t_source = self.t_source
-        if t_source is not None:
-            v_I = read(f"{t_source}.v_I") / self.exposure
-            CoCg = read(f"{t_source}.CoCg") / self.exposure
-        else:
-            v_I, CoCg = np.zeros((h, w, 4), np.float32), np.zeros((h, w, 2), np.float32)
+        if name is None:
+            return np.zeros((h, w, 4), np.float32), np.zeros((h, w, 2), np.float32)
+        v_I = self.read(f"{name}.v_I") / self.exposure
+        cocg = f"{name}.CoCg"
+        CoCg = (self.read(cocg) / self.exposure if cocg in self.pool.textures
+                else np.zeros((h, w, 2), np.float32))
+        return v_I, CoCg
+
+    def layers(self) -> dict[str, tuple[np.ndarray, tuple[str, ...] | None]]:
+        """Every layer the EXR holds, float32 (H, W, C), top row first."""
+        read = self.read
+        v_I, CoCg = self._signal(self.t_source)
         position = read("position")
-        return {
+        layers: dict[str, tuple[np.ndarray, tuple[str, ...] | None]] = {
             "beauty": (read("beauty")[..., :3], None),
             "T.v_I": (v_I, ("X", "Y", "Z", "W")),
             "T.CoCg": (CoCg, ("Co", "Cg")),
@@ -151,6 +179,23 @@ class Renderer:
             "motion": (read("motion"), None),
             "mesh_id": (position[..., 3:4] - 1.0, ("id",)),  # -1 where no surface
         }
+        # Stages of the denoiser, as irradiance on the shading normal.
+        stages = {"noisy": "T_noisy", "temporal": "T_temporal", "denoised": self.t_source}
+        if "temporal" in self.plan.passes:
+            for layer, name in stages.items():
+                layers[layer] = (self.irradiance_of(name), None)
+            layers["variance"] = (read("variance"), ("V",))
+            layers["history_length"] = (read("history_length"), ("N",))
+        return layers
+
+    def irradiance_of(self, name: str) -> np.ndarray:
+        """A signal projected onto the shading normal with this renderer's projection."""
+        v_I, CoCg = self._signal(name)
+        normal = self.read("normal_shading")[..., :3]
+        geometric = self.read("normal_geometric")[..., :3]
+        return signal_irradiance(tmath.T(v_I.astype(np.float64), CoCg.astype(np.float64)),
+                                 normal, geometric, self.settings.encoding,
+                                 self.settings.projection).astype(np.float32)
 
     def release(self) -> None:
         for p in self.passes:

@@ -35,10 +35,21 @@ class RenderSettings:
     exposure: float | None = None  # None = automatic pre-exposure; else >0 finite
     projection: str = "document"  # how T meets the normal: one of PROJECTIONS
     precision: str = "fp16"  # T storage: "fp16" (the document's mediump layout) or "fp32"
+    encoding: str = "t"  # lighting signal: "t" (the document's), "sh" (SH L1) or "rgb"
+    denoise: str = "svgf"  # "svgf" or "none"
+    atrous_iterations: int = 5  # a-trous steps of SVGF (0..8)
+    variance: str = "moments"  # SVGF's luminance moments, or "t": the document's estimate
+    alpha: float = 0.2  # temporal blend floor for the signal (SVGF paper's default)
+    alpha_moments: float = 0.2  # the same for the luminance moments
+    sigma_z: float = 1.0  # a-trous edge-stopping on depth
+    sigma_n: float = 128.0  # on geometric normals (an exponent)
+    sigma_l: float = 4.0  # on luminance, scaled by the filtered standard deviation
+    feedback: str = "atrous"  # history for the next frame: first a-trous output or "temporal"
 
 
 PROJECTIONS = ("document", "quarter", "hemisphere")  # index = the GLSL PROJECTION define
 PRECISIONS = ("fp16", "fp32")
+ENCODINGS = ("t", "sh", "rgb")  # index = the GLSL ENCODING define
 
 
 # ---------------------------------------------------------------------------------------
@@ -239,10 +250,18 @@ _SETTING_NUMBERS: dict[str, tuple[Bounds, bool]] = {
     "frames": (Bounds(1), True),
     "fps": (POSITIVE, False),
     "exposure": (POSITIVE, False),
+    "atrous_iterations": (Bounds(0, 8), True),
+    "alpha": (Bounds(0.0, 1.0, low_open=True), False),
+    "alpha_moments": (Bounds(0.0, 1.0, low_open=True), False),
+    "sigma_z": (NON_NEGATIVE, False),
+    "sigma_n": (NON_NEGATIVE, False),
+    "sigma_l": (POSITIVE, False),
 }
 
 
-_SETTING_CHOICES = {"projection": PROJECTIONS, "precision": PRECISIONS}
+_SETTING_CHOICES = {"projection": PROJECTIONS, "precision": PRECISIONS,
+                    "encoding": ENCODINGS, "denoise": ("svgf", "none"),
+                    "variance": ("moments", "t"), "feedback": ("atrous", "temporal")}
 
 
 def settings_from_table(table: dict[str, Any], where: str) -> RenderSettings:

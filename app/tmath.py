@@ -111,6 +111,22 @@ def project_irradiance(L: T, N: np.ndarray, Ng: np.ndarray, projection: str) -> 
     raise ValueError(f"projection: expected one of {PROJECTIONS}, got {projection!r}")
 
 
+def project_SH_irradiance(L: T, N: np.ndarray) -> np.ndarray:
+    """SH L1 (clamped-cosine convolution) in T's units: E = (v.N)/2 + Y/4."""
+    luma = np.maximum(0.5 * _dot(L.v_I[..., :3], N) + 0.25 * L.v_I[..., 3], 0.0)
+    return np.maximum(T_chroma(L) * luma[..., None], 0.0)
+
+
+def signal_irradiance(L: T, N: np.ndarray, Ng: np.ndarray, encoding: str,
+                      projection: str) -> np.ndarray:
+    """Mirror of signal_irradiance in shaders/include/signal.glsl."""
+    if encoding == "rgb":
+        return np.maximum(L.v_I[..., :3], 0.0)
+    if encoding == "sh":
+        return project_SH_irradiance(L, N)
+    return project_irradiance(L, N, Ng, projection)
+
+
 # The model's operator on samples V_i = (v_i, ambient_i), ALGORITHM.md section 1.
 
 def energy(V: np.ndarray) -> np.ndarray:

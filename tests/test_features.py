@@ -8,7 +8,7 @@ import dataclasses
 import pytest
 
 from app.cli import main
-from app.features import plan_frame
+from app.features import PlanError, plan_frame
 from app.paths import SCENE_DIR
 from app.scene import load_scene
 from tests.helpers import write_scene
@@ -24,6 +24,8 @@ EXPECTED = {
     "animated": ({"sun", "sky", "motion vectors"},
                  {"HAS_SUN": 1, "HAS_SKY": 1, "BOUNCES": 0}),
 }
+SVGF_FRAME = ("gbuffer", "lighting", "temporal", "variance",
+              *(f"atrous[{i}]" for i in range(5)), "resolve")
 ALL_EFFECTS = {"area lights", "sun", "sky", "emissive meshes", "indirect bounces",
                "normal maps", "motion vectors"}
 
@@ -37,7 +39,7 @@ def test_plan_of_each_shipped_scene(name: str, capsys) -> None:
     assert {e.name for e in plan.effects if e.on} == on
     for key, value in defines.items():
         assert plan.lighting_defines[key] == value, key
-    assert plan.passes == ("gbuffer", "lighting", "resolve")
+    assert plan.passes == SVGF_FRAME
     assert plan.motion_vectors == ("motion vectors" in on)
     # --explain prints the same decisions.
     assert main(["render", str(SCENE_DIR / f"{name}.toml"), "--explain"]) == 0
@@ -45,7 +47,7 @@ def test_plan_of_each_shipped_scene(name: str, capsys) -> None:
     for effect in plan.effects:
         assert any(line.split()[:len(effect.name.split())] == effect.name.split()
                    and ("on " if effect.on else "off") in line for line in text.splitlines())
-    assert "passes: gbuffer -> lighting -> resolve" in text
+    assert f"passes: {' -> '.join(SVGF_FRAME)}" in text
 
 
 def test_zero_bounces_and_no_sky_compile_out_hemisphere_rays() -> None:
@@ -54,6 +56,20 @@ def test_zero_bounces_and_no_sky_compile_out_hemisphere_rays() -> None:
     assert plan.lighting_defines["HEMISPHERE_RAYS"] == 0
     assert plan.lighting_defines["BOUNCES"] == 0
     assert not plan.effect("indirect bounces").on
+
+
+def test_denoise_none_and_iterations() -> None:
+    scene = load_scene(SCENE_DIR / "cornell.toml")
+    plan = plan_frame(scene, dataclasses.replace(scene.settings, denoise="none"))
+    assert plan.passes == ("gbuffer", "lighting", "resolve")
+    plan = plan_frame(scene, dataclasses.replace(scene.settings, atrous_iterations=2))
+    assert plan.passes[-4:] == ("variance", "atrous[0]", "atrous[1]", "resolve")
+
+
+def test_variance_from_t_needs_a_directional_encoding() -> None:
+    scene = load_scene(SCENE_DIR / "cornell.toml")
+    with pytest.raises(PlanError, match="--variance t"):
+        plan_frame(scene, dataclasses.replace(scene.settings, variance="t", encoding="rgb"))
 
 
 def test_accumulate_adds_its_pass() -> None:

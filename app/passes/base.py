@@ -54,10 +54,12 @@ class TexturePool:
     def __getitem__(self, name: str) -> moderngl.Texture:
         return self.textures[name]
 
-    def use_textures(self, *names: str) -> None:
-        """Bind inputs to texture units 0, 1, ... in order (shaders fix units by binding)."""
+    def use_textures(self, *names: str | None) -> None:
+        """Bind inputs to texture units 0, 1, ... in order (shaders fix units by binding);
+        None leaves a unit the permutation does not read."""
         for unit, name in enumerate(names):
-            self.textures[name].use(unit)
+            if name is not None:
+                self.textures[name].use(unit)
 
     def swap(self, a: str, b: str) -> None:
         """Ping-pong by swapping references, never by copying."""
@@ -75,6 +77,10 @@ class Pass:
     name: str = ""
     inputs: Mapping[str, str] = {}
     outputs: Mapping[str, Resource] = {}
+    history: Mapping[str, Resource] = {}  # kept between frames, allocated (zeroed) once
+
+    def begin_frame(self, pool: TexturePool, reset: bool) -> None:
+        """Before any pass runs: turn last frame's outputs into history (swap references)."""
 
     def run(self, pool: TexturePool, frame: FrameState) -> None:
         raise NotImplementedError

@@ -46,7 +46,9 @@ class GBufferPass(Pass):
                                    index_buffer=mesh.indices, index_element_size=4,
                                    skip_errors=True)
             self._vaos.append((mesh, program, vao))
-        self._framebuffer: moderngl.Framebuffer | None = None
+        # One framebuffer per set of attachments: the temporal pass swaps G-buffer targets
+        # with their previous-frame copies, so two sets alternate.
+        self._framebuffers: dict[tuple[int, ...], moderngl.Framebuffer] = {}
 
     def _defines(self, mesh: GpuMesh) -> dict[str, int]:
         normal_map = mesh.material.normal_map
@@ -55,11 +57,12 @@ class GBufferPass(Pass):
                 "ALBEDO_TEXTURE": int(mesh.albedo_texture is not None)}
 
     def _framebuffer_for(self, pool: TexturePool) -> moderngl.Framebuffer:
-        if self._framebuffer is None:
-            self._framebuffer = self.ctx.framebuffer(
-                color_attachments=[pool[name] for name in self._COLOR_TARGETS],
-                depth_attachment=pool["depth"])
-        return self._framebuffer
+        targets = [pool[name] for name in self._COLOR_TARGETS]
+        key = tuple(id(t) for t in targets)
+        if key not in self._framebuffers:
+            self._framebuffers[key] = self.ctx.framebuffer(color_attachments=targets,
+                                                           depth_attachment=pool["depth"])
+        return self._framebuffers[key]
 
     def run(self, pool: TexturePool, frame: FrameState) -> None:
         fbo = self._framebuffer_for(pool)
@@ -111,8 +114,9 @@ class GBufferPass(Pass):
     def release(self) -> None:
         for _, _, vao in self._vaos:
             vao.release()
-        if self._framebuffer is not None:
-            # Unbind first: moderngl would otherwise rebind the deleted name when the next
+        if self._framebuffers:
+            # Unbind first: moderngl would otherwise rebind a deleted name when the next
             # framebuffer is created (GL_INVALID_OPERATION).
             self.ctx.detect_framebuffer(0).use()
-            self._framebuffer.release()
+        for framebuffer in self._framebuffers.values():
+            framebuffer.release()

@@ -9,14 +9,12 @@ import numpy as np
 
 from app.gl.shaders import ProgramCache
 from app.gpu_scene import GpuScene
-from app.passes.base import FrameState, Pass, Resource, TexturePool, groups, set_uniforms
+from app.passes.base import FrameState, Pass, TexturePool, groups, set_uniforms
+from app.passes.signal import signal_outputs, signal_units
 from app.scene import Scene
+from app.settings import RenderSettings
 
 LUMA = np.array([0.25, 0.5, 0.25])
-
-
-def t_formats(precision: str) -> tuple[str, str]:
-    return ("rgba32f", "rg32f") if precision == "fp32" else ("rgba16f", "rg16f")
 
 
 def auto_exposure(scene: Scene) -> float:
@@ -41,25 +39,21 @@ def auto_exposure(scene: Scene) -> float:
 
 class LightingPass(Pass):
     name = "lighting"
-    inputs = {"position": "rgba32f", "normal_geometric": "rgba16f"}
+    inputs = {"position": "rgba32f", "normal_geometric": "rgba16f", "normal_shading": "rgba16f"}
 
     def __init__(self, ctx: moderngl.Context, programs: ProgramCache, scene: GpuScene,
-                 defines: dict[str, int], precision: str, seed: int, exposure: float) -> None:
-        vi, cocg = t_formats(precision)
-        self.outputs = {
-            "T_noisy.v_I": Resource(vi, "(Y*dir, Y): the document's mediump layout, or fp32"),
-            "T_noisy.CoCg": Resource(cocg, "chroma (Co, Cg) beside v_I"),
-        }
+                 defines: dict[str, int], settings: RenderSettings, exposure: float) -> None:
+        self.encoding = settings.encoding
+        self.outputs = signal_outputs("T_noisy", settings.encoding, settings.precision,
+                                      "this frame's noisy lighting")
         self.ctx = ctx
         self.scene = scene
         self.shader = programs.compute("lighting/lighting.comp", defines)
-        self.seed = seed
-        self.exposure = exposure
         self.counter = ctx.buffer(reserve=4)
         self.rays_total = 0
         sun = scene.scene.sun
         self._uniforms: dict[str, object] = {
-            "u_seed": seed, "u_exposure": exposure,
+            "u_seed": settings.seed, "u_exposure": exposure,
             "u_ray_epsilon": 1e-4 * scene.extent,
         }
         if sun is not None:
@@ -71,9 +65,10 @@ class LightingPass(Pass):
     def run(self, pool: TexturePool, frame: FrameState) -> None:
         self.scene.update_bvh(frame.time)
         set_uniforms(self.shader, {**self._uniforms, "u_frame": frame.index})
-        pool.use_textures("position", "normal_geometric")
-        pool["T_noisy.v_I"].bind_to_image(0, read=False, write=True)
-        pool["T_noisy.CoCg"].bind_to_image(1, read=False, write=True)
+        pool.use_textures("position", "normal_geometric", "normal_shading")
+        for unit, name in enumerate(signal_units("T_noisy", self.encoding)):
+            if name is not None:
+                pool[name].bind_to_image(unit, read=False, write=True)
         self.scene.bvh_nodes.bind_to_storage_buffer(4)
         self.scene.bvh_triangles.bind_to_storage_buffer(5)
         self.scene.materials.bind_to_storage_buffer(6)

@@ -8,7 +8,8 @@ from app.camera import gl_matrix
 from app.gl.shaders import ProgramCache
 from app.gpu_scene import GpuScene
 from app.passes.base import FrameState, Pass, Resource, TexturePool, groups, set_uniforms
-from app.settings import PROJECTIONS
+from app.passes.signal import signal_defines, signal_inputs, signal_units
+from app.settings import PROJECTIONS, RenderSettings
 
 _GBUFFER = ("position", "normal_geometric", "normal_shading", "albedo", "emission")
 
@@ -21,26 +22,26 @@ class ResolvePass(Pass):
     }
 
     def __init__(self, ctx: moderngl.Context, programs: ProgramCache, t_source: str | None,
-                 t_formats: tuple[str, str], projection: str, scene: GpuScene,
+                 source_precision: str, settings: RenderSettings, scene: GpuScene,
                  exposure: float) -> None:
-        """t_source: the T resource to project ("T_noisy", "T_mean"), None if no light."""
+        """t_source: the signal to project ("T_noisy", "T_mean", ...), None if no light."""
         self.ctx = ctx
         self.t_source = t_source
+        self.encoding = settings.encoding
         self.inputs = {"position": "rgba32f", "normal_geometric": "rgba16f",
                        "normal_shading": "rgba16f", "albedo": "rgba16f", "emission": "rgba16f"}
         if t_source is not None:
-            self.inputs |= {f"{t_source}.v_I": t_formats[0], f"{t_source}.CoCg": t_formats[1]}
+            self.inputs |= signal_inputs(t_source, settings.encoding, source_precision)
         self.shader = programs.compute("resolve/resolve.comp", {
+            **signal_defines(settings.encoding, source_precision),
             "STOCHASTIC": int(t_source is not None), "HAS_SKY": int(scene.scene.sky is not None),
-            "PROJECTION": PROJECTIONS.index(projection)})
+            "PROJECTION": PROJECTIONS.index(settings.projection)})
         self._uniforms = {"u_inverse_exposure": 1.0 / exposure, **scene.sky_uniforms()}
 
     def run(self, pool: TexturePool, frame: FrameState) -> None:
-        if self.t_source is not None:
-            pool.use_textures(f"{self.t_source}.v_I", f"{self.t_source}.CoCg", *_GBUFFER)
-        else:  # units 0 and 1 are unused; keep the G-buffer on units 2..6
-            for unit, name in enumerate(_GBUFFER, start=2):
-                pool[name].use(unit)
+        signal = (signal_units(self.t_source, self.encoding) if self.t_source is not None
+                  else (None, None))
+        pool.use_textures(*signal, *_GBUFFER)
         set_uniforms(self.shader, self._uniforms)
         if "u_inverse_view_projection" in self.shader:
             self.shader["u_inverse_view_projection"].write(

@@ -25,7 +25,8 @@ T storable_T(T t) {
     bool finite = !any(isnan(t.v_I)) && !any(isinf(t.v_I))
                && !any(isnan(t.CoCg)) && !any(isinf(t.CoCg));
     if (!finite) return T(vec4(0.0), vec2(0.0));
-    float peak = max(t.v_I.w, max(abs(t.CoCg.x), abs(t.CoCg.y)));
+    vec4 a = abs(t.v_I);  // for T, |v| <= Y; for rgb, v_I.rgb is the colour itself
+    float peak = max(max(max(a.x, a.y), max(a.z, a.w)), max(abs(t.CoCg.x), abs(t.CoCg.y)));
     return peak > T_STORAGE_MAX ? T(t.v_I * (T_STORAGE_MAX / peak), t.CoCg * (T_STORAGE_MAX / peak))
                                 : t;
 }

@@ -1,12 +1,13 @@
 #version 430
 // Stochastic lighting pass: per pixel and frame, samples incident light and encodes each
-// sample as T with irradiance_to_T(L / pdf, dir), summed with accumulate_T
+// sample with encode_sample (irradiance_to_T(L / pdf, dir) for T), summed with accumulate_T
 // (ALGORITHM.md section 2, step 1). Effects compile in only when the scene has them:
 // NUM_AREA_LIGHTS (NUM_QUAD_LIGHTS of them quads), HAS_SUN, HAS_SKY, BOUNCES,
 // HAS_EMISSIVE_MESHES; HEMISPHERE_RAYS is on when any of the last three needs rays.
 layout(local_size_x = 8, local_size_y = 8) in;
 
 #include "include/t_storage.glsl"
+#include "include/signal.glsl"
 #include "include/rng.glsl"
 #include "include/sampling.glsl"
 #include "include/bvh.glsl"
@@ -19,8 +20,11 @@ layout(local_size_x = 8, local_size_y = 8) in;
 
 layout(binding = 0) uniform sampler2D gb_position;   // inputs via texture units
 layout(binding = 1) uniform sampler2D gb_normal_geometric;
+layout(binding = 2) uniform sampler2D gb_normal_shading;  // rgb projects samples on it
 layout(binding = 0, T_VI_FORMAT) writeonly uniform image2D out_v_I;
+#if SIGNAL_HAS_COCG
 layout(binding = 1, T_COCG_FORMAT) writeonly uniform image2D out_CoCg;
+#endif
 
 struct Material { vec4 albedo; vec4 emission; };
 layout(std430, binding = 6) readonly buffer Materials { Material materials[]; };
@@ -107,8 +111,10 @@ vec3 incident_radiance(vec3 origin, vec3 dir, inout Rng rng) {
 }
 #endif
 
+vec3 shading_normal;
+
 void add_sample(inout T accum, vec3 value, vec3 dir) {
-    accumulate_T(accum, irradiance_to_T(value * u_exposure, dir), 1.0 / float(SPP));
+    accumulate_T(accum, encode_sample(value * u_exposure, dir, shading_normal), 1.0 / float(SPP));
 }
 
 void main() {
@@ -118,6 +124,7 @@ void main() {
     T accum = init_T();
     if (position.w > 0.0) {
         vec3 ng = texelFetch(gb_normal_geometric, pixel, 0).xyz;
+        shading_normal = texelFetch(gb_normal_shading, pixel, 0).xyz;
         vec3 origin = position.xyz + ng * u_ray_epsilon;
         Rng rng = rng_init(uvec2(pixel), u_frame, u_seed);
         for (int s = 0; s < SPP; ++s) {
@@ -139,6 +146,8 @@ void main() {
     }
     T stored = storable_T(accum);
     imageStore(out_v_I, pixel, stored.v_I);
+#if SIGNAL_HAS_COCG
     imageStore(out_CoCg, pixel, vec4(stored.CoCg, 0.0, 0.0));
+#endif
     if (ray_count > 0u) atomicAdd(rays_traced, ray_count);
 }

@@ -1,9 +1,10 @@
 #version 430
-// Resolve pass: project T onto the shading normal (ALGORITHM.md section 2, step 4),
-// Lambert: radiance = albedo / pi * irradiance + emission. Sky pixels show the sky.
+// Resolve pass: project the lighting signal onto the shading normal (ALGORITHM.md
+// section 2, step 4; signal_irradiance per ENCODING), Lambert:
+// radiance = albedo / pi * irradiance + emission. Sky pixels show the sky.
 layout(local_size_x = 8, local_size_y = 8) in;
 #include "include/t_storage.glsl"
-#include "include/t_projection.glsl"
+#include "include/signal_io.glsl"
 #if HAS_SKY
 #include "include/sky.glsl"
 #endif
@@ -33,10 +34,10 @@ void main() {
     vec3 beauty = vec3(0.0), irradiance = vec3(0.0);
     if (position.w > 0.0) {
 #if STOCHASTIC
-        T lighting = T(texelFetch(in_v_I, pixel, 0), texelFetch(in_CoCg, pixel, 0).xy);
+        T lighting = fetch_signal(in_v_I, in_CoCg, pixel);
         vec3 ns = texelFetch(gb_normal_shading, pixel, 0).xyz;
         vec3 ng = texelFetch(gb_normal_geometric, pixel, 0).xyz;
-        irradiance = project_irradiance(lighting, ns, ng) * u_inverse_exposure;
+        irradiance = signal_irradiance(lighting, ns, ng) * u_inverse_exposure;
 #endif
         beauty = texelFetch(gb_albedo, pixel, 0).rgb * INV_PI * irradiance
                + texelFetch(gb_emission, pixel, 0).rgb;

@@ -1,0 +1,56 @@
+"""One a-trous step of SVGF (compute); a frame runs several with growing step sizes."""
+
+from __future__ import annotations
+
+import moderngl
+
+from app.gl.shaders import ProgramCache
+from app.passes.base import FrameState, Pass, Resource, TexturePool, groups, set_uniforms
+from app.passes.signal import signal_defines, signal_inputs, signal_outputs, signal_units
+from app.settings import RenderSettings
+
+
+class AtrousStep(Pass):
+    def __init__(self, ctx: moderngl.Context, programs: ProgramCache, settings: RenderSettings,
+                 iteration: int, source: str, target: str, variance_source: str,
+                 variance_target: str) -> None:
+        enc, prec = settings.encoding, settings.precision
+        self.name = f"atrous[{iteration}]"
+        self.encoding = enc
+        self.source, self.target = source, target
+        self.variance_source, self.variance_target = variance_source, variance_target
+        self.inputs = {**signal_inputs(source, enc, prec), variance_source: "r32f",
+                       "linear_depth": "rg32f", "normal_geometric": "rgba16f",
+                       "position": "rgba32f"}
+        self.outputs = {**signal_outputs(target, enc, prec, f"after a-trous step {iteration}"),
+                        variance_target: Resource("r32f", "variance filtered with the signal")}
+        self.ctx = ctx
+        self.shader = programs.compute("atrous/atrous_step.comp", signal_defines(enc, prec))
+        self._uniforms = {"u_step": 1 << iteration, "u_sigma_z": settings.sigma_z,
+                          "u_sigma_n": settings.sigma_n, "u_sigma_l": settings.sigma_l}
+
+    def run(self, pool: TexturePool, frame: FrameState) -> None:
+        set_uniforms(self.shader, self._uniforms)
+        pool.use_textures(*signal_units(self.source, self.encoding), self.variance_source,
+                          "linear_depth", "normal_geometric", "position")
+        for unit, name in enumerate([*signal_units(self.target, self.encoding),
+                                     self.variance_target]):
+            if name is not None:
+                pool[name].bind_to_image(unit, read=False, write=True)
+        self.shader.run(*groups(pool.size))
+        self.ctx.memory_barrier()
+
+
+def atrous_chain(ctx: moderngl.Context, programs: ProgramCache, settings: RenderSettings,
+                 feedback_from_first: bool) -> list[AtrousStep]:
+    """The steps, ping-ponging between two targets; the first step writes T_feedback when
+    it is to become next frame's history (SVGF feeds back its first iteration)."""
+    steps = []
+    source, variance = "T_temporal", "variance"
+    for i in range(settings.atrous_iterations):
+        target = "T_feedback" if (i == 0 and feedback_from_first) else f"T_atrous{i % 2}"
+        variance_target = f"variance_atrous{i % 2}"
+        steps.append(AtrousStep(ctx, programs, settings, i, source, target, variance,
+                                variance_target))
+        source, variance = target, variance_target
+    return steps

@@ -1,0 +1,37 @@
+"""The lighting signal as textures: v_I always, CoCg unless the encoding is plain rgb."""
+
+from __future__ import annotations
+
+from app.passes.base import Resource
+from app.settings import ENCODINGS
+
+
+def has_cocg(encoding: str) -> bool:
+    return encoding != "rgb"
+
+
+def signal_formats(encoding: str, precision: str) -> dict[str, str]:
+    """Channel group -> texture format."""
+    vi, cocg = ("rgba32f", "rg32f") if precision == "fp32" else ("rgba16f", "rg16f")
+    return {"v_I": vi, "CoCg": cocg} if has_cocg(encoding) else {"v_I": vi}
+
+
+def signal_inputs(prefix: str, encoding: str, precision: str) -> dict[str, str]:
+    return {f"{prefix}.{part}": fmt for part, fmt in signal_formats(encoding, precision).items()}
+
+
+def signal_outputs(prefix: str, encoding: str, precision: str, why: str) -> dict[str, Resource]:
+    reasons = {"v_I": f"{why}: (Y*dir, Y) for t and sh, RGB irradiance for rgb; fp16 is the "
+                      "document's mediump layout",
+               "CoCg": f"{why}: chroma beside v_I"}
+    return {f"{prefix}.{part}": Resource(fmt, reasons[part])
+            for part, fmt in signal_formats(encoding, precision).items()}
+
+
+def signal_units(prefix: str, encoding: str) -> tuple[str | None, str | None]:
+    """The two texture units a shader reads a signal from (None: nothing to bind)."""
+    return f"{prefix}.v_I", f"{prefix}.CoCg" if has_cocg(encoding) else None
+
+
+def signal_defines(encoding: str, precision: str) -> dict[str, int]:
+    return {"ENCODING": ENCODINGS.index(encoding), "T_PRECISION_FP32": int(precision == "fp32")}

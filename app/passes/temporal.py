@@ -1,0 +1,69 @@
+"""Temporal accumulation (compute): reprojected history blended with this frame's signal."""
+
+from __future__ import annotations
+
+import moderngl
+
+from app.gl.shaders import ProgramCache
+from app.passes.base import FrameState, Pass, Resource, TexturePool, groups, set_uniforms
+from app.passes.signal import signal_defines, signal_inputs, signal_outputs, signal_units
+from app.settings import RenderSettings
+
+# G-buffer targets the reprojection compares with their previous-frame versions.
+_GBUFFER_HISTORY = {"linear_depth": "rg32f", "normal_geometric": "rgba16f",
+                    "position": "rgba32f"}
+
+
+class TemporalPass(Pass):
+    name = "temporal"
+
+    def __init__(self, ctx: moderngl.Context, programs: ProgramCache, settings: RenderSettings,
+                 feedback: str) -> None:
+        """feedback: the signal that becomes next frame's history (T_temporal or T_feedback)."""
+        enc, prec = settings.encoding, settings.precision
+        self.encoding = enc
+        self.inputs = {**signal_inputs("T_noisy", enc, prec), "motion": "rg16f",
+                       **_GBUFFER_HISTORY}
+        self.outputs = {
+            **signal_outputs("T_temporal", enc, prec, "temporally accumulated signal"),
+            "moments": Resource("rg32f", "E[l] and E[l^2]: l^2 of bright light overflows fp16"),
+            "history_length": Resource("r32f", "frames of history per pixel"),
+        }
+        self.history = {
+            **signal_outputs("T_history", enc, prec, "last frame's filtered signal"),
+            "moments_history": Resource("rg32f", "as moments"),
+            "history_length_history": Resource("r32f", "as history_length"),
+            **{f"previous_{name}": Resource(fmt, f"last frame's {name}, for reprojection")
+               for name, fmt in _GBUFFER_HISTORY.items()},
+        }
+        self.feedback = feedback
+        self.ctx = ctx
+        self.shader = programs.compute("temporal/temporal_accumulate.comp",
+                                       signal_defines(enc, prec))
+        self._uniforms = {"u_alpha": settings.alpha, "u_alpha_moments": settings.alpha_moments}
+        self._reset = True
+
+    def begin_frame(self, pool: TexturePool, reset: bool) -> None:
+        self._reset = reset
+        if reset:
+            return
+        pairs = [(f"T_history.{part}", f"{self.feedback}.{part}")
+                 for part in ("v_I", "CoCg") if f"T_history.{part}" in self.history]
+        pairs += [("moments_history", "moments"), ("history_length_history", "history_length")]
+        pairs += [(f"previous_{name}", name) for name in _GBUFFER_HISTORY]
+        for a, b in pairs:
+            pool.swap(a, b)
+
+    def run(self, pool: TexturePool, frame: FrameState) -> None:
+        set_uniforms(self.shader, {**self._uniforms, "u_reset": self._reset})
+        pool.use_textures(*signal_units("T_noisy", self.encoding),
+                          *signal_units("T_history", self.encoding),
+                          "moments_history", "history_length_history", "linear_depth",
+                          "normal_geometric", "position", "motion", "previous_linear_depth",
+                          "previous_normal_geometric", "previous_position")
+        images = [*signal_units("T_temporal", self.encoding), "moments", "history_length"]
+        for unit, name in enumerate(images):
+            if name is not None:
+                pool[name].bind_to_image(unit, read=False, write=True)
+        self.shader.run(*groups(pool.size))
+        self.ctx.memory_barrier()

@@ -1,0 +1,57 @@
+// The lighting signal that temporal accumulation and SVGF filter, per ENCODING:
+//   ENCODING_T   the document's T: (Y*dir, Y) + CoCg, projected at resolve (section 2).
+//   ENCODING_SH  SH L1 for luma + CoCg, as in Quake II RTX. Stored in the same units as T
+//                (v = sum of L/pdf * dir, Y = sum of L/pdf), since SH L1 coefficients are
+//                0.488603*v and 0.282095*Y; only the projection differs.
+//   ENCODING_RGB plain RGB irradiance on the shading normal, projected per sample at once;
+//                v_I.rgb holds it and there is no CoCg image.
+// Every filter blends the signal linearly (mix_T, accumulate_T), the same code for all.
+#include "include/t_projection.glsl"
+#include "include/color.glsl"
+
+#define ENCODING_T 0
+#define ENCODING_SH 1
+#define ENCODING_RGB 2
+#ifndef ENCODING
+#define ENCODING ENCODING_T
+#endif
+#define SIGNAL_HAS_COCG (ENCODING != ENCODING_RGB)
+
+// SH L1 irradiance with the clamped-cosine convolution (Ramamoorthi & Hanrahan 2001):
+// E(N) = pi * c0 * Y00 + (2 pi / 3) * c1 . Y1(N) = Y / 4 + (v . N) / 2 in T's units.
+// Quake II RTX writes the same thing, doubled, as Y' = Y*(N.d) + 0.5*Y for one sample.
+vec3 project_SH_irradiance(T L, vec3 N)
+{
+    float luma = max(0.5 * dot(L.v_I.xyz, N) + 0.25 * L.v_I.w, 0.0);
+    return max(T_chroma(L) * luma, vec3(0.0));
+}
+
+// One lighting sample of radiance / pdf arriving from dir; ns is the shading normal.
+T encode_sample(vec3 value, vec3 dir, vec3 ns)
+{
+#if ENCODING == ENCODING_RGB
+    return T(vec4(max(value, vec3(0.0)) * max(dot(dir, ns), 0.0), 0.0), vec2(0.0));
+#else
+    return irradiance_to_T(value, dir);
+#endif
+}
+
+// Irradiance on a surface with shading normal ns and geometric normal ng.
+vec3 signal_irradiance(T s, vec3 ns, vec3 ng)
+{
+#if ENCODING == ENCODING_RGB
+    return max(s.v_I.rgb, vec3(0.0));
+#elif ENCODING == ENCODING_SH
+    return project_SH_irradiance(s, ns);
+#else
+    return project_irradiance(s, ns, ng);
+#endif
+}
+
+// Luminance that guides SVGF (moments and edge-stopping). It is taken on the geometric
+// normal, so that the directional encodings are free to blur across normal-map detail and
+// re-project it at resolve; rgb has that detail baked in already.
+float signal_luma(T s, vec3 ng)
+{
+    return luma(signal_irradiance(s, ng, ng));
+}

@@ -1,0 +1,74 @@
+#version 430
+// Variance that guides the a-trous filter, VARIANCE_SOURCE:
+//   0: SVGF's (section 4.2): temporal moments of the luminance, E[l^2] - E[l]^2, and a 7x7
+//      edge-aware spatial estimate while the history is shorter than 4 frames.
+//   1: the document's estimate from T alone (ALGORITHM.md section 5), on the averaged T:
+//      D = Y^2 - |v|^2, a lower bound on the trace of the sample covariance.
+layout(local_size_x = 8, local_size_y = 8) in;
+#include "include/t_storage.glsl"
+#include "include/signal_io.glsl"
+#include "include/edge_stopping.glsl"
+
+layout(binding = 0) uniform sampler2D temporal_v_I;
+layout(binding = 1) uniform sampler2D temporal_CoCg;
+layout(binding = 2) uniform sampler2D moments_in;
+layout(binding = 3) uniform sampler2D history_length_in;
+layout(binding = 4) uniform sampler2D gb_linear_depth;
+layout(binding = 5) uniform sampler2D gb_normal_geometric;
+layout(binding = 6) uniform sampler2D gb_position;
+layout(binding = 0, r32f) writeonly uniform image2D out_variance;
+
+uniform float u_sigma_n;
+uniform float u_sigma_z;
+
+float document_variance(T mean) {
+    return max(mean.v_I.w * mean.v_I.w - dot(mean.v_I.xyz, mean.v_I.xyz), 0.0);
+}
+
+float spatial_moment_variance(ivec2 pixel, ivec2 size) {
+    vec2 depth = texelFetch(gb_linear_depth, pixel, 0).xy;
+    vec3 ng = texelFetch(gb_normal_geometric, pixel, 0).xyz;
+    float mesh = texelFetch(gb_position, pixel, 0).w;
+    vec2 centre = texelFetch(moments_in, pixel, 0).xy;
+    vec2 sum = vec2(0.0);
+    float weight_sum = 0.0;
+    for (int dy = -3; dy <= 3; ++dy)
+        for (int dx = -3; dx <= 3; ++dx) {
+            ivec2 q = pixel + ivec2(dx, dy);
+            if (any(lessThan(q, ivec2(0))) || any(greaterThanEqual(q, size))) continue;
+            if (texelFetch(gb_position, q, 0).w != mesh) continue;
+            vec2 m = texelFetch(moments_in, q, 0).xy;
+            float phi_depth = max(depth.y, 1e-8) * u_sigma_z * length(vec2(dx, dy));
+            // Luminance is not trusted yet (that is what is being estimated): a wide phi.
+            float w = edge_stopping_weight(depth.x, texelFetch(gb_linear_depth, q, 0).x,
+                                           phi_depth, ng,
+                                           texelFetch(gb_normal_geometric, q, 0).xyz,
+                                           u_sigma_n, centre.x, m.x, 10.0 * (centre.x + 1e-4));
+            sum += w * m;
+            weight_sum += w;
+        }
+    vec2 mean = sum / max(weight_sum, 1e-12);
+    return max(mean.y - mean.x * mean.x, 0.0);
+}
+
+void main() {
+    ivec2 pixel = ivec2(gl_GlobalInvocationID.xy);
+    ivec2 size = imageSize(out_variance);
+    if (any(greaterThanEqual(pixel, size))) return;
+    float variance = 0.0;
+    if (texelFetch(gb_position, pixel, 0).w > 0.0) {
+#if VARIANCE_SOURCE == 1
+        variance = document_variance(fetch_signal(temporal_v_I, temporal_CoCg, pixel));
+#else
+        float history_length = texelFetch(history_length_in, pixel, 0).x;
+        if (history_length < 4.0) {
+            // Short history: the spatial estimate, boosted as SVGF does.
+            variance = spatial_moment_variance(pixel, size) * (4.0 / history_length);
+        } else {
+            vec2 m = texelFetch(moments_in, pixel, 0).xy;
+            variance = max(m.y - m.x * m.x, 0.0);
+        }
+#endif
+    }
+    imageStore(out_variance, pixel, vec4(isnan(variance) || isinf(variance) ? 0.0 : variance));
+}
