@@ -17,7 +17,7 @@ from app.gl.shaders import ShaderError
 from app.output import tonemap, write_exr, write_png
 from app.renderer import Renderer, RenderError
 from app.scene import SceneError, load_scene
-from app.settings import PROJECTIONS, RenderSettings
+from app.settings import ENCODINGS, PRECISIONS, PROJECTIONS, RenderSettings
 
 
 class UsageError(RuntimeError):
@@ -70,7 +70,20 @@ def build_parser() -> argparse.ArgumentParser:
                         help="animation time in seconds for --accumulate (default 0)")
     render.add_argument("--projection", choices=PROJECTIONS,
                         help="how T is projected onto the normal (default: document)")
-    render.add_argument("--precision", choices=("fp16", "fp32"), help="T storage precision")
+    render.add_argument("--precision", choices=PRECISIONS, help="signal storage precision")
+    render.add_argument("--encoding", choices=ENCODINGS,
+                        help="lighting signal: t (the document's), sh (SH L1) or rgb")
+    render.add_argument("--denoise", choices=("svgf", "none"), help="denoiser (default svgf)")
+    render.add_argument("--atrous-iterations", type=_non_negative, dest="atrous_iterations",
+                        help="a-trous steps of SVGF (default 5)")
+    render.add_argument("--variance", choices=("moments", "t"),
+                        help="SVGF's luminance moments or the document's estimate from T")
+    render.add_argument("--alpha", type=float, help="temporal blend floor (default 0.2)")
+    render.add_argument("--feedback", choices=("atrous", "temporal"),
+                        help="next frame's history: the first a-trous output (SVGF) or the "
+                             "temporal result")
+    render.add_argument("--sequence", type=Path, metavar="DIR",
+                        help="also write every frame as DIR/frame_NNNN.exr and .png")
     render.add_argument("--exposure", type=float, help="pre-exposure (default: automatic)")
     render.add_argument("--backend", choices=("egl", "osmesa", "auto"), default="auto")
     render.add_argument("--explain", action="store_true",
@@ -81,8 +94,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def settings_from_args(base: RenderSettings, args: argparse.Namespace) -> RenderSettings:
     changes = {name: getattr(args, name) for name in
-               ("frames", "spp", "bounces", "seed", "projection", "precision", "exposure")
+               ("frames", "spp", "bounces", "seed", "projection", "precision", "exposure",
+                "encoding", "denoise", "atrous_iterations", "variance", "alpha", "feedback")
                if getattr(args, name, None) is not None}
+    if args.alpha is not None and not 0.0 < args.alpha <= 1.0:
+        raise UsageError(f"--alpha: expected a number in (0, 1], got {args.alpha}")
+    if args.atrous_iterations is not None and args.atrous_iterations > 8:
+        raise UsageError(f"--atrous-iterations: expected 0 to 8, got {args.atrous_iterations}")
     if args.size is not None:
         changes["width"], changes["height"] = args.size
     if args.exposure is not None and not (np.isfinite(args.exposure) and args.exposure > 0):
@@ -110,6 +128,15 @@ def _summary(renderer: Renderer, seconds: float) -> str:
     return "\n".join(lines)
 
 
+def _write_outputs(renderer: Renderer, exr: Path) -> Path:
+    """The frame's EXR with every layer and its tonemapped PNG; returns the PNG's path."""
+    layers = renderer.layers()
+    write_exr(exr, layers)
+    png = exr.with_suffix(".png")
+    write_png(png, tonemap(layers["beauty"][0]))
+    return png
+
+
 def _check_writable(path: Path) -> None:
     """Fail before rendering, not after, when the output cannot be written."""
     try:
@@ -132,6 +159,8 @@ def command_render(args: argparse.Namespace) -> int:
     if args.output.suffix.lower() != ".exr":
         raise UsageError(f"-o {args.output}: expected a path ending in .exr")
     _check_writable(args.output)
+    if args.sequence is not None:
+        _check_writable(args.sequence / "frame_0000.exr")
     ctx = create_context(args.backend)
     renderer = Renderer(ctx, scene, settings, accumulate=args.accumulate)
     if not args.quiet:
@@ -139,14 +168,17 @@ def command_render(args: argparse.Namespace) -> int:
     start = wallclock.perf_counter()
     progress = tqdm(total=settings.frames, desc="frames", unit="frame", disable=args.quiet,
                     file=sys.stderr)
+
+    def frame_done(index: int) -> None:
+        progress.update(1)
+        if args.sequence is not None:
+            _write_outputs(renderer, args.sequence / f"frame_{index:04d}.exr")
+
     renderer.run(settings.frames, time=args.time if args.accumulate else None,
-                 on_frame=progress.update)
+                 on_frame=frame_done)
     progress.close()
     seconds = wallclock.perf_counter() - start
-    layers = renderer.layers()
-    write_exr(args.output, layers)
-    png = args.output.with_suffix(".png")
-    write_png(png, tonemap(layers["beauty"][0]))
+    png = _write_outputs(renderer, args.output)
     if not args.quiet:
         print(_summary(renderer, seconds), file=sys.stderr)
         print(f"wrote {args.output} and {png}", file=sys.stderr)

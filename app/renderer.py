@@ -136,11 +136,12 @@ class Renderer:
 
     def run(self, frames: int, time: float | None = None,
             on_frame: Callable[[int], object] | None = None) -> None:
-        """Render `frames` frames: at frame_index / fps, or all at `time` (accumulation)."""
+        """Render `frames` frames: at frame_index / fps, or all at `time` (accumulation).
+        on_frame(index) runs after each."""
         for index in range(frames):
             self.render(time if time is not None else index / self.settings.fps)
             if on_frame is not None:
-                on_frame(1)
+                on_frame(index)
 
     def read(self, name: str) -> np.ndarray:
         """A pool texture as a float32 (H, W, C) array, top row first."""

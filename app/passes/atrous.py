@@ -25,7 +25,8 @@ class AtrousStep(Pass):
         self.outputs = {**signal_outputs(target, enc, prec, f"after a-trous step {iteration}"),
                         variance_target: Resource("r32f", "variance filtered with the signal")}
         self.ctx = ctx
-        self.shader = programs.compute("atrous/atrous_step.comp", signal_defines(enc, prec))
+        self.shader = programs.compute("atrous/atrous_step.comp",
+                                       signal_defines(enc, prec, settings.projection))
         self._uniforms = {"u_step": 1 << iteration, "u_sigma_z": settings.sigma_z,
                           "u_sigma_n": settings.sigma_n, "u_sigma_l": settings.sigma_l}
 

@@ -9,7 +9,7 @@ from app.gl.shaders import ProgramCache
 from app.gpu_scene import GpuScene
 from app.passes.base import FrameState, Pass, Resource, TexturePool, groups, set_uniforms
 from app.passes.signal import signal_defines, signal_inputs, signal_units
-from app.settings import PROJECTIONS, RenderSettings
+from app.settings import RenderSettings
 
 _GBUFFER = ("position", "normal_geometric", "normal_shading", "albedo", "emission")
 
@@ -33,9 +33,8 @@ class ResolvePass(Pass):
         if t_source is not None:
             self.inputs |= signal_inputs(t_source, settings.encoding, source_precision)
         self.shader = programs.compute("resolve/resolve.comp", {
-            **signal_defines(settings.encoding, source_precision),
-            "STOCHASTIC": int(t_source is not None), "HAS_SKY": int(scene.scene.sky is not None),
-            "PROJECTION": PROJECTIONS.index(settings.projection)})
+            **signal_defines(settings.encoding, source_precision, settings.projection),
+            "STOCHASTIC": int(t_source is not None), "HAS_SKY": int(scene.scene.sky is not None)})
         self._uniforms = {"u_inverse_exposure": 1.0 / exposure, **scene.sky_uniforms()}
 
     def run(self, pool: TexturePool, frame: FrameState) -> None:

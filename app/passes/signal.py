@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from app.passes.base import Resource
-from app.settings import ENCODINGS
+from app.settings import ENCODINGS, PROJECTIONS
 
 
 def has_cocg(encoding: str) -> bool:
@@ -33,5 +33,11 @@ def signal_units(prefix: str, encoding: str) -> tuple[str | None, str | None]:
     return f"{prefix}.v_I", f"{prefix}.CoCg" if has_cocg(encoding) else None
 
 
-def signal_defines(encoding: str, precision: str) -> dict[str, int]:
-    return {"ENCODING": ENCODINGS.index(encoding), "T_PRECISION_FP32": int(precision == "fp32")}
+def signal_defines(encoding: str, precision: str, projection: str | None = None
+                   ) -> dict[str, int]:
+    """Defines of a shader that stores the signal; `projection` for ones that project it
+    (resolve, and SVGF's luminance guide)."""
+    defines = {"ENCODING": ENCODINGS.index(encoding), "T_PRECISION_FP32": int(precision == "fp32")}
+    if projection is not None:
+        defines["PROJECTION"] = PROJECTIONS.index(projection)
+    return defines

@@ -39,7 +39,7 @@ class TemporalPass(Pass):
         self.feedback = feedback
         self.ctx = ctx
         self.shader = programs.compute("temporal/temporal_accumulate.comp",
-                                       signal_defines(enc, prec))
+                                       signal_defines(enc, prec, settings.projection))
         self._uniforms = {"u_alpha": settings.alpha, "u_alpha_moments": settings.alpha_moments}
         self._reset = True
 

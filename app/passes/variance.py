@@ -27,7 +27,7 @@ class VariancePass(Pass):
                        "normal_geometric": "rgba16f", "position": "rgba32f"}
         self.ctx = ctx
         self.shader = programs.compute("variance/variance_estimate.comp", {
-            **signal_defines(enc, prec),
+            **signal_defines(enc, prec, settings.projection),
             "VARIANCE_SOURCE": VARIANCE_SOURCES.index(settings.variance)})
         self._uniforms = {"u_sigma_n": settings.sigma_n, "u_sigma_z": settings.sigma_z}
 

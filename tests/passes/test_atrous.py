@@ -1,0 +1,100 @@
+"""The a-trous step and the variance estimate against their numpy references."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from app.gl.shaders import ProgramCache
+from app.passes.atrous import AtrousStep
+from app.passes.variance import VariancePass
+from app.settings import RenderSettings
+from tests import reference
+from tests.passes import harness
+
+SIZE = (13, 11)  # not a multiple of the 8x8 workgroup
+
+
+def _gbuffer(rng: np.random.Generator) -> dict[str, np.ndarray]:
+    w, h = SIZE
+    normal = rng.normal(size=(h, w, 3)) * 0.2 + [0.0, 0.0, 1.0]
+    normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
+    normal = normal.astype(np.float16).astype(np.float64)  # its storage format
+    position = np.zeros((h, w, 4))
+    position[..., 3] = 1.0
+    position[0, :4, 3] = 0.0  # a few sky pixels
+    depth = np.stack([rng.uniform(1.0, 1.2, (h, w)), rng.uniform(0.005, 0.02, (h, w))], -1)
+    return {"normal_geometric": normal, "position": position, "linear_depth": depth}
+
+
+def _signal(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    w, h = SIZE
+    Y = rng.uniform(0.1, 3.0, (h, w))
+    v = rng.normal(size=(h, w, 3))
+    v *= (Y * rng.uniform(0, 1, (h, w)) / np.linalg.norm(v, axis=-1))[..., None]
+    return np.concatenate([v, Y[..., None]], -1), rng.uniform(-0.3, 0.3, (h, w, 2))
+
+
+@pytest.mark.parametrize(("encoding", "projection", "step"),
+                         [("t", "document", 1), ("t", "hemisphere", 2), ("sh", "document", 4)])
+def test_atrous_step_matches_numpy(ctx, encoding: str, projection: str, step: int) -> None:
+    rng = np.random.default_rng(step)
+    gbuffer = _gbuffer(rng)
+    v_I, CoCg = _signal(rng)
+    variance = rng.uniform(0.0, 0.5, SIZE[::-1])
+    s = dataclasses.replace(RenderSettings(), precision="fp32", encoding=encoding,
+                            projection=projection, sigma_z=1.0, sigma_n=128.0, sigma_l=4.0)
+    iteration = step.bit_length() - 1
+    atrous = AtrousStep(ctx, ProgramCache(ctx), s, iteration, "in", "out", "var_in", "var_out")
+    pool = harness.allocate(ctx, SIZE, atrous)
+    harness.run(pool, atrous, {"in.v_I": v_I, "in.CoCg": CoCg, "var_in": variance[..., None],
+                               **gbuffer})
+    ref_v, ref_c, ref_var = reference.atrous_step(v_I, CoCg, variance, gbuffer, step, 1.0,
+                                                  128.0, 4.0, encoding, projection)
+    # llvmpipe's pow() goes through approximate exp2/log2, and sigma_n = 128 amplifies that
+    # error 128x in the normal weight: 2e-3 absolute on values of order 1 (with sigma_n = 1
+    # the match is 3e-6).
+    np.testing.assert_allclose(harness.read(pool, "out.v_I"), ref_v, rtol=1e-3, atol=2e-3)
+    np.testing.assert_allclose(harness.read(pool, "out.CoCg"), ref_c, rtol=1e-3, atol=2e-3)
+    np.testing.assert_allclose(harness.read(pool, "var_out")[..., 0], ref_var, rtol=1e-3,
+                               atol=1e-3)
+    # Non-negative weights: the blend of valid T keeps |v| <= Y.
+    out = harness.read(pool, "out.v_I")
+    assert (np.linalg.norm(out[..., :3], axis=-1) <= out[..., 3] * (1 + 1e-5)).all()
+    pool.release()
+
+
+def test_document_variance_pass_matches_numpy(ctx) -> None:
+    rng = np.random.default_rng(7)
+    gbuffer = _gbuffer(rng)
+    v_I, CoCg = _signal(rng)
+    s = dataclasses.replace(RenderSettings(), precision="fp32", variance="t")
+    variance = VariancePass(ctx, ProgramCache(ctx), s)
+    pool = harness.allocate(ctx, SIZE, variance)
+    harness.run(pool, variance, {"T_temporal.v_I": v_I, "T_temporal.CoCg": CoCg,
+                                 "moments": np.zeros((*SIZE[::-1], 2)),
+                                 "history_length": np.ones((*SIZE[::-1], 1)), **gbuffer})
+    expected = np.where(gbuffer["position"][..., 3] > 0, reference.document_variance(v_I), 0)
+    np.testing.assert_allclose(harness.read(pool, "variance")[..., 0], expected, rtol=1e-5,
+                               atol=1e-6)
+    pool.release()
+
+
+def test_moment_variance_uses_temporal_moments_once_history_is_long(ctx) -> None:
+    rng = np.random.default_rng(8)
+    gbuffer = _gbuffer(rng)
+    v_I, CoCg = _signal(rng)
+    m1 = rng.uniform(0.5, 1.0, SIZE[::-1])
+    moments = np.stack([m1, m1 ** 2 + rng.uniform(0.0, 0.3, m1.shape)], -1)
+    s = dataclasses.replace(RenderSettings(), precision="fp32", variance="moments")
+    variance = VariancePass(ctx, ProgramCache(ctx), s)
+    pool = harness.allocate(ctx, SIZE, variance)
+    harness.run(pool, variance, {"T_temporal.v_I": v_I, "T_temporal.CoCg": CoCg,
+                                 "moments": moments,
+                                 "history_length": np.full((*SIZE[::-1], 1), 8.0), **gbuffer})
+    expected = np.where(gbuffer["position"][..., 3] > 0, moments[..., 1] - m1 ** 2, 0)
+    np.testing.assert_allclose(harness.read(pool, "variance")[..., 0], expected, rtol=1e-4,
+                               atol=1e-6)
+    pool.release()

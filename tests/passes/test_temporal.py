@@ -1,0 +1,96 @@
+"""Temporal accumulation against the numpy reference; disocclusion, resets, non-finite input."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from app.gl.shaders import ProgramCache
+from app.passes.temporal import TemporalPass
+from app.settings import RenderSettings
+from tests import reference
+from tests.passes import harness
+
+SIZE = (12, 9)
+
+
+def _scene_images(rng: np.random.Generator) -> tuple[dict, dict]:
+    w, h = SIZE
+    normal = np.zeros((h, w, 3))
+    normal[..., 2] = 1.0
+    position = np.zeros((h, w, 4))
+    position[..., 3] = 1.0  # mesh id 0 everywhere ...
+    position[:, 8:, 3] = 2.0  # ... but mesh 1 on the right
+    depth = np.stack([np.full((h, w), 2.0), np.full((h, w), 0.01)], -1)
+    previous = {"linear_depth": depth.copy(), "normal_geometric": normal.copy(),
+                "position": position.copy()}
+    previous["position"][1:6, 1:7, 3] = 2.0  # a patch that was another mesh: disoccluded
+    previous["linear_depth"][4:9, 0:4, 0] = 3.0  # a region whose depth jumped: rejected
+    Y = rng.uniform(0.1, 4.0, (h, w))
+    v = rng.normal(size=(h, w, 3))
+    v *= (Y * rng.uniform(0, 1, (h, w)) / np.linalg.norm(v, axis=-1))[..., None]
+    history_Y = rng.uniform(0.1, 4.0, (h, w))
+    current = {"v_I": np.concatenate([v, Y[..., None]], -1),
+               "CoCg": rng.uniform(-0.2, 0.2, (h, w, 2)),
+               "linear_depth": depth, "normal_geometric": normal, "position": position,
+               # exact in fp16, the motion vectors' format
+               "motion": np.stack([np.full((h, w), 0.25), np.full((h, w), -0.625)], -1)}
+    previous |= {"v_I": np.concatenate([v * 0.5, history_Y[..., None]], -1),
+                 "CoCg": rng.uniform(-0.2, 0.2, (h, w, 2)),
+                 "moments": rng.uniform(0, 2, (h, w, 2)),
+                 "history_length": rng.integers(1, 10, (h, w))[..., None].astype(float)}
+    return current, previous
+
+
+def _run(ctx, current: dict, previous: dict, reset: bool = False, **settings):
+    s = dataclasses.replace(RenderSettings(), precision="fp32", **settings)
+    temporal = TemporalPass(ctx, ProgramCache(ctx), s, "T_temporal")
+    pool = harness.allocate(ctx, SIZE, temporal)
+    temporal.begin_frame(pool, reset=True)  # no swap: the images below are the history
+    temporal._reset = reset
+    harness.run(pool, temporal, {
+        "T_noisy.v_I": current["v_I"], "T_noisy.CoCg": current["CoCg"],
+        "T_history.v_I": previous["v_I"], "T_history.CoCg": previous["CoCg"],
+        "moments_history": previous["moments"],
+        "history_length_history": previous["history_length"],
+        **{k: current[k] for k in ("linear_depth", "normal_geometric", "position", "motion")},
+        **{f"previous_{k}": previous[k] for k in ("linear_depth", "normal_geometric",
+                                                  "position")}})
+    out = {name: harness.read(pool, f"T_temporal.{name}") for name in ("v_I", "CoCg")}
+    out["moments"] = harness.read(pool, "moments")[..., :2]
+    out["history_length"] = harness.read(pool, "history_length")[..., 0]
+    pool.release()
+    return out
+
+
+@pytest.mark.parametrize("reset", [False, True])
+def test_temporal_blend_matches_numpy(ctx, reset: bool) -> None:
+    current, previous = _scene_images(np.random.default_rng(1))
+    gpu = _run(ctx, current, previous, reset=reset, alpha=0.2, alpha_moments=0.3)
+    ref = reference.temporal_accumulate(current, previous, 0.2, 0.3, reset=reset)
+    for key in ("v_I", "CoCg", "moments", "history_length"):
+        np.testing.assert_allclose(gpu[key], ref[key], rtol=1e-5, atol=1e-5, err_msg=key)
+
+
+def test_disocclusion_restarts_history(ctx) -> None:
+    current, previous = _scene_images(np.random.default_rng(2))
+    gpu = _run(ctx, current, previous)
+    # Moving by (+0.25, -0.625) px, pixel (3, 3)'s bilinear taps and the 3x3 search around
+    # them all lie in the patch that was another mesh.
+    assert gpu["history_length"][3, 3] == 1.0
+    np.testing.assert_allclose(gpu["v_I"][3, 3], current["v_I"][3, 3], rtol=1e-6)
+    assert gpu["history_length"][6, 1] == 1.0, "a depth jump must reject history"
+    assert (gpu["history_length"][0, 0] > 1.0)
+
+
+def test_non_finite_input_never_enters_history(ctx) -> None:
+    current, previous = _scene_images(np.random.default_rng(3))
+    current["v_I"][1, 1] = [np.nan, 0, 0, 1]
+    current["v_I"][4, 6] = [0, 0, 0, np.inf]
+    current["CoCg"][7, 9] = [-np.inf, 0]
+    gpu = _run(ctx, current, previous)
+    for key in ("v_I", "CoCg", "moments"):
+        assert np.isfinite(gpu[key]).all(), key
+    assert (gpu["v_I"][1, 1] == 0).all() and (gpu["v_I"][4, 6] == 0).all()

@@ -1,0 +1,135 @@
+"""numpy references for the SVGF passes (shaders/temporal, shaders/atrous, shaders/variance).
+
+Images are (H, W, C) float64 in GL row order (row 0 at the bottom), like the textures.
+The lighting signal is handled as T = (v_I (..., 4), CoCg (..., 2)); luma is the luma of
+signal_irradiance on the geometric normal (app.tmath mirrors it).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from app import tmath
+
+LUMA = np.array([0.25, 0.5, 0.25])
+
+
+def signal_luma(v_I: np.ndarray, CoCg: np.ndarray, ng: np.ndarray, encoding: str,
+                projection: str) -> np.ndarray:
+    irradiance = tmath.signal_irradiance(tmath.T(v_I, CoCg), ng, ng, encoding, projection)
+    return irradiance @ LUMA
+
+
+def _valid(q: tuple[int, int], size: tuple[int, int], depth: float, derivative: float,
+           normal: np.ndarray, mesh: float, prev: dict[str, np.ndarray]) -> bool:
+    x, y = q
+    w, h = size
+    if x < 0 or y < 0 or x >= w or y >= h:
+        return False
+    if prev["position"][y, x, 3] != mesh:
+        return False
+    if abs(depth - prev["linear_depth"][y, x, 0]) > 10.0 * (derivative + 1e-2 * depth):
+        return False
+    return float(np.dot(normal, prev["normal_geometric"][y, x, :3])) > 0.9
+
+
+def temporal_accumulate(cur: dict[str, np.ndarray], prev: dict[str, np.ndarray],
+                        alpha: float, alpha_moments: float, encoding: str = "t",
+                        projection: str = "document", reset: bool = False
+                        ) -> dict[str, np.ndarray]:
+    """cur: T_noisy v_I/CoCg, linear_depth, normal_geometric, position, motion;
+    prev: T_history v_I/CoCg, moments, history_length and the previous G-buffer."""
+    h, w = cur["v_I"].shape[:2]
+    out_v, out_c = cur["v_I"].copy(), cur["CoCg"].copy()
+    ng = cur["normal_geometric"][..., :3]
+    luma = signal_luma(cur["v_I"], cur["CoCg"], ng, encoding, projection)
+    moments = np.stack([luma, luma * luma], -1)
+    length = np.ones((h, w))
+    for y in range(h):
+        for x in range(w):
+            mesh = cur["position"][y, x, 3]
+            if reset or mesh <= 0:
+                continue
+            depth, derivative = cur["linear_depth"][y, x, :2]
+            args = (depth, derivative, ng[y, x], mesh, prev)
+            previous = np.array([x + 0.5, y + 0.5]) + cur["motion"][y, x, :2]
+            base = previous - 0.5
+            corner = np.floor(base).astype(int)
+            f = base - corner
+            taps = []
+            for oy in (0, 1):
+                for ox in (0, 1):
+                    weight = (f[0] if ox else 1 - f[0]) * (f[1] if oy else 1 - f[1])
+                    q = (corner[0] + ox, corner[1] + oy)
+                    if weight > 0 and _valid(q, (w, h), *args):
+                        taps.append((q, weight))
+            if sum(wt for _, wt in taps) < 1e-3:
+                nearest = np.floor(previous).astype(int)
+                taps = [((nearest[0] + dx, nearest[1] + dy), 1.0)
+                        for dy in (-1, 0, 1) for dx in (-1, 0, 1)
+                        if _valid((nearest[0] + dx, nearest[1] + dy), (w, h), *args)]
+            total = sum(wt for _, wt in taps)
+            if total < 1e-3:
+                continue
+            def gather(name: str, taps=taps, total=total) -> np.ndarray:
+                return sum(wt * prev[name][q[1], q[0]] for q, wt in taps) / total
+            n = min(float(gather("history_length")[0]) + 1.0, 64.0)
+            a, am = max(1.0 / n, alpha), max(1.0 / n, alpha_moments)
+            out_v[y, x] = gather("v_I") + (cur["v_I"][y, x] - gather("v_I")) * a
+            out_c[y, x] = gather("CoCg") + (cur["CoCg"][y, x] - gather("CoCg")) * a
+            moments[y, x] = gather("moments")[:2] + (moments[y, x] - gather("moments")[:2]) * am
+            length[y, x] = n
+    return {"v_I": out_v, "CoCg": out_c, "moments": moments, "history_length": length}
+
+
+B3 = np.array([1 / 16, 1 / 4, 3 / 8, 1 / 4, 1 / 16])
+
+
+def atrous_step(v_I: np.ndarray, CoCg: np.ndarray, variance: np.ndarray,
+                gbuffer: dict[str, np.ndarray], step: int, sigma_z: float, sigma_n: float,
+                sigma_l: float, encoding: str = "t", projection: str = "document"
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    h, w = v_I.shape[:2]
+    ng = gbuffer["normal_geometric"][..., :3]
+    mesh = gbuffer["position"][..., 3]
+    depth = gbuffer["linear_depth"]
+    luma = signal_luma(v_I, CoCg, ng, encoding, projection)
+    out_v, out_c, out_var = v_I.copy(), CoCg.copy(), variance.copy()
+    gauss = np.array([1 / 8, 1 / 4, 1 / 8])
+    for y in range(h):
+        for x in range(w):
+            if mesh[y, x] <= 0:
+                continue
+            blur, blur_w = 0.0, 0.0
+            for dy in (-1, 0, 1):
+                for dx in (-1, 0, 1):
+                    if 0 <= x + dx < w and 0 <= y + dy < h:
+                        k = gauss[dx + 1] * gauss[dy + 1]
+                        blur += k * variance[y + dy, x + dx]
+                        blur_w += k
+            phi_l = sigma_l * np.sqrt(max(blur / blur_w, 0.0) + 1e-10)
+            phi_z = max(depth[y, x, 1], 1e-8) * sigma_z * step
+            sv, sc, sw, svar = np.zeros(4), np.zeros(2), 0.0, 0.0
+            for dy in range(-2, 3):
+                for dx in range(-2, 3):
+                    qx, qy = x + dx * step, y + dy * step
+                    if not (0 <= qx < w and 0 <= qy < h) or mesh[qy, qx] <= 0:
+                        continue
+                    k = B3[dx + 2] * B3[dy + 2]
+                    if dx or dy:
+                        wn = max(float(np.dot(ng[y, x], ng[qy, qx])), 0.0) ** sigma_n
+                        pz = phi_z * np.hypot(dx, dy)
+                        wz = abs(depth[y, x, 0] - depth[qy, qx, 0]) / pz if pz > 0 else 0.0
+                        wl = abs(luma[y, x] - luma[qy, qx]) / phi_l
+                        k *= np.exp(-max(wl, 0.0) - max(wz, 0.0)) * wn
+                    sv += k * v_I[qy, qx]
+                    sc += k * CoCg[qy, qx]
+                    sw += k
+                    svar += k * k * variance[qy, qx]
+            out_v[y, x], out_c[y, x], out_var[y, x] = sv / sw, sc / sw, svar / sw ** 2
+    return out_v, out_c, out_var
+
+
+def document_variance(v_I: np.ndarray) -> np.ndarray:
+    """ALGORITHM.md section 5 on the averaged T: D = Y^2 - |v|^2, never negative."""
+    return np.maximum(v_I[..., 3] ** 2 - np.sum(v_I[..., :3] ** 2, axis=-1), 0.0)
