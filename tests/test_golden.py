@@ -1,4 +1,5 @@
-"""Golden images: each shipped scene at 64x64, fixed seed, 8 frames accumulated in T space.
+"""Golden images at 64x64 with a fixed seed: each shipped scene with 8 frames accumulated in
+T space, and the Cornell box and the normal-mapped scene after 16 frames of SVGF.
 
 Regenerate (after a deliberate change; explain it in the commit):
     scripts/test.sh tests/test_golden.py --regenerate-goldens
@@ -23,13 +24,15 @@ from tests.helpers import render_layers
 GOLDEN_DIR = Path(__file__).parent / "golden"
 FAILURE_DIR = Path(__file__).parent / "_failures"
 SIZE = 64
-FRAMES = 8
-# scene -> (animation time, max relMSE after 4x4 filtering, max relative error of the mean)
+# golden -> (scene, accumulate (8 frames) or SVGF (16 frames), animation time,
+#            max relMSE after 4x4 filtering, max relative error of the mean)
 CASES = {
-    "cornell": (0.0, 0.01, 0.02),
-    "sponza": (0.0, 0.02, 0.03),
-    "normalmap": (0.0, 0.01, 0.02),
-    "animated": (1.0, 0.01, 0.02),
+    "cornell": ("cornell", True, 0.0, 0.01, 0.02),
+    "sponza": ("sponza", True, 0.0, 0.02, 0.03),
+    "normalmap": ("normalmap", True, 0.0, 0.01, 0.02),
+    "animated": ("animated", True, 1.0, 0.01, 0.02),
+    "cornell_svgf": ("cornell", False, 0.0, 0.01, 0.02),
+    "normalmap_svgf": ("normalmap", False, 0.0, 0.01, 0.02),
 }
 
 
@@ -42,26 +45,28 @@ def rel_mse(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.mean((a - b) ** 2 / (b ** 2 + 0.01)))
 
 
-@pytest.mark.parametrize("scene", sorted(CASES))
-def test_golden(ctx, request, scene: str) -> None:
-    time, max_rel_mse, max_mean_error = CASES[scene]
-    layers = render_layers(ctx, SCENE_DIR / f"{scene}.toml", accumulate=True, time=time,
-                           width=SIZE, height=SIZE, frames=FRAMES, seed=7)
+@pytest.mark.parametrize("golden", sorted(CASES))
+def test_golden(ctx, request, golden: str) -> None:
+    scene, accumulate, time, max_rel_mse, max_mean_error = CASES[golden]
+    layers = render_layers(ctx, SCENE_DIR / f"{scene}.toml", accumulate=accumulate,
+                           time=time if accumulate else None, width=SIZE, height=SIZE,
+                           frames=8 if accumulate else 16, seed=7)
     beauty = layers["beauty"]
-    golden_path = GOLDEN_DIR / f"{scene}.exr"
+    golden_path = GOLDEN_DIR / f"{golden}.exr"
     if request.config.getoption("--regenerate-goldens"):
         write_exr(golden_path, {"beauty": (beauty, None)})
         pytest.skip(f"regenerated {golden_path}")
     assert golden_path.exists(), f"{golden_path} missing: run with --regenerate-goldens"
-    golden = read_layer(read_exr(golden_path), "beauty")
+    reference = read_layer(read_exr(golden_path), "beauty")
     assert np.isfinite(beauty).all()
-    error = rel_mse(_box4(beauty), _box4(golden))
-    mean_error = float(np.max(np.abs(beauty.mean(axis=(0, 1)) / golden.mean(axis=(0, 1)) - 1)))
+    error = rel_mse(_box4(beauty), _box4(reference))
+    mean_error = float(np.max(np.abs(beauty.mean(axis=(0, 1)) / reference.mean(axis=(0, 1))
+                                  - 1)))
     if error > max_rel_mse or mean_error > max_mean_error:
         FAILURE_DIR.mkdir(exist_ok=True)
-        write_exr(FAILURE_DIR / f"{scene}.exr", {"beauty": (beauty, None)})
-        diff = np.abs(beauty - golden).sum(axis=-1, keepdims=True).repeat(3, axis=-1)
-        write_png(FAILURE_DIR / f"{scene}_diff.png", tonemap(diff * 4.0))
-        write_png(FAILURE_DIR / f"{scene}_actual.png", tonemap(beauty))
-    assert error <= max_rel_mse, f"{scene}: relMSE {error:.4g} > {max_rel_mse} (see {FAILURE_DIR})"
-    assert mean_error <= max_mean_error, f"{scene}: mean off by {mean_error:.2%}"
+        write_exr(FAILURE_DIR / f"{golden}.exr", {"beauty": (beauty, None)})
+        diff = np.abs(beauty - reference).sum(axis=-1, keepdims=True).repeat(3, axis=-1)
+        write_png(FAILURE_DIR / f"{golden}_diff.png", tonemap(diff * 4.0))
+        write_png(FAILURE_DIR / f"{golden}_actual.png", tonemap(beauty))
+    assert error <= max_rel_mse, f"{golden}: relMSE {error:.4g} > {max_rel_mse} ({FAILURE_DIR})"
+    assert mean_error <= max_mean_error, f"{golden}: mean off by {mean_error:.2%}"

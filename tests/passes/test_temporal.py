@@ -94,3 +94,56 @@ def test_non_finite_input_never_enters_history(ctx) -> None:
     for key in ("v_I", "CoCg", "moments"):
         assert np.isfinite(gpu[key]).all(), key
     assert (gpu["v_I"][1, 1] == 0).all() and (gpu["v_I"][4, 6] == 0).all()
+
+
+def _gbuffer_at(ctx, renderer, time: float) -> dict[str, np.ndarray]:
+    renderer.render(time)
+    names = ("linear_depth", "normal_geometric", "position", "motion")
+    return {name: harness.read(renderer.pool, name) for name in names}
+
+
+def test_reprojection_follows_a_known_camera_motion(ctx) -> None:
+    """History holding each pixel's own coordinates comes back as the coordinates the
+    motion vectors point to, wherever the surface was visible in both frames."""
+    from app.paths import SCENE_DIR
+    from app.renderer import Renderer
+    from app.scene import load_scene
+
+    scene = load_scene(SCENE_DIR / "animated.toml")
+    size = (40, 30)
+    renderer = Renderer(ctx, scene, dataclasses.replace(
+        scene.settings, width=size[0], height=size[1], denoise="none"))
+    try:
+        previous = _gbuffer_at(ctx, renderer, 0.5)
+        current = _gbuffer_at(ctx, renderer, 0.6)
+    finally:
+        renderer.release()
+    h, w = size[1], size[0]
+    ys, xs = np.mgrid[0:h, 0:w] + 0.5
+    Y = 1e4
+    history = np.stack([xs, ys, np.zeros_like(xs), np.full_like(xs, Y)], -1)
+    s = dataclasses.replace(RenderSettings(), precision="fp32", alpha=1e-3, alpha_moments=1e-3)
+    temporal = TemporalPass(ctx, ProgramCache(ctx), s, "T_temporal")
+    pool = harness.allocate(ctx, size, temporal)
+    temporal.begin_frame(pool, reset=True)
+    temporal._reset = False
+    harness.run(pool, temporal, {
+        "T_noisy.v_I": np.zeros((h, w, 4)), "T_noisy.CoCg": np.zeros((h, w, 2)),
+        "T_history.v_I": history, "T_history.CoCg": np.zeros((h, w, 2)),
+        "moments_history": np.zeros((h, w, 2)),
+        "history_length_history": np.full((h, w, 1), 63.0),
+        **current, **{f"previous_{k}": previous[k] for k in
+                      ("linear_depth", "normal_geometric", "position")}})
+    out = harness.read(pool, "T_temporal.v_I")
+    length = harness.read(pool, "history_length")[..., 0]
+    pool.release()
+    kept = length > 1.0
+    assert kept.mean() > 0.5
+    coords = out[..., :2] / (1.0 - 1.0 / 64.0)  # alpha = max(1/64, 1e-3)
+    expected = np.stack([xs, ys], -1) + current["motion"]
+    error = np.abs(coords - expected).max(-1)[kept]
+    # Bilinear taps reproduce a linear ramp exactly where all four taps are valid (measured:
+    # 78% of the kept pixels here); where some are rejected the rest renormalise, and the
+    # 3x3 fallback stays within 1.5 pixels.
+    assert np.mean(error < 0.05) > 0.7
+    assert error.max() < 1.5
