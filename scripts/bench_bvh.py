@@ -26,9 +26,8 @@ from app.gl.context import create_context, describe
 from app.gl.shaders import ProgramCache
 from app.paths import ASSET_DIR
 
-SHARED = Path("/work/shared/assets")
-SPONZA_PATHS = [ASSET_DIR / "meshes/sponza/sponza.obj", SHARED / "sponza_dabrovic_NC/sponza.obj"]
-BUNNY_PATH = SHARED / "stanford_bunny/stanford-bunny.obj"
+SPONZA_PATH = ASSET_DIR / "meshes/sponza/sponza.obj"
+BUNNY_PATH = ASSET_DIR / "meshes/bunny/stanford-bunny.obj"
 COURTYARD = (np.array([-10.0, 0.0, -2.5]), np.array([10.0, 8.0, 2.5]))  # origins, in Sponza
 LIGHT = np.array([0.0, 14.0, 0.0])  # above the open roof of the courtyard
 BUILDS = 3
@@ -172,7 +171,7 @@ def main() -> None:
     parser.add_argument("--side", type=int, default=256, help="rays = side * side")
     args = parser.parse_args()
 
-    sponza = load_triangles(next(p for p in SPONZA_PATHS if p.is_file()))
+    sponza = load_triangles(SPONZA_PATH)
     combined = np.concatenate([sponza, bunny_in_courtyard(load_triangles(BUNNY_PATH))])
     combined_build, _ = build_report("sponza + stanford-bunny.obj", combined)
     sponza_build, sponza_bvh = build_report("sponza", sponza)

@@ -1,0 +1,132 @@
+"""Per-pass GPU time (GL timer queries, median over frames after a warm-up frame).
+
+Part 1: every shipped scene at 256x256 with its own settings (SVGF on): ms per pass and per
+frame, rays per frame and Mrays/s of the lighting pass.
+Part 2: the denoiser alone (temporal, variance, each a-trous step) for each encoding and
+precision at 256x256 and 512x512 on the Cornell box with bounces = 0 (the denoiser's cost
+does not depend on the lighting; zero bounces keeps the run short), with the ratios t/rgb
+and t/sh of denoiser time and its growth with pixel count.
+
+    .venv/bin/python scripts/bench_passes.py [--out docs/bench] [--frames 4]
+
+Prints the tables and writes passes.md and passes.json to --out. Timings on a software
+rasterizer are noisy: compare ratios measured in one run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+
+from app.gl.context import create_context, describe
+from app.paths import SCENE_DIR
+from app.renderer import Renderer
+from app.scene import load_scene
+
+SCENES = ("cornell", "sponza", "normalmap", "animated")
+DENOISER = ("temporal", "variance")
+
+
+def measure(ctx, scene, frames: int, **changes) -> dict:
+    settings = dataclasses.replace(scene.settings, **changes)
+    renderer = Renderer(ctx, scene, settings)
+    try:
+        renderer.run(frames + 1)  # the first frame (JIT compile, uploads) is left out
+        per_pass = renderer.timers.median_ms()
+        wall = float(np.median(renderer.stats.wall_ms[1:]))
+        rays = renderer.stats.rays / renderer.frame_index
+    finally:
+        renderer.release()
+    return {"passes_ms": per_pass, "frame_gpu_ms": sum(per_pass.values()), "wall_ms": wall,
+            "rays_per_frame": rays,
+            "mrays_per_s": rays / per_pass["lighting"] / 1e3 if per_pass.get("lighting") else 0}
+
+
+def denoiser_ms(passes: dict[str, float]) -> float:
+    return sum(v for k, v in passes.items() if k in DENOISER or k.startswith("atrous"))
+
+
+def scene_table(results: dict) -> list[str]:
+    names = list(next(iter(results.values()))["passes_ms"])
+    header = ["scene", *names, "GPU frame", "wall frame", "rays/frame", "Mrays/s"]
+    lines = ["| " + " | ".join(header) + " |", "|---" * len(header) + "|"]
+    for scene, r in results.items():
+        cells = [f"{r['passes_ms'].get(n, 0):.2f}" for n in names]
+        lines.append(f"| {scene} | " + " | ".join(cells) + f" | {r['frame_gpu_ms']:.1f} | "
+                     f"{r['wall_ms']:.1f} | {r['rays_per_frame']:.0f} | {r['mrays_per_s']:.3f} |")
+    return lines
+
+
+def denoiser_table(results: dict) -> list[str]:
+    lines = ["| size | encoding | precision | temporal | variance | a-trous (5 steps) | "
+             "denoiser total |", "|---|---|---|---|---|---|---|"]
+    for key, r in results.items():
+        size, encoding, precision = key.split("/")
+        p = r["passes_ms"]
+        atrous = sum(v for k, v in p.items() if k.startswith("atrous"))
+        lines.append(f"| {size} | {encoding} | {precision} | {p['temporal']:.2f} | "
+                     f"{p['variance']:.2f} | {atrous:.2f} | {denoiser_ms(p):.2f} |")
+    return lines
+
+
+def ratios(results: dict, sizes: list[int]) -> list[str]:
+    lines = []
+    for precision in ("fp16", "fp32"):
+        for size in sizes:
+            t, sh, rgb = (denoiser_ms(results[f"{size}/{e}/{precision}"]["passes_ms"])
+                          for e in ("t", "sh", "rgb"))
+            lines.append(f"- {size}x{size} {precision}: t/rgb = {t / rgb:.2f}, "
+                         f"t/sh = {t / sh:.2f}")
+        small, large = sizes[0], sizes[-1]
+        for e in ("t", "sh", "rgb"):
+            growth = (denoiser_ms(results[f"{large}/{e}/{precision}"]["passes_ms"])
+                      / denoiser_ms(results[f"{small}/{e}/{precision}"]["passes_ms"]))
+            lines.append(f"- {e} {precision}: {large}^2 / {small}^2 denoiser time = "
+                         f"{growth:.2f} for {(large / small) ** 2:.0f}x the pixels")
+    return lines
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=Path("docs/bench"))
+    parser.add_argument("--frames", type=int, default=4, help="timed frames per config")
+    parser.add_argument("--sizes", type=int, nargs="+", default=[256, 512])
+    args = parser.parse_args()
+    ctx = create_context("auto")
+    device = describe(ctx)
+    print(device)
+    scenes = {}
+    for name in SCENES:
+        scene = load_scene(SCENE_DIR / f"{name}.toml")
+        scenes[name] = measure(ctx, scene, args.frames, width=256, height=256)
+        print(name, {k: round(v, 2) for k, v in scenes[name]["passes_ms"].items()})
+    cornell = load_scene(SCENE_DIR / "cornell.toml")
+    denoise = {}
+    for size in args.sizes:
+        for precision in ("fp16", "fp32"):
+            for encoding in ("t", "sh", "rgb"):
+                key = f"{size}/{encoding}/{precision}"
+                denoise[key] = measure(ctx, cornell, args.frames, width=size, height=size,
+                                       bounces=0, encoding=encoding, precision=precision)
+                print(key, f"denoiser {denoiser_ms(denoise[key]['passes_ms']):.2f} ms")
+    report = [f"# Per-pass GPU time ({device})", "",
+              "Made by `.venv/bin/python scripts/bench_passes.py`: GL timer queries, median "
+              f"of {args.frames} frames after a warm-up frame, milliseconds.", "",
+              "## Shipped scenes at 256x256, their own settings, SVGF on", "",
+              *scene_table(scenes), "",
+              "## Denoiser passes on the Cornell box (bounces = 0)", "",
+              *denoiser_table(denoise), "", *ratios(denoise, args.sizes), ""]
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "passes.md").write_text("\n".join(report))
+    (args.out / "passes.json").write_text(json.dumps(
+        {"device": device, "scenes": scenes, "denoiser": denoise}, indent=1))
+    print("\n".join(report))
+    print(f"wrote {args.out / 'passes.md'} and passes.json")
+
+
+if __name__ == "__main__":
+    main()
