@@ -23,5 +23,5 @@ python3 -m venv .venv
 .venv/bin/python -m pip install -q -e ".[test]"
 
 if [ "${1:-}" != "--no-render" ]; then
-    .venv/bin/tlight render assets/scenes/cornell.toml -o out/cornell.exr --frames 16 --accumulate
+    .venv/bin/tlight render assets/scenes/cornell.toml -o out/cornell.exr --frames 16
 fi
