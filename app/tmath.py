@@ -127,6 +127,18 @@ def signal_irradiance(L: T, N: np.ndarray, Ng: np.ndarray, encoding: str,
     return project_irradiance(L, N, Ng, projection)
 
 
+def variance_estimate(mean: np.ndarray) -> np.ndarray:
+    """The document's variance from T alone (ALGORITHM.md section 5), on the averaged
+    stored T (..., 4): D = Y^2 - |v|^2, a lower bound on the trace of the covariance."""
+    return np.maximum(mean[..., 3] ** 2 - np.sum(mean[..., :3] ** 2, axis=-1), 0.0)
+
+
+def variance_as_written(total: np.ndarray, n: int) -> np.ndarray:
+    """The document's formula read literally on the sum T(V) of n samples:
+    (1/n) w(T(V))^2 - (1/n^2) |Lambda(T(V))|^2. Kept to show its normalisation is off."""
+    return total[..., 3] ** 2 / n - np.sum(total[..., :3] ** 2, axis=-1) / n ** 2
+
+
 # The model's operator on samples V_i = (v_i, ambient_i), ALGORITHM.md section 1.
 
 def energy(V: np.ndarray) -> np.ndarray:

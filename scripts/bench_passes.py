@@ -1,7 +1,7 @@
 """Per-pass GPU time (GL timer queries, median over frames after a warm-up frame).
 
 Part 1: every shipped scene at 256x256 with its own settings (SVGF on): ms per pass and per
-frame, rays per frame and Mrays/s of the lighting pass.
+frame, rays per frame and Mrays/s of the lighting pass, and the time to load the scene file.
 Part 2: the denoiser alone (temporal, variance, each a-trous step) for each encoding and
 precision at 256x256 and 512x512 on the Cornell box with bounces = 0 (the denoiser's cost
 does not depend on the lighting; zero bounces keeps the run short), with the ratios t/rgb
@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import time
 from pathlib import Path
 
 import numpy as np
@@ -52,12 +53,13 @@ def denoiser_ms(passes: dict[str, float]) -> float:
 
 def scene_table(results: dict) -> list[str]:
     names = list(next(iter(results.values()))["passes_ms"])
-    header = ["scene", *names, "GPU frame", "wall frame", "rays/frame", "Mrays/s"]
+    header = ["scene", *names, "GPU frame", "wall frame", "rays/frame", "Mrays/s", "load s"]
     lines = ["| " + " | ".join(header) + " |", "|---" * len(header) + "|"]
     for scene, r in results.items():
         cells = [f"{r['passes_ms'].get(n, 0):.2f}" for n in names]
         lines.append(f"| {scene} | " + " | ".join(cells) + f" | {r['frame_gpu_ms']:.1f} | "
-                     f"{r['wall_ms']:.1f} | {r['rays_per_frame']:.0f} | {r['mrays_per_s']:.3f} |")
+                     f"{r['wall_ms']:.1f} | {r['rays_per_frame']:.0f} | {r['mrays_per_s']:.3f} | "
+                     f"{r['load_s']:.2f} |")
     return lines
 
 
@@ -101,8 +103,11 @@ def main() -> None:
     print(device)
     scenes = {}
     for name in SCENES:
+        start = time.perf_counter()
         scene = load_scene(SCENE_DIR / f"{name}.toml")
+        load_s = time.perf_counter() - start
         scenes[name] = measure(ctx, scene, args.frames, width=256, height=256)
+        scenes[name]["load_s"] = load_s
         print(name, {k: round(v, 2) for k, v in scenes[name]["passes_ms"].items()})
     cornell = load_scene(SCENE_DIR / "cornell.toml")
     denoise = {}

@@ -129,7 +129,3 @@ def atrous_step(v_I: np.ndarray, CoCg: np.ndarray, variance: np.ndarray,
             out_v[y, x], out_c[y, x], out_var[y, x] = sv / sw, sc / sw, svar / sw ** 2
     return out_v, out_c, out_var
 
-
-def document_variance(v_I: np.ndarray) -> np.ndarray:
-    """ALGORITHM.md section 5 on the averaged T: D = Y^2 - |v|^2, never negative."""
-    return np.maximum(v_I[..., 3] ** 2 - np.sum(v_I[..., :3] ** 2, axis=-1), 0.0)

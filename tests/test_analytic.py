@@ -48,12 +48,16 @@ radiance = [{SKY_L}, {SKY_L}, {SKY_L}]
 """
 
 
-@pytest.mark.parametrize(("projection", "factor", "tolerance"), [
-    ("hemisphere", 1.0, 0.01), ("quarter", 1.25, 0.02), ("document", 2.0, 0.02)])
-def test_plane_under_constant_sky(ctx, tmp_path, projection: str, factor: float,
+@pytest.mark.parametrize(("encoding", "projection", "factor", "tolerance"), [
+    ("t", "hemisphere", 1.0, 0.01), ("t", "quarter", 1.25, 0.02), ("t", "document", 2.0, 0.02),
+    # SH L1 in T's units, E = (v.N)/2 + Y/4 (shaders/include/signal.glsl): exact here.
+    ("sh", "document", 1.0, 0.01),
+    ("rgb", "document", 1.0, 0.01)])
+def test_plane_under_constant_sky(ctx, tmp_path, encoding: str, projection: str, factor: float,
                                   tolerance: float) -> None:
     layers = render_layers(ctx, write_scene(tmp_path, SKY_SCENE), accumulate=True,
-                           frames=64, spp=8, projection=projection, precision="fp32")
+                           frames=64, spp=8, encoding=encoding, projection=projection,
+                           precision="fp32")
     assert (layers["mesh_id"] == 0).all(), "the camera must see only the plane"
     mean = layers["irradiance"].mean(axis=(0, 1))
     expected = factor * math.pi * SKY_L

@@ -92,3 +92,24 @@ def test_console_script_bad_scene_has_no_traceback(tmp_path) -> None:
     assert "Traceback" not in result.stderr
     assert result.stderr.count("\n") == 1 and "bad.toml" in result.stderr
     assert not (tmp_path / "x.exr").exists()
+
+
+def test_svgf_layers_and_sequence(ctx, tmp_path) -> None:
+    out = tmp_path / "anim.exr"
+    sequence = tmp_path / "seq"
+    assert main(["render", str(SCENE_DIR / "animated.toml"), "-o", str(out), "--size", "16x16",
+                 "--frames", "3", "--encoding", "sh", "--atrous-iterations", "2",
+                 "--variance", "t", "--alpha", "0.1", "--sequence", str(sequence),
+                 "--quiet"]) == 0
+    channels = read_exr(out)
+    for layer in ("noisy", "temporal", "denoised", "variance", "history_length"):
+        assert any(n.startswith(layer + ".") for n in channels), layer
+    assert channels["history_length.N"].max() == 3.0
+    assert sorted(p.name for p in sequence.iterdir()) == [
+        f"frame_{i:04d}.{ext}" for i in range(3) for ext in ("exr", "png")]
+
+
+def test_incompatible_options_are_one_line(capsys, tmp_path) -> None:
+    line = _one_line_error(capsys, ["render", CORNELL, "-o", str(tmp_path / "x.exr"),
+                                    "--encoding", "rgb", "--variance", "t"])
+    assert "--variance t" in line

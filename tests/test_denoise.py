@@ -19,16 +19,13 @@ import numpy as np
 import pytest
 
 from app import tmath
+from app.metrics import rel_mse
 from app.paths import SCENE_DIR
 from app.scene import load_scene
 from tests.helpers import render_layers
 
 SIZE = {"width": 48, "height": 48}
 REFERENCE_FRAMES = 256
-
-
-def rel_mse(x: np.ndarray, ref: np.ndarray) -> float:
-    return float(np.mean((x - ref) ** 2 / (ref ** 2 + 0.01)))
 
 
 @pytest.fixture(scope="module")

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from app.metrics import rel_mse
 from app.output import read_exr, read_layer, tonemap, write_exr, write_png
 from app.paths import SCENE_DIR
 from tests.helpers import render_layers
@@ -39,10 +40,6 @@ CASES = {
 def _box4(image: np.ndarray) -> np.ndarray:
     h, w, c = image.shape
     return image.reshape(h // 4, 4, w // 4, 4, c).mean(axis=(1, 3))
-
-
-def rel_mse(a: np.ndarray, b: np.ndarray) -> float:
-    return float(np.mean((a - b) ** 2 / (b ** 2 + 0.01)))
 
 
 @pytest.mark.parametrize("golden", sorted(CASES))

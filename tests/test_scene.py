@@ -10,7 +10,6 @@ import copy
 import json
 import math
 import re
-import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -144,12 +143,6 @@ def test_sponza(shipped: dict[str, Scene]) -> None:
     assert mesh.uvs is not None and mesh.uvs.shape == (len(mesh.positions), 2)
     low, high = world_positions(mesh, 0.0).min(axis=0), world_positions(mesh, 0.0).max(axis=0)
     assert np.all(low < scene.camera.position) and np.all(scene.camera.position < high)
-
-
-def test_sponza_loads_quickly() -> None:
-    start = time.perf_counter()
-    load_scene(SCENE_DIR / "sponza.toml")
-    assert time.perf_counter() - start < 3.0
 
 
 def test_normalmap_scene(shipped: dict[str, Scene]) -> None:

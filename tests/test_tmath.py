@@ -143,3 +143,45 @@ def test_projections_of_one_direction_are_exact() -> None:
     Y = t.v_I[:, 3:4]
     np.testing.assert_allclose(tmath.project_T_irradiance(t, N), exact * Y / (Y + 1e-3),
                                rtol=1e-9, atol=1e-12)
+
+
+def _samples_with_lengths(rng: np.random.Generator, lengths: np.ndarray) -> np.ndarray:
+    """Stored samples (I*d, I) with the given intensities I and random directions d."""
+    d = _unit(rng, len(lengths))
+    return np.concatenate([d * lengths[:, None], lengths[:, None]], axis=1)
+
+
+def _covariance_trace(samples: np.ndarray) -> float:
+    v = samples[:, :3]
+    return float(np.sum(np.var(v, axis=0)))  # population variance, 1/n
+
+
+def test_variance_estimate_normalisation() -> None:
+    """D = Y^2 - |v|^2 on the averaged T equals the trace of the sample covariance when all
+    samples have the same length (Cauchy-Schwarz is tight) and is a lower bound otherwise.
+    The document's formula read on the sum of n samples is n times too large in its first
+    term, so its normalisation is off (ALGORITHM.md section 5)."""
+    rng = np.random.default_rng(11)
+    for n in (4, 32, 500):
+        same = _samples_with_lengths(rng, np.full(n, 2.5))
+        mean = same.mean(axis=0)
+        np.testing.assert_allclose(tmath.variance_estimate(mean), _covariance_trace(same),
+                                   rtol=1e-9)
+        as_written = tmath.variance_as_written(same.sum(axis=0), n)
+        assert abs(as_written - _covariance_trace(same)) > 0.5 * (n - 1) * 2.5 ** 2
+        varied = _samples_with_lengths(rng, rng.uniform(0.1, 5.0, n))
+        assert tmath.variance_estimate(varied.mean(axis=0)) <= _covariance_trace(varied) + 1e-9
+    # One direction, different intensities: the estimate sees no spread although the
+    # samples vary (it measures directional spread only).
+    d = np.tile([0.0, 0.0, 1.0], (8, 1)) * np.arange(1, 9)[:, None]
+    collinear = np.concatenate([d, np.arange(1, 9)[:, None]], axis=1)
+    assert tmath.variance_estimate(collinear.mean(axis=0)) == 0.0
+    assert _covariance_trace(collinear) > 1.0
+
+
+def test_variance_estimate_scales_with_lambda_squared() -> None:
+    rng = np.random.default_rng(12)
+    mean = _samples_with_lengths(rng, rng.uniform(0.1, 5.0, 64)).mean(axis=0)
+    for lam in (1e-3, 0.5, 7.0, 1e3):
+        np.testing.assert_allclose(tmath.variance_estimate(lam * mean),
+                                   lam ** 2 * tmath.variance_estimate(mean), rtol=1e-10)

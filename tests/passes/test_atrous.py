@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from app import tmath
 from app.gl.shaders import ProgramCache
 from app.passes.atrous import AtrousStep
 from app.passes.variance import VariancePass
@@ -76,7 +77,7 @@ def test_document_variance_pass_matches_numpy(ctx) -> None:
     harness.run(pool, variance, {"T_temporal.v_I": v_I, "T_temporal.CoCg": CoCg,
                                  "moments": np.zeros((*SIZE[::-1], 2)),
                                  "history_length": np.ones((*SIZE[::-1], 1)), **gbuffer})
-    expected = np.where(gbuffer["position"][..., 3] > 0, reference.document_variance(v_I), 0)
+    expected = np.where(gbuffer["position"][..., 3] > 0, tmath.variance_estimate(v_I), 0)
     np.testing.assert_allclose(harness.read(pool, "variance")[..., 0], expected, rtol=1e-5,
                                atol=1e-6)
     pool.release()
