@@ -82,6 +82,8 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--feedback", choices=("atrous", "temporal"),
                         help="next frame's history: the first a-trous output (SVGF) or the "
                              "temporal result")
+    render.add_argument("--poison", type=float, metavar="FRACTION",
+                        help="debug: replace this fraction of lighting samples by NaN/+Inf/-Inf")
     render.add_argument("--sequence", type=Path, metavar="DIR",
                         help="also write every frame as DIR/frame_NNNN.exr and .png")
     render.add_argument("--exposure", type=float, help="pre-exposure (default: automatic)")
@@ -95,10 +97,13 @@ def build_parser() -> argparse.ArgumentParser:
 def settings_from_args(base: RenderSettings, args: argparse.Namespace) -> RenderSettings:
     changes = {name: getattr(args, name) for name in
                ("frames", "spp", "bounces", "seed", "projection", "precision", "exposure",
-                "encoding", "denoise", "atrous_iterations", "variance", "alpha", "feedback")
+                "encoding", "denoise", "atrous_iterations", "variance", "alpha", "feedback",
+                "poison")
                if getattr(args, name, None) is not None}
     if args.alpha is not None and not 0.0 < args.alpha <= 1.0:
         raise UsageError(f"--alpha: expected a number in (0, 1], got {args.alpha}")
+    if args.poison is not None and not 0.0 <= args.poison <= 1.0:
+        raise UsageError(f"--poison: expected a fraction in [0, 1], got {args.poison}")
     if args.atrous_iterations is not None and args.atrous_iterations > 8:
         raise UsageError(f"--atrous-iterations: expected 0 to 8, got {args.atrous_iterations}")
     if args.size is not None:

@@ -78,6 +78,7 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False)
         "HEMISPHERE_RAYS": int(hemisphere and direct_sources),
         "SPP": settings.spp,
         **signal_defines(settings.encoding, settings.precision),
+        "POISON": int(settings.poison > 0.0),
     }
     if settings.variance == "t" and settings.encoding == "rgb":
         raise PlanError("--variance t: needs --encoding t or sh (rgb has no direction)")

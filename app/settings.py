@@ -45,9 +45,11 @@ class RenderSettings:
     sigma_n: float = 128.0  # on geometric normals (an exponent)
     sigma_l: float = 4.0  # on luminance, scaled by the filtered standard deviation
     feedback: str = "atrous"  # history for the next frame: first a-trous output or "temporal"
+    poison: float = 0.0  # debug: fraction of lighting samples replaced by NaN, +Inf or -Inf
 
 
-PROJECTIONS = ("document", "quarter", "hemisphere")  # index = the GLSL PROJECTION define
+# index = the GLSL PROJECTION define (shaders/include/t_projection.glsl)
+PROJECTIONS = ("document", "quarter", "hemisphere", "document_scale_free")
 PRECISIONS = ("fp16", "fp32")
 ENCODINGS = ("t", "sh", "rgb")  # index = the GLSL ENCODING define
 
@@ -256,6 +258,7 @@ _SETTING_NUMBERS: dict[str, tuple[Bounds, bool]] = {
     "sigma_z": (NON_NEGATIVE, False),
     "sigma_n": (NON_NEGATIVE, False),
     "sigma_l": (POSITIVE, False),
+    "poison": (UNIT_INTERVAL, False),
 }
 
 

@@ -77,6 +77,13 @@ def T_chroma(L: T) -> np.ndarray:
     return np.where(Y > 0.0, T_rgb(L) / safe, 0.0)
 
 
+def project_T_irradiance_scale_free(L: T, N: np.ndarray) -> np.ndarray:
+    Y = L.v_I[..., 3]
+    v = L.v_I[..., :3]
+    luma = np.maximum(_dot(v, N), 0.0) + (Y - np.minimum(_length(v), Y))
+    return np.maximum(T_chroma(L) * luma[..., None], 0.0)
+
+
 def project_T_irradiance_quarter(L: T, N: np.ndarray) -> np.ndarray:
     Y = L.v_I[..., 3]
     v = L.v_I[..., :3]
@@ -108,6 +115,8 @@ def project_irradiance(L: T, N: np.ndarray, Ng: np.ndarray, projection: str) -> 
         return project_T_irradiance_quarter(L, N)
     if projection == "hemisphere":
         return project_T_irradiance_hemisphere(L, N, Ng)
+    if projection == "document_scale_free":
+        return project_T_irradiance_scale_free(L, N)
     raise ValueError(f"projection: expected one of {PROJECTIONS}, got {projection!r}")
 
 

@@ -53,7 +53,7 @@ class LightingPass(Pass):
         self.rays_total = 0
         sun = scene.scene.sun
         self._uniforms: dict[str, object] = {
-            "u_seed": settings.seed, "u_exposure": exposure,
+            "u_seed": settings.seed, "u_exposure": exposure, "u_poison": settings.poison,
             "u_ray_epsilon": 1e-4 * scene.extent,
         }
         if sun is not None:

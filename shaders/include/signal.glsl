@@ -6,16 +6,9 @@
 //   ENCODING_RGB plain RGB irradiance on the shading normal, projected per sample at once;
 //                v_I.rgb holds it and there is no CoCg image.
 // Every filter blends the signal linearly (mix_T, accumulate_T), the same code for all.
+#include "include/encoding_defines.glsl"
 #include "include/t_projection.glsl"
 #include "include/color.glsl"
-
-#define ENCODING_T 0
-#define ENCODING_SH 1
-#define ENCODING_RGB 2
-#ifndef ENCODING
-#define ENCODING ENCODING_T
-#endif
-#define SIGNAL_HAS_COCG (ENCODING != ENCODING_RGB)
 
 // SH L1 irradiance with the clamped-cosine convolution (Ramamoorthi & Hanrahan 2001):
 // E(N) = pi * c0 * Y00 + (2 pi / 3) * c1 . Y1(N) = Y / 4 + (v . N) / 2 in T's units.

@@ -20,6 +20,15 @@ vec3 T_chroma(T L)
     return Y > 0.0 ? T_rgb(L) / Y : vec3(0.0);
 }
 
+// The document's projection with its +1e-3 removed (ALGORITHM.md section 4): the same
+// weights, but scale-free, so dim light is not darkened (9% at Y = 0.01, 50% at 0.001).
+vec3 project_T_irradiance_scale_free(T L, vec3 N)
+{
+    float Y = L.v_I.w;
+    float luma = max(dot(L.v_I.xyz, N), 0.0) + (Y - min(length(L.v_I.xyz), Y));
+    return max(T_chroma(L) * luma, vec3(0.0));
+}
+
 // Ambient part Y - |v| spread uniformly over the whole sphere: it gives E = ambient / 4
 // on any plane, instead of the document's weight 1 (2x too bright under a uniform sky).
 vec3 project_T_irradiance_quarter(T L, vec3 N)
@@ -55,6 +64,7 @@ vec3 project_T_irradiance_hemisphere(T L, vec3 N, vec3 Ng)
 #define PROJECTION_DOCUMENT 0
 #define PROJECTION_QUARTER 1
 #define PROJECTION_HEMISPHERE 2
+#define PROJECTION_DOCUMENT_SCALE_FREE 3
 
 // The projection the build selected (#define PROJECTION).
 vec3 project_irradiance(T L, vec3 N, vec3 Ng)
@@ -65,7 +75,9 @@ vec3 project_irradiance(T L, vec3 N, vec3 Ng)
     return project_T_irradiance_quarter(L, N);
 #elif PROJECTION == PROJECTION_HEMISPHERE
     return project_T_irradiance_hemisphere(L, N, Ng);
+#elif PROJECTION == PROJECTION_DOCUMENT_SCALE_FREE
+    return project_T_irradiance_scale_free(L, N);
 #else
-#error "PROJECTION must be 0 (document), 1 (quarter) or 2 (hemisphere)"
+#error "PROJECTION must be 0 (document), 1 (quarter), 2 (hemisphere) or 3 (document_scale_free)"
 #endif
 }

@@ -112,9 +112,28 @@ vec3 incident_radiance(vec3 origin, vec3 dir, inout Rng rng) {
 #endif
 
 vec3 shading_normal;
+#if POISON
+// Debug (--poison): replace this fraction of samples by NaN, +Inf or -Inf, drawn from a hash
+// of its own so that the clean samples stay exactly those of an unpoisoned run.
+uniform float u_poison;
+uint poison_counter = 0u;
+vec3 poisoned(vec3 value, uvec2 pixel) {
+    uint h = pcg_hash(pixel.x ^ pcg_hash(pixel.y ^ pcg_hash(u_frame ^ pcg_hash(0x5eedu
+                      + poison_counter++))));
+    if (float(h >> 8) * (1.0 / 16777216.0) >= u_poison) return value;
+    float zero = 0.0;  // a runtime zero, so the compiler cannot fold these away
+    return vec3(h % 3u == 0u ? zero / zero : (h % 3u == 1u ? 1.0 / zero : -1.0 / zero));
+}
+#endif
 
+// A sample that is not finite (a NaN or Inf from anywhere upstream) is dropped here, at
+// its source, rather than spoiling the pixel's other samples.
 void add_sample(inout T accum, vec3 value, vec3 dir) {
-    accumulate_T(accum, encode_sample(value * u_exposure, dir, shading_normal), 1.0 / float(SPP));
+#if POISON
+    value = poisoned(value, uvec2(gl_GlobalInvocationID.xy));
+#endif
+    T encoded = encode_sample(value * u_exposure, dir, shading_normal);
+    if (finite_T(encoded)) accumulate_T(accum, encoded, 1.0 / float(SPP));
 }
 
 void main() {

@@ -37,7 +37,10 @@ def _scene_images(rng: np.random.Generator) -> tuple[dict, dict]:
                "linear_depth": depth, "normal_geometric": normal, "position": position,
                # exact in fp16, the motion vectors' format
                "motion": np.stack([np.full((h, w), 0.25), np.full((h, w), -0.625)], -1)}
-    previous |= {"v_I": np.concatenate([v * 0.5, history_Y[..., None]], -1),
+    history_v = rng.normal(size=(h, w, 3))
+    history_v *= (history_Y * rng.uniform(0, 1, (h, w))
+                  / np.linalg.norm(history_v, axis=-1))[..., None]  # valid T: |v| <= Y
+    previous |= {"v_I": np.concatenate([history_v, history_Y[..., None]], -1),
                  "CoCg": rng.uniform(-0.2, 0.2, (h, w, 2)),
                  "moments": rng.uniform(0, 2, (h, w, 2)),
                  "history_length": rng.integers(1, 10, (h, w))[..., None].astype(float)}
