@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time as wallclock
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -104,6 +105,18 @@ class Renderer:
         except moderngl.Error as exc:
             raise RenderError(f"--size {self.size[0]}x{self.size[1]}: the GL implementation "
                               f"cannot allocate the frame's textures ({exc})") from None
+
+    def resize(self, width: int, height: int) -> None:
+        """New image size: every texture is reallocated and history starts over."""
+        _check_size(self.ctx, (width, height))
+        for p in self.passes:
+            p.on_resize()
+        self.pool.release()
+        self.size = (width, height)
+        self.settings = dataclasses.replace(self.settings, width=width, height=height)
+        self.pool = TexturePool(self.ctx, self.size)
+        self._allocate_and_check()
+        self.reset_history()
 
     def reset_history(self) -> None:
         """A camera cut: the next frame starts every pixel's history over."""

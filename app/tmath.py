@@ -136,6 +136,37 @@ def signal_irradiance(L: T, N: np.ndarray, Ng: np.ndarray, encoding: str,
     return project_irradiance(L, N, Ng, projection)
 
 
+def storage_rounded(x: np.ndarray, fp32: bool) -> np.ndarray:
+    """x as rgba16f (or rgba32f) storage holds it, back in float32."""
+    return x.astype(np.float32) if fp32 else x.astype(np.float16).astype(np.float32)
+
+
+def storable_T(t: T, fp32: bool = False, directional: bool = True) -> T:
+    """Mirror of storable_T in shaders/include/t_storage.glsl, in float32."""
+    v_I = np.array(t.v_I, np.float32)
+    CoCg = np.array(t.CoCg, np.float32)
+    bad = ~(np.isfinite(v_I).all(-1) & np.isfinite(CoCg).all(-1))
+    v_I[bad], CoCg[bad] = 0.0, 0.0
+    peak = np.maximum(np.abs(v_I).max(-1), np.abs(CoCg).max(-1))
+    limit = np.float32(1e30 if fp32 else 60000.0)
+    scale = np.where(peak > limit, limit / np.where(peak > 0, peak, 1), 1).astype(np.float32)
+    v_I = storage_rounded(v_I * scale[..., None], fp32)
+    CoCg = storage_rounded(CoCg * scale[..., None], fp32)
+    if directional:
+        empty = ~(v_I[..., 3] > 0)
+        v_I[empty], CoCg[empty] = 0.0, 0.0
+        for i in range(1, 5):
+            length = np.sqrt(np.sum(v_I[..., :3] ** 2, axis=-1, dtype=np.float32))
+            over = length > v_I[..., 3]
+            if not over.any():
+                break
+            shrink = v_I[over, 3] / length[over] * np.float32(1.0 - 1e-3 * i)
+            v_I[over, :3] = storage_rounded(v_I[over, :3] * shrink[:, None], fp32)
+        length = np.sqrt(np.sum(v_I[..., :3] ** 2, axis=-1, dtype=np.float32))
+        v_I[length > v_I[..., 3], :3] = 0.0
+    return T(v_I, CoCg)
+
+
 def variance_estimate(mean: np.ndarray) -> np.ndarray:
     """The document's variance from T alone (ALGORITHM.md section 5), on the averaged
     stored T (..., 4): D = Y^2 - |v|^2, a lower bound on the trace of the covariance."""

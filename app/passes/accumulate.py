@@ -23,6 +23,9 @@ class AccumulatePass(Pass):
                                        signal_defines(encoding, precision))
         self.frames = 0
 
+    def on_resize(self) -> None:
+        self.frames = 0  # the running mean starts over in the new textures
+
     def run(self, pool: TexturePool, frame: FrameState) -> None:
         self.frames += 1
         self.shader["u_weight"].value = 1.0 / self.frames

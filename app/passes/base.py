@@ -85,6 +85,9 @@ class Pass:
     def run(self, pool: TexturePool, frame: FrameState) -> None:
         raise NotImplementedError
 
+    def on_resize(self) -> None:
+        """The pool's textures are about to be replaced: drop what refers to them."""
+
     def release(self) -> None:
         """Free GL objects the pass owns (textures in the pool are freed by the pool)."""
 

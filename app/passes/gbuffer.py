@@ -111,12 +111,19 @@ class GBufferPass(Pass):
         if name in program:
             program[name].value = value
 
+    def on_resize(self) -> None:
+        self._release_framebuffers()
+
     def release(self) -> None:
         for _, _, vao in self._vaos:
             vao.release()
+        self._release_framebuffers()
+
+    def _release_framebuffers(self) -> None:
         if self._framebuffers:
             # Unbind first: moderngl would otherwise rebind a deleted name when the next
             # framebuffer is created (GL_INVALID_OPERATION).
             self.ctx.detect_framebuffer(0).use()
         for framebuffer in self._framebuffers.values():
             framebuffer.release()
+        self._framebuffers.clear()

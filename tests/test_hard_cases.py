@@ -1,0 +1,426 @@
+"""Hard cases stay numerically stable (docs/hard_cases.md lists each case and its bound).
+
+Every case runs the real shaders on the session's GL backend; numpy mirrors are checked
+alongside where the case is about shader math.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from app import tmath
+from app.paths import SCENE_DIR
+from app.renderer import Renderer
+from app.scene import load_scene
+from tests.helpers import render_layers, write_scene
+from tests.kernels import run_hard_cases
+
+# ---------------------------------------------------------------------------------------
+# 1. Darkness and dim light
+
+
+def _one_direction(Y: np.ndarray, d=(0.0, 0.0, 1.0)) -> tuple[np.ndarray, np.ndarray]:
+    """Grey light of luma Y from one direction: v = Y d, CoCg = 0."""
+    v_I = np.zeros((len(Y), 4))
+    v_I[:, :3] = np.asarray(d) * Y[:, None]
+    v_I[:, 3] = Y
+    return v_I, np.zeros((len(Y), 2))
+
+
+def test_darkness_projects_to_exact_zero(ctx, programs) -> None:
+    zeros = np.zeros((64, 4))
+    rng = np.random.default_rng(0)
+    N = rng.normal(size=(64, 3))
+    N /= np.linalg.norm(N, axis=1, keepdims=True)
+    result = run_hard_cases(ctx, programs, a_v_I=zeros, a_CoCg=np.zeros((64, 2)), N=N, Ng=N)
+    for name, values in result.projections.items():
+        assert np.isfinite(values).all() and (values == 0).all(), name
+
+
+def test_dim_light_is_scale_free(ctx, programs) -> None:
+    """Y from 1e-6 to 6e4 from one direction, N along it: the exact irradiance is Y."""
+    Y = np.logspace(-6, math.log10(6e4), 200)
+    v_I, CoCg = _one_direction(Y)
+    result = run_hard_cases(ctx, programs, a_v_I=v_I, a_CoCg=CoCg, fp32=True)
+    for name in ("document_scale_free", "quarter", "hemisphere"):
+        relative = np.abs(result.projections[name][:, 1] / Y - 1)
+        assert relative.max() < 1e-3, (name, relative.max())
+    # The document's +1e-3, kept as written: the bias the fix removes, as measured.
+    document = result.projections["document"][:, 1] / Y
+    np.testing.assert_allclose(document, Y / (Y + 1e-3), rtol=1e-4)
+    assert document[np.searchsorted(Y, 1e-3)] < 0.55
+
+
+SCALED_SCENE = """
+[render]
+size = [24, 24]
+bounces = 1
+[camera]
+position = [0.0, 2.0, 3.0]
+target = [0.0, 0.3, 0.0]
+fov = 45.0
+[materials.grey]
+albedo = [0.6, 0.6, 0.6]
+normal_map = {{ type = "bumps", frequency = 3.0, strength = 0.6 }}
+[[meshes]]
+primitive = "plane"
+size = [6.0, 6.0]
+material = "grey"
+[[meshes]]
+primitive = "box"
+size = [0.8, 0.8, 0.8]
+translate = [0.0, 0.4, 0.0]
+material = "grey"
+[[lights]]
+type = "sphere"
+center = [-1.5, 1.0, 1.0]
+radius = 0.2
+radiance = [{L}, {L}, {L}]
+[sky]
+type = "constant"
+radiance = [{S}, {S}, {S}]
+"""
+
+
+@pytest.mark.parametrize("projection", ["document", "document_scale_free", "hemisphere"])
+def test_lights_times_1000_give_the_same_image_after_exposure(ctx, tmp_path,
+                                                              projection: str) -> None:
+    images = []
+    for k, scale in enumerate((1.0, 1000.0)):
+        path = write_scene(tmp_path, SCALED_SCENE.format(L=30.0 * scale, S=0.05 * scale),
+                           f"s{k}.toml")
+        layers = render_layers(ctx, path, accumulate=True, frames=4, projection=projection)
+        images.append(layers["beauty"] / scale)
+    np.testing.assert_allclose(images[1], images[0], rtol=2e-3, atol=1e-6)
+
+
+# ---------------------------------------------------------------------------------------
+# 2. Brightness
+
+BRIGHT_SCENE = """
+[render]
+size = [24, 24]
+bounces = 1
+[camera]
+position = [0.0, 3.0, 3.0]
+target = [0.0, 0.0, 0.0]
+fov = 50.0
+[materials.grey]
+albedo = [0.5, 0.5, 0.5]
+[materials.hot]
+albedo = [0.0, 0.0, 0.0]
+emission = [1e6, 1e6, 1e6]
+[[meshes]]
+primitive = "plane"
+size = [8.0, 8.0]
+material = "grey"
+[[meshes]]
+primitive = "sphere"
+radius = 0.3
+translate = [0.8, 0.6, 0.0]
+material = "hot"
+[sun]
+direction = [0.3, 1.0, 0.2]
+irradiance = [1e5, 1e5, 1e5]
+"""
+
+
+def test_sun_1e5_and_emitter_1e6_in_fp16(ctx, tmp_path) -> None:
+    """No inf, no NaN; the fp16 image's energy within 1% of fp32's (clipping bound)."""
+    path = write_scene(tmp_path, BRIGHT_SCENE)
+    means = {}
+    for precision in ("fp16", "fp32"):
+        for denoise in ("svgf", "none"):
+            layers = render_layers(ctx, path, frames=4, precision=precision, denoise=denoise)
+            for name, image in layers.items():
+                assert np.isfinite(image).all(), (precision, denoise, name)
+            means[precision, denoise] = layers["irradiance"].mean()
+    for denoise in ("svgf", "none"):
+        ratio = means["fp16", denoise] / means["fp32", denoise]
+        assert abs(ratio - 1) < 0.01, (denoise, ratio)
+
+
+# ---------------------------------------------------------------------------------------
+# 3. Poisoned samples
+
+POISON_SIZE = (160, 96)
+ATROUS_REACH = 2 * (1 + 2 + 4 + 8 + 16)  # 5 steps of the 5x5 kernel at spacing 2^i
+VARIANCE_REACH = 3 + 1  # the 7x7 spatial estimate, then the 3x3 variance blur
+
+
+def _poison_run(ctx, poison: float) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    scene = load_scene(SCENE_DIR / "cornell.toml")
+    settings = dataclasses.replace(scene.settings, width=POISON_SIZE[0], height=POISON_SIZE[1],
+                                   poison=poison, bounces=1)
+    renderer = Renderer(ctx, scene, settings)
+    try:
+        renderer.run(1)
+        buffers = {name: renderer.read(name) for name in renderer.pool.textures}
+        return buffers, {k: v for k, (v, _) in renderer.layers().items()}
+    finally:
+        renderer.release()
+
+
+def test_poisoned_samples_stay_local(ctx) -> None:
+    clean, clean_layers = _poison_run(ctx, 0.0)
+    poisoned, poisoned_layers = _poison_run(ctx, 2e-4)
+    for name, image in {**poisoned, **poisoned_layers}.items():
+        assert np.isfinite(image).all(), name
+    hit = np.any(poisoned["T_noisy.v_I"] != clean["T_noisy.v_I"], axis=-1)
+    assert 1 <= hit.sum() <= 50, hit.sum()
+    # Chebyshev distance of every pixel to the nearest poisoned one.
+    ys, xs = np.nonzero(hit)
+    gy, gx = np.mgrid[0:POISON_SIZE[1], 0:POISON_SIZE[0]]
+    distance = np.min(np.maximum(np.abs(gy[..., None] - ys), np.abs(gx[..., None] - xs)), -1)
+    outside = distance > ATROUS_REACH + VARIANCE_REACH
+    assert outside.mean() > 0.2, "the image must be large enough to have an outside"
+    for name in ("beauty", "irradiance", "denoised", "T.v_I"):
+        same = np.all(poisoned_layers[name] == clean_layers[name], axis=-1)
+        assert same[outside].all(), name
+
+
+# ---------------------------------------------------------------------------------------
+# 4. Geometry
+
+DEGENERATE_OBJ = """v 0 0 0
+v 1 0 0
+v 0 0 1
+v 1 0 1
+v 2 0 2
+vn 0 0 0
+vn 0 0 0
+vn 0 0 0
+vn 0 0 0
+vn 0 0 0
+f 1//1 3//3 2//2
+f 2//2 3//3 4//4
+f 1//1 1//1 2//2
+f 5//5 5//5 5//5
+"""
+
+
+def test_degenerate_triangles_and_zero_normals(ctx, tmp_path) -> None:
+    (tmp_path / "bad.obj").write_text(DEGENERATE_OBJ)
+    path = write_scene(tmp_path, """
+[camera]
+position = [0.5, 2.0, 1.5]
+target = [0.5, 0.0, 0.5]
+fov = 60.0
+[materials.grey]
+albedo = [0.5, 0.5, 0.5]
+[[meshes]]
+file = "bad.obj"
+material = "grey"
+[sun]
+direction = [0.2, 1.0, 0.1]
+irradiance = [2.0, 2.0, 2.0]
+""")
+    layers = render_layers(ctx, path, frames=2, width=16, height=16)
+    for name, image in layers.items():
+        assert np.isfinite(image).all(), name
+    covered = layers["mesh_id"][..., 0] >= 0
+    assert covered.any()
+    for name in ("normal", "normal_geometric"):
+        np.testing.assert_allclose(np.linalg.norm(layers[name][covered], axis=-1), 1, atol=2e-3)
+
+
+def test_shading_normal_opposite_to_the_light_direction(ctx, programs) -> None:
+    """N = -d (back-facing, or a normal map tilted past the horizon): no directional part,
+    the ambient part only, never negative."""
+    rng = np.random.default_rng(4)
+    d = rng.normal(size=(128, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    Y = rng.uniform(0.1, 10, 128)
+    ambient = rng.uniform(0, 1, 128) * Y
+    v_I = np.concatenate([d * (Y - ambient)[:, None], Y[:, None]], axis=1)
+    grazing = np.cross(d, [0.0, 0.0, 1.0])
+    grazing /= np.linalg.norm(grazing, axis=1, keepdims=True)
+    for N in (-d, grazing):
+        result = run_hard_cases(ctx, programs, a_v_I=v_I, a_CoCg=np.zeros((128, 2)), N=N, Ng=d,
+                                fp32=True)
+        for name, values in result.projections.items():
+            assert np.isfinite(values).all() and (values >= 0).all(), name
+        np.testing.assert_allclose(result.projections["document_scale_free"][:, 0],
+                                   np.maximum(np.sum(v_I[:, :3] * N, 1), 0) + ambient,
+                                   rtol=1e-4, atol=1e-5)
+
+
+BOX_SCENE = """
+[render]
+size = [32, 32]
+bounces = 1
+[camera]
+position = [{p}, {h}, {z}]
+target = [0.0, {t}, 0.0]
+fov = 50.0
+near = {near}
+far = {far}
+[materials.grey]
+albedo = [0.6, 0.6, 0.6]
+[[meshes]]
+primitive = "plane"
+size = [{floor}, {floor}]
+material = "grey"
+[[meshes]]
+primitive = "box"
+size = [{b}, {b}, {b}]
+translate = [0.0, {t}, 0.0]
+material = "grey"
+[[lights]]
+type = "quad"
+corner = [{lc}, {ly}, {lc}]
+edge_u = [{le}, 0.0, 0.0]
+edge_v = [0.0, 0.0, {ln}]
+radiance = [20.0, 20.0, 20.0]
+"""
+
+
+def _box_scene(tmp_path, scale: float) -> str:
+    s = scale
+    text = BOX_SCENE.format(p=1.2 * s, h=1.5 * s, z=2.5 * s, t=0.3 * s, near=0.01 * s,
+                            far=100 * s, floor=6 * s, b=0.6 * s, lc=-0.3 * s, ly=1.6 * s,
+                            le=0.6 * s, ln=0.6 * s)
+    return write_scene(tmp_path, text, f"box_{scale:g}.toml")
+
+
+@pytest.mark.parametrize("scale", [1e-3, 1e4])
+def test_scene_scale_does_not_change_the_image(ctx, tmp_path, scale: float) -> None:
+    """No shadow acne and no light leaking at 1 mm or 10 km: the image matches the 1 m one
+    (same seed, same samples) in at least 99% of pixels within 1%, and on average within
+    0.5%."""
+    base = render_layers(ctx, _box_scene(tmp_path, 1.0), accumulate=True, frames=8)["beauty"]
+    scaled = render_layers(ctx, _box_scene(tmp_path, scale), accumulate=True,
+                           frames=8)["beauty"]
+    relative = np.abs(scaled - base) / (base + 1e-3)
+    assert np.mean(relative.max(-1) < 0.01) > 0.99
+    assert abs(scaled.mean() / base.mean() - 1) < 0.005
+
+
+def test_light_inside_closed_geometry_does_not_leak(ctx, tmp_path) -> None:
+    """A sphere light inside a closed box: the floor outside stays black (leak rate 0)."""
+    path = write_scene(tmp_path, """
+[render]
+size = [32, 32]
+bounces = 1
+[camera]
+position = [0.0, 2.5, 3.0]
+target = [0.0, 0.0, 0.0]
+fov = 50.0
+[materials.grey]
+albedo = [0.6, 0.6, 0.6]
+[[meshes]]
+primitive = "plane"
+size = [6.0, 6.0]
+material = "grey"
+[[meshes]]
+primitive = "box"
+size = [1.0, 1.0, 1.0]
+translate = [0.0, 0.5001, 0.0]
+material = "grey"
+[[lights]]
+type = "sphere"
+center = [0.0, 0.5, 0.0]
+radius = 0.1
+radiance = [100.0, 100.0, 100.0]
+""")
+    layers = render_layers(ctx, path, accumulate=True, frames=16)
+    floor = layers["mesh_id"][..., 0] == 0
+    assert floor.mean() > 0.3
+    assert (layers["irradiance"][floor] == 0).all()
+
+
+# ---------------------------------------------------------------------------------------
+# 5. Encoding invariants under fp16 rounding and filtering
+
+_extreme = st.floats(min_value=-6e4, max_value=6e4, allow_nan=False, width=32,
+                     allow_subnormal=True)
+_positive = st.floats(min_value=0.0, max_value=6e4, allow_nan=False, width=32,
+                      allow_subnormal=True)
+
+
+def _valid_T(rows: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    """Random directions scaled so |v| <= Y exactly in float64, like a real T."""
+    v = rows[:, :3]
+    length = np.linalg.norm(v, axis=1)
+    scale = np.where(length > Y, Y / np.where(length > 0, length, 1.0), 1.0)
+    return np.concatenate([v * scale[:, None], Y[:, None]], axis=1)
+
+
+@settings(max_examples=25, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(a=hnp.arrays(np.float64, (64, 3), elements=_extreme),
+       b=hnp.arrays(np.float64, (64, 3), elements=_extreme),
+       Ya=hnp.arrays(np.float64, 64, elements=_positive),
+       Yb=hnp.arrays(np.float64, 64, elements=_positive),
+       s=hnp.arrays(np.float64, 64, elements=st.floats(0.0, 1.0)),
+       rgb=hnp.arrays(np.float64, (64, 3), elements=st.one_of(_extreme, st.just(np.nan))))
+def test_ambient_part_never_negative_after_storage(ctx, programs, a, b, Ya, Yb, s, rgb) -> None:
+    """|v| <= Y for every stored blend, fp16 and fp32, denormals and extremes included;
+    negative and NaN RGB into irradiance_to_T store a finite T with Y >= 0. The numpy
+    mirror of storable_T agrees."""
+    a_v_I, b_v_I = _valid_T(a, Ya), _valid_T(b, Yb)
+    for fp32 in (False, True):
+        result = run_hard_cases(ctx, programs, a_v_I=a_v_I, a_CoCg=a[:, :2] * 1e-3,
+                                b_v_I=b_v_I, b_CoCg=b[:, :2] * 1e-3, s=s, rgb=rgb,
+                                fp32=fp32)
+        for v_I, CoCg in ((result.blend_v_I, result.blend_CoCg),
+                          (result.encoded_v_I, result.encoded_CoCg)):
+            assert np.isfinite(v_I).all() and np.isfinite(CoCg).all()
+            assert (v_I[:, 3] >= 0).all()
+            length = np.linalg.norm(v_I[:, :3].astype(np.float32), axis=1)
+            assert (length <= v_I[:, 3].astype(np.float32)).all()
+        blend = tmath.mix_T(tmath.T(a_v_I.astype(np.float32), a[:, :2] * 1e-3),
+                            tmath.T(b_v_I.astype(np.float32), b[:, :2] * 1e-3), s)
+        mirror = tmath.storable_T(blend, fp32=fp32)
+        length = np.linalg.norm(mirror.v_I[:, :3].astype(np.float32), axis=1)
+        assert (length <= mirror.v_I[:, 3]).all()
+        np.testing.assert_allclose(result.blend_v_I, mirror.v_I, rtol=2e-3, atol=1e-6)
+
+
+# ---------------------------------------------------------------------------------------
+# 8. Variance
+
+
+@pytest.mark.parametrize(("precision", "rtol"), [("fp32", 1e-4), ("fp16", 0.02)])
+def test_variance_pass_scales_with_lambda_squared_and_is_never_negative(
+        ctx, precision: str, rtol: float) -> None:
+    """D(lambda V) = lambda^2 D(V): within 1e-4 in fp32; fp16 rounds V and lambda V
+    differently and D = Y^2 - |v|^2 cancels, so 2% there."""
+    from app.gl.shaders import ProgramCache
+    from app.passes.variance import VariancePass
+    from app.settings import RenderSettings
+    from tests.passes import harness
+
+    size = (16, 8)
+    rng = np.random.default_rng(9)
+    Y = rng.uniform(0.01, 2.0, (size[1], size[0]))
+    v = rng.normal(size=(*Y.shape, 3))
+    v *= (Y / np.linalg.norm(v, axis=-1))[..., None]  # |v| = Y: D = 0 up to rounding
+    v[:, :8] *= rng.uniform(0, 1, (size[1], 8, 1))
+    position = np.zeros((*Y.shape, 4))
+    position[..., 3] = 1.0
+    gbuffer = {"linear_depth": np.ones((*Y.shape, 2)),
+               "normal_geometric": np.zeros((*Y.shape, 3)) + [0, 0, 1], "position": position,
+               "moments": np.zeros((*Y.shape, 2)), "history_length": np.ones((*Y.shape, 1))}
+    results = {}
+    for lam in (1.0, 37.0):
+        pass_ = VariancePass(ctx, ProgramCache(ctx), dataclasses.replace(
+            RenderSettings(), variance="t", precision=precision))
+        pool = harness.allocate(ctx, size, pass_)
+        v_I = np.concatenate([v, Y[..., None]], -1) * lam
+        harness.run(pool, pass_, {"T_temporal.v_I": v_I,
+                                  "T_temporal.CoCg": np.zeros((*Y.shape, 2)), **gbuffer})
+        results[lam] = harness.read(pool, "variance")[..., 0]
+        pool.release()
+    for variance in results.values():
+        assert (variance >= 0).all()
+    spread = results[1.0] > 1e-2
+    np.testing.assert_allclose(results[37.0][spread], 37.0 ** 2 * results[1.0][spread],
+                               rtol=rtol)
