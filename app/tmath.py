@@ -149,21 +149,24 @@ def storable_T(t: T, fp32: bool = False, directional: bool = True) -> T:
     v_I[bad], CoCg[bad] = 0.0, 0.0
     peak = np.maximum(np.abs(v_I).max(-1), np.abs(CoCg).max(-1))
     limit = np.float32(1e30 if fp32 else 60000.0)
-    scale = np.where(peak > limit, limit / np.where(peak > 0, peak, 1), 1).astype(np.float32)
+    with np.errstate(over="ignore"):  # peaks beyond float32 are scaled to exactly the limit
+        scale = np.where(peak > limit, limit / np.maximum(peak, limit), 1).astype(np.float32)
     v_I = storage_rounded(v_I * scale[..., None], fp32)
     CoCg = storage_rounded(CoCg * scale[..., None], fp32)
     if directional:
         empty = ~(v_I[..., 3] > 0)
         v_I[empty], CoCg[empty] = 0.0, 0.0
+        ulp = np.float32(5.96e-8 if fp32 else 4.88e-4)
+        limit = v_I[..., 3] * np.float32(1.0 - 4.8e-7)
         for i in range(1, 5):
             length = np.sqrt(np.sum(v_I[..., :3] ** 2, axis=-1, dtype=np.float32))
-            over = length > v_I[..., 3]
+            over = length > limit
             if not over.any():
                 break
-            shrink = v_I[over, 3] / length[over] * np.float32(1.0 - 1e-3 * i)
+            shrink = limit[over] / length[over] * (np.float32(1.0) - 2 * ulp * i)
             v_I[over, :3] = storage_rounded(v_I[over, :3] * shrink[:, None], fp32)
         length = np.sqrt(np.sum(v_I[..., :3] ** 2, axis=-1, dtype=np.float32))
-        v_I[length > v_I[..., 3], :3] = 0.0
+        v_I[length > limit, :3] = 0.0
     return T(v_I, CoCg)
 
 

@@ -87,8 +87,9 @@ B3 = np.array([1 / 16, 1 / 4, 3 / 8, 1 / 4, 1 / 16])
 
 def atrous_step(v_I: np.ndarray, CoCg: np.ndarray, variance: np.ndarray,
                 gbuffer: dict[str, np.ndarray], step: int, sigma_z: float, sigma_n: float,
-                sigma_l: float, encoding: str = "t", projection: str = "document"
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                sigma_l: float, encoding: str = "t", projection: str = "document",
+                only: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """only: a (H, W) mask of the pixels to compute (others keep their input)."""
     h, w = v_I.shape[:2]
     ng = gbuffer["normal_geometric"][..., :3]
     mesh = gbuffer["position"][..., 3]
@@ -98,7 +99,7 @@ def atrous_step(v_I: np.ndarray, CoCg: np.ndarray, variance: np.ndarray,
     gauss = np.array([1 / 8, 1 / 4, 1 / 8])
     for y in range(h):
         for x in range(w):
-            if mesh[y, x] <= 0:
+            if mesh[y, x] <= 0 or (only is not None and not only[y, x]):
                 continue
             blur, blur_w = 0.0, 0.0
             for dy in (-1, 0, 1):

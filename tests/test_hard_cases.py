@@ -424,3 +424,229 @@ def test_variance_pass_scales_with_lambda_squared_and_is_never_negative(
     spread = results[1.0] > 1e-2
     np.testing.assert_allclose(results[37.0][spread], 37.0 ** 2 * results[1.0][spread],
                                rtol=rtol)
+
+
+# ---------------------------------------------------------------------------------------
+# 6. Long runs
+
+
+def test_ten_thousand_frames_of_fp16_history_do_not_stagnate(ctx) -> None:
+    """10,000 frames of a static 4x4 Cornell box with fp16 history and alpha_min 1e-4, so
+    blending is 1/n up to the history cap: the temporal result's time average over the last
+    5,000 frames stays within 0.5% of the mean of the very same noisy samples (fp16
+    stagnation of 1/n blending would freeze it at an early value)."""
+    scene = load_scene(SCENE_DIR / "cornell.toml")
+    settings = dataclasses.replace(scene.settings, width=4, height=4, bounces=0,
+                                   precision="fp16", alpha=1e-4, alpha_moments=1e-4,
+                                   atrous_iterations=1, feedback="temporal")
+    renderer = Renderer(ctx, scene, settings)
+    noisy_sum = np.zeros((4, 4))
+    temporal_sum = np.zeros((4, 4))
+    try:
+        for frame in range(10_000):
+            renderer.render(0.0)
+            if frame >= 5_000:
+                noisy_sum += renderer.read("T_noisy.v_I")[..., 3]
+                temporal_sum += renderer.read("T_temporal.v_I")[..., 3]
+        assert renderer.read("history_length").min() == 64.0
+    finally:
+        renderer.release()
+    ratio = temporal_sum.sum() / noisy_sum.sum()
+    assert abs(ratio - 1.0) < 0.005, ratio
+
+
+def _rss_bytes() -> int:
+    with open("/proc/self/statm") as statm:
+        return int(statm.read().split()[1]) * 4096
+
+
+def test_thousand_animated_frames_no_drift_no_growth(ctx) -> None:
+    """1,000 frames of the animated scene at 8x8 (the orbit ends at 2 s and then holds):
+    process memory grows by under 4 MiB after warm-up, GL objects stay the same, and the
+    final frame's mean matches the converged image of the final pose within 5%."""
+    scene = load_scene(SCENE_DIR / "animated.toml")
+    settings = dataclasses.replace(scene.settings, width=8, height=8)
+    renderer = Renderer(ctx, scene, settings)
+    try:
+        renderer.run(100)
+        rss, textures = _rss_bytes(), dict(renderer.pool.textures)
+        programs = len(renderer.programs._programs)
+        for frame in range(100, 1_000):
+            renderer.render(frame / settings.fps)
+        growth = _rss_bytes() - rss
+        final = renderer.read("irradiance")[..., :3]
+        assert set(renderer.pool.textures) == set(textures)
+        assert len(renderer.programs._programs) == programs
+    finally:
+        renderer.release()
+    assert growth < 4 * 2**20, f"RSS grew by {growth / 2**20:.1f} MiB"
+    reference = render_layers(ctx, scene, accumulate=True, frames=256, time=999 / settings.fps,
+                              width=8, height=8)["irradiance"]
+    assert abs(final.mean() / reference.mean() - 1) < 0.05
+
+
+# ---------------------------------------------------------------------------------------
+# 7. Time: teleport, resize, an object appearing
+
+
+def _cornell_with_camera_keys(tmp_path, keys: str) -> str:
+    text = (SCENE_DIR / "cornell.toml").read_text().replace("../meshes/", str(
+        SCENE_DIR.parent / "meshes") + "/")
+    return write_scene(tmp_path, text + keys, "cornell_keys.toml")
+
+
+def _errors_per_frame(ctx, scene, frames: range, reference: np.ndarray, size: int,
+                      reset_at: int | None = None) -> list[float]:
+    renderer = Renderer(ctx, scene, dataclasses.replace(scene.settings, width=size,
+                                                        height=size, bounces=1))
+    errors = []
+    try:
+        for frame in frames:
+            if frame == reset_at:
+                renderer.reset_history()
+            renderer.render(frame / 30.0)
+            covered = renderer.read("position")[..., 3] > 0
+            image = renderer.read("irradiance")[..., :3]
+            errors.append(float(np.mean((image - reference)[covered] ** 2
+                                        / (reference[covered] ** 2 + 0.01))))
+    finally:
+        renderer.release()
+    return errors
+
+
+TELEPORT = """
+[[camera.keyframes]]
+time = 0.0
+position = [0.278, 0.273, -0.8]
+target = [0.278, 0.273, 0.0]
+[[camera.keyframes]]
+time = 0.99
+position = [0.278, 0.273, -0.8]
+target = [0.278, 0.273, 0.0]
+[[camera.keyframes]]
+time = 1.0
+position = [0.1, 0.45, 0.1]
+target = [0.45, 0.05, 0.5]
+"""
+GHOST_FRAMES = 1  # measured here: 0 (the first frame after the jump is 1.23x a fresh start)
+
+
+def test_teleport_ghosting_is_bounded(ctx, tmp_path) -> None:
+    """A camera jump with no cut signalled: reprojection must reject the old view by itself.
+    Ghosting = frames after the jump until the error is within 1.5x of a fresh start's."""
+    scene = load_scene(_cornell_with_camera_keys(tmp_path, TELEPORT))
+    size = 32
+    reference = render_layers(ctx, scene, accumulate=True, frames=128, time=1.0, width=size,
+                              height=size, bounces=1)["irradiance"]
+    jumped = _errors_per_frame(ctx, scene, range(0, 40), reference, size)[30:]
+    fresh = _errors_per_frame(ctx, scene, range(30, 40), reference, size, reset_at=30)
+    ghost = next((k for k in range(len(fresh))
+                  if all(j <= 1.5 * f for j, f in zip(jumped[k:], fresh[k:], strict=True))),
+                 len(fresh))
+    assert ghost <= GHOST_FRAMES, (ghost, jumped, fresh)
+
+
+def test_resize_reallocates_and_resets(ctx) -> None:
+    scene = load_scene(SCENE_DIR / "cornell.toml")
+    renderer = Renderer(ctx, scene, dataclasses.replace(scene.settings, width=24, height=16))
+    try:
+        renderer.run(3)
+        renderer.resize(17, 9)
+        renderer.render(0.0)
+        assert renderer.read("beauty").shape == (9, 17, 4)
+        assert renderer.read("history_length").max() == 1.0
+        renderer.render(0.0)
+        covered = renderer.read("position")[..., 3] > 0
+        assert (renderer.read("history_length")[covered] == 2.0).all()
+        assert all(np.isfinite(renderer.read(n)).all() for n in renderer.pool.textures)
+    finally:
+        renderer.release()
+
+
+APPEARING = """
+[render]
+size = [32, 32]
+bounces = 0
+[camera]
+position = [0.0, 1.5, 3.0]
+target = [0.0, 0.3, 0.0]
+fov = 50.0
+[materials.grey]
+albedo = [0.6, 0.6, 0.6]
+[[meshes]]
+primitive = "plane"
+size = [8.0, 8.0]
+material = "grey"
+[[meshes]]
+primitive = "box"
+size = [0.8, 0.8, 0.8]
+material = "grey"
+translate = [0.0, -2.0, 0.0]
+[[meshes.keyframes]]
+time = 0.0
+translate = [0.0, -2.0, 0.0]
+[[meshes.keyframes]]
+time = 0.49
+translate = [0.0, -2.0, 0.0]
+[[meshes.keyframes]]
+time = 0.5
+translate = [0.0, 0.4, 0.0]
+[sun]
+direction = [0.3, 1.0, 0.4]
+irradiance = [3.0, 3.0, 3.0]
+[sky]
+type = "constant"
+radiance = [0.2, 0.25, 0.3]
+"""
+
+
+def test_an_appearing_object_starts_its_own_history(ctx, tmp_path) -> None:
+    scene = load_scene(write_scene(tmp_path, APPEARING))
+    renderer = Renderer(ctx, scene, dataclasses.replace(scene.settings))
+    try:
+        for frame in range(16):  # the box pops up between frames 14 (0.467 s) and 15 (0.5 s)
+            renderer.render(frame / 30.0)
+        box = renderer.read("position")[..., 3] == 2.0  # mesh id 1, stored + 1
+        length = renderer.read("history_length")[..., 0]
+        assert box.mean() > 0.05
+        assert (length[box] == 1.0).all()
+        # Where the box now shadows the floor, the floor keeps its (valid) history.
+        assert (length[~box & (renderer.read("position")[..., 3] == 1.0)] > 1.0).mean() > 0.9
+    finally:
+        renderer.release()
+
+
+# ---------------------------------------------------------------------------------------
+# 9. Sizes
+
+
+@pytest.mark.parametrize("size", [(1, 1), (3, 1), (1, 5), (13, 11), (4096, 16)])
+def test_any_size_renders_with_correct_edges(ctx, size: tuple[int, int]) -> None:
+    """The whole pipeline at sizes that are not multiples of the 8x8 workgroup: finite, and
+    the last a-trous step equals the numpy reference on the border pixels."""
+    from tests import reference
+    from tests.passes import harness
+
+    scene = load_scene(SCENE_DIR / "normalmap.toml")
+    renderer = Renderer(ctx, scene, dataclasses.replace(
+        scene.settings, width=size[0], height=size[1], precision="fp32", bounces=0))
+    try:
+        renderer.run(2)
+        for name in renderer.pool.textures:
+            assert np.isfinite(renderer.read(name)).all(), name
+        last = renderer.passes[-2]  # atrous[4]
+        pool = renderer.pool
+        inputs = {k: harness.read(pool, k) for k in (f"{last.source}.v_I",
+                  f"{last.source}.CoCg", last.variance_source, "linear_depth",
+                  "normal_geometric", "position")}
+        output = harness.read(pool, f"{last.target}.v_I")
+    finally:
+        renderer.release()
+    border = np.zeros(size[::-1], bool)
+    border[[0, -1], :] = True
+    border[:, [0, -1]] = True
+    gbuffer = {k: inputs[k] for k in ("linear_depth", "normal_geometric", "position")}
+    expected, _, _ = reference.atrous_step(
+        inputs[f"{last.source}.v_I"], inputs[f"{last.source}.CoCg"][..., :2],
+        inputs[last.variance_source][..., 0], gbuffer, 16, 1.0, 128.0, 4.0, only=border)
+    np.testing.assert_allclose(output[border], expected[border], rtol=1e-3, atol=2e-3)

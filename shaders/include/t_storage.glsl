@@ -9,12 +9,17 @@
 #define T_VI_FORMAT rgba32f
 #define T_COCG_FORMAT rg32f
 #define T_STORAGE_MAX 1e30
+#define T_STORAGE_ULP 5.96e-8  // 2^-24, the relative rounding of the stored values
 #else
 #define T_VI_FORMAT rgba16f
 #define T_COCG_FORMAT rg16f
 // Largest |component| written: fp16 tops out at 65504 (ALGORITHM.md section 3).
 #define T_STORAGE_MAX 60000.0
+#define T_STORAGE_ULP 4.88e-4  // 2^-11
 #endif
+// |v| is kept this far (relative) below Y, so that any fp32 evaluation of length(v), which
+// may round differently by an ulp or two, still finds Y - |v| >= 0.
+#define T_LENGTH_MARGIN 4.8e-7
 
 bool finite_T(T t) {
     return !any(isnan(t.v_I)) && !any(isinf(t.v_I)) && !any(isnan(t.CoCg)) && !any(isinf(t.CoCg));
@@ -45,11 +50,12 @@ T storable_T(T t) {
     t.CoCg = storage_rounded(vec4(t.CoCg, 0.0, 0.0)).xy;
 #if SIGNAL_IS_DIRECTIONAL
     if (!(t.v_I.w > 0.0)) return T(vec4(0.0), vec2(0.0));  // no energy: nothing to keep
-    for (int i = 1; i <= 4 && length(t.v_I.xyz) > t.v_I.w; ++i) {
-        float shrink = t.v_I.w / length(t.v_I.xyz) * (1.0 - 1e-3 * float(i));
+    float limit = t.v_I.w * (1.0 - T_LENGTH_MARGIN);
+    for (int i = 1; i <= 4 && length(t.v_I.xyz) > limit; ++i) {
+        float shrink = limit / length(t.v_I.xyz) * (1.0 - 2.0 * T_STORAGE_ULP * float(i));
         t.v_I.xyz = storage_rounded(vec4(t.v_I.xyz * shrink, 0.0)).xyz;
     }
-    if (length(t.v_I.xyz) > t.v_I.w) t.v_I.xyz = vec3(0.0);  // denormal Y: keep the energy
+    if (length(t.v_I.xyz) > limit) t.v_I.xyz = vec3(0.0);  // denormal Y: keep the energy
 #endif
     return t;
 }
