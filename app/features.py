@@ -39,7 +39,8 @@ def _count(n: int, what: str) -> str:
     return f"{n} {what}{'' if n == 1 else 's'}"
 
 
-def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False) -> Plan:
+def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
+               interactive: bool = False) -> Plan:
     n_quads, n_spheres = len(scene.quad_lights), len(scene.sphere_lights)
     emissive = scene.has_emissive_meshes
     sky = scene.sky is not None
@@ -64,8 +65,10 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False)
                if bounces > 0 else "bounces = 0: no indirect tracing"),
         Effect("normal maps", scene.has_normal_maps, "a material has a normal map: detail "
                "normals in the G-buffer" if scene.has_normal_maps else "no normal maps"),
-        Effect("motion vectors", scene.animated, "camera or mesh keyframes: reprojection needs "
-               "them" if scene.animated else "nothing moves: no motion-vector work"),
+        Effect("motion vectors", scene.animated or interactive,
+               "camera or mesh keyframes: reprojection needs them" if scene.animated
+               else "interactive camera (viewer): reprojection needs them" if interactive
+               else "nothing moves: no motion-vector work"),
     )
     stochastic = direct_sources
     lighting_defines = {
@@ -91,7 +94,8 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False)
             passes += ["temporal", "variance",
                        *(f"atrous[{i}]" for i in range(settings.atrous_iterations))]
     passes.append("resolve")
-    return Plan(effects, lighting_defines, scene.animated, stochastic, tuple(passes))
+    return Plan(effects, lighting_defines, scene.animated or interactive, stochastic,
+                tuple(passes))
 
 
 def explain(scene: Scene, plan: Plan) -> str:

@@ -12,7 +12,7 @@ import numpy as np
 
 from app import tmath
 from app.camera import CameraState, camera_state
-from app.features import Plan, PlanError, plan_frame
+from app.features import PlanError, plan_frame
 from app.gl.shaders import ProgramCache
 from app.gpu_scene import GpuScene
 from app.passes.accumulate import AccumulatePass
@@ -40,29 +40,47 @@ class FrameStats:
 
 class Renderer:
     def __init__(self, ctx: moderngl.Context, scene: Scene, settings: RenderSettings,
-                 accumulate: bool = False) -> None:
+                 accumulate: bool = False, interactive: bool = False) -> None:
+        """interactive: the camera may move at any time (the viewer), so motion vectors
+        are always computed."""
         self.ctx = ctx
         self.scene = scene
-        self.settings = settings
-        self.size = (settings.width, settings.height)
-        _check_size(ctx, self.size)
-        try:
-            self.plan: Plan = plan_frame(scene, settings, accumulate)
-        except PlanError as exc:
-            raise RenderError(str(exc)) from None
+        self.accumulate = accumulate
+        self.interactive = interactive
         self.programs = ProgramCache(ctx)
         self.gpu_scene = GpuScene(ctx, scene)
-        self.exposure = settings.exposure or auto_exposure(scene)
-        self.pool = TexturePool(ctx, self.size)
-        self.lighting: LightingPass | None = None
-        self.passes = self._build_passes(accumulate)
-        self._allocate_and_check()
-        self.timers = GpuTimers(ctx)
+        self.passes: list[Pass] = []
+        self.pool: TexturePool | None = None
         self.frame_index = 0
-        self._previous: tuple[float, CameraState] | None = None
         self.stats = FrameStats([], 0)
+        self.configure(settings)
 
-    def _build_passes(self, accumulate: bool) -> list[Pass]:
+    def configure(self, settings: RenderSettings) -> None:
+        """(Re)build the frame for new settings; the scene and compiled programs are kept,
+        history starts over."""
+        size = (settings.width, settings.height)
+        _check_size(self.ctx, size)
+        try:
+            plan = plan_frame(self.scene, settings, self.accumulate, self.interactive)
+        except PlanError as exc:
+            raise RenderError(str(exc)) from None
+        self._release_frame()
+        self.settings, self.size, self.plan = settings, size, plan
+        self.exposure = settings.exposure or auto_exposure(self.scene)
+        self.pool = TexturePool(self.ctx, self.size)
+        self.lighting: LightingPass | None = None
+        self.passes = self._build_passes()
+        self._allocate_and_check()
+        self.timers = GpuTimers(self.ctx)
+        self._previous: tuple[float, CameraState] | None = None
+
+    def _release_frame(self) -> None:
+        for p in self.passes:
+            p.release()
+        if self.pool is not None:
+            self.pool.release()
+
+    def _build_passes(self) -> list[Pass]:
         """The frame, in order; plan.passes names the same list."""
         s, plan = self.settings, self.plan
         passes: list[Pass] = [GBufferPass(self.ctx, self.programs, self.gpu_scene,
@@ -128,10 +146,11 @@ class Renderer:
         return camera_state(position, target, cam.up, cam.fov_y_deg,
                             self.size[0] / self.size[1], cam.near, cam.far)
 
-    def render(self, time: float) -> None:
-        """Render one frame at animation time `time` (seconds)."""
+    def render(self, time: float, view: CameraState | None = None) -> None:
+        """Render one frame at animation time `time` (seconds), from the scene's camera or
+        from `view` (the viewer's)."""
         start = wallclock.perf_counter()
-        view = self.camera_at(time)
+        view = view or self.camera_at(time)
         previous_time, previous_view = self._previous or (time, None)
         frame = FrameState(self.frame_index, time, previous_time, view, previous_view)
         for p in self.passes:
@@ -212,9 +231,7 @@ class Renderer:
                                  self.settings.projection).astype(np.float32)
 
     def release(self) -> None:
-        for p in self.passes:
-            p.release()
-        self.pool.release()
+        self._release_frame()
         self.gpu_scene.release()
         self.programs.release()
         self.timers.release()

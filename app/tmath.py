@@ -52,8 +52,9 @@ def irradiance_to_T(irradiance: np.ndarray, direction: np.ndarray) -> T:
 
 
 def mix_T(a: T, b: T, s: float | np.ndarray) -> T:
-    s = np.asarray(s)
-    return T(a.v_I + (b.v_I - a.v_I) * s[..., None], a.CoCg + (b.CoCg - a.CoCg) * s[..., None])
+    """GLSL's mix(x, y, s) = x * (1 - s) + y * s, the spec's formula, in a's precision."""
+    s = np.asarray(s, dtype=np.result_type(a.v_I, np.float32))[..., None]
+    return T(a.v_I * (1 - s) + b.v_I * s, a.CoCg * (1 - s) + b.CoCg * s)
 
 
 def init_T(shape: tuple[int, ...] = ()) -> T:

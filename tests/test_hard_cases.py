@@ -381,7 +381,11 @@ def test_ambient_part_never_negative_after_storage(ctx, programs, a, b, Ya, Yb, 
         mirror = tmath.storable_T(blend, fp32=fp32)
         length = np.linalg.norm(mirror.v_I[:, :3].astype(np.float32), axis=1)
         assert (length <= mirror.v_I[:, 3]).all()
-        np.testing.assert_allclose(result.blend_v_I, mirror.v_I, rtol=2e-3, atol=1e-6)
+        # Equal up to rounding: a storage ulp of the result, or fp32 rounding of the inputs
+        # where the blend cancels (mix's evaluation order is the implementation's).
+        scale = np.maximum(np.abs(a_v_I), np.abs(b_v_I))
+        allowed = 2 ** -10 * np.abs(mirror.v_I) + 4 * 2 ** -23 * scale + 1e-7
+        assert (np.abs(result.blend_v_I - mirror.v_I) <= allowed).all()
 
 
 # ---------------------------------------------------------------------------------------
