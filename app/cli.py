@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import os
 import sys
 import time as wallclock
@@ -91,6 +92,21 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--explain", action="store_true",
                         help="print each effect (on/off and why) and the passes, then exit")
     render.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+
+    view = commands.add_parser("view", help="the same pipeline in a window (glfw)")
+    view.add_argument("scene", type=Path, help="scene TOML file")
+    view.add_argument("--size", type=_size, help="window WxH (default: the scene's size)")
+    view.add_argument("--scale", type=float, default=1.0,
+                      help="render at this fraction of the window and upscale (default 1)")
+    for name in ("encoding", "projection", "precision", "denoise", "variance"):
+        view.add_argument(f"--{name}", choices=render._option_string_actions[f"--{name}"].choices)
+    view.add_argument("--spp", type=_positive)
+    view.add_argument("--bounces", type=_non_negative)
+    view.add_argument("--frames", type=_positive,
+                      help="render this many frames, then exit (with --screenshot)")
+    view.add_argument("--screenshot", type=Path, help="with --frames: write the view here")
+    view.add_argument("--script", type=Path,
+                      help="JSON list of actions to run instead of the interactive loop")
     return parser
 
 
@@ -192,9 +208,60 @@ def command_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def _script(args: argparse.Namespace) -> list[dict] | None:
+    if args.script is not None:
+        if args.frames is not None or args.screenshot is not None:
+            raise UsageError("--script: give either --script or --frames/--screenshot")
+        try:
+            actions = json.loads(args.script.read_text())
+        except OSError as exc:
+            raise UsageError(f"--script {args.script}: {exc.strerror}") from None
+        except json.JSONDecodeError as exc:
+            raise UsageError(f"--script {args.script}: invalid JSON ({exc})") from None
+        if not (isinstance(actions, list)
+                and all(isinstance(a, dict) and len(a) == 1 for a in actions)):
+            raise UsageError(f"--script {args.script}: expected a list of one-key objects")
+        return actions
+    if args.screenshot is not None and args.frames is None:
+        raise UsageError("--screenshot: needs --frames N")
+    if args.frames is None:
+        return None
+    return [{"frames": args.frames}] + ([{"screenshot": str(args.screenshot)}]
+                                        if args.screenshot else [])
+
+
+def command_view(args: argparse.Namespace) -> int:
+    from app.viewer.app import Viewer
+
+    if not (np.isfinite(args.scale) and 0.0 < args.scale <= 1.0):
+        raise UsageError(f"--scale: expected a number in (0, 1], got {args.scale}")
+    actions = _script(args)
+    scene = load_scene(args.scene)
+    changes = {name: getattr(args, name) for name in
+               ("encoding", "projection", "precision", "denoise", "variance", "spp", "bounces")
+               if getattr(args, name) is not None}
+    settings = dataclasses.replace(scene.settings, **changes)
+    size = args.size or (settings.width, settings.height)
+    viewer = Viewer(scene, settings, size, args.scale)
+    try:
+        if actions is None:
+            viewer.run()
+        else:
+            viewer.run_script(actions)
+    finally:
+        viewer.release()
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        if args.command == "view":
+            from app.viewer.app import ViewerError
+            try:
+                return command_view(args)
+            except ViewerError as exc:
+                raise UsageError(str(exc)) from None
         return command_render(args)
     except (SceneError, ContextError, RenderError, UsageError) as exc:
         print(f"tlight: error: {exc}", file=sys.stderr)

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# One command: system GL packages when missing, a virtual environment with tlight and its
+# One command: system GL packages (and Xvfb + xdotool for the viewer tests) when missing, a
+# virtual environment with tlight and its
 # test tools, then a render of the default scene (out/cornell.exr + .png).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -11,6 +12,7 @@ ldconfig -p | grep -q 'libGLX_mesa.so' || need+=(libgl1 libglx-mesa0)
     || need+=(libgl1-mesa-dri)
 ldconfig -p | grep -q 'libOSMesa.so' || need+=(libosmesa6)
 command -v Xvfb >/dev/null || need+=(xvfb)
+command -v xdotool >/dev/null || need+=(xdotool)
 if [ ${#need[@]} -gt 0 ]; then
     echo "setup: installing system packages: ${need[*]}"
     sudo=""; [ "$(id -u)" -eq 0 ] || sudo="sudo"

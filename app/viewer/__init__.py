@@ -1,0 +1,1 @@
+"""`tlight view`: the same pipeline as `tlight render` in a glfw window."""
