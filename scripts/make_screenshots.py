@@ -1,19 +1,27 @@
 """Images for the README, made from the renderer (never edited by hand).
 
-    .venv/bin/python scripts/make_screenshots.py [--size 256] [--frames 16]
+    xvfb-run -a .venv/bin/python scripts/make_screenshots.py [--size 256] [--frames 16]
 
 Writes screenshots/<scene>.png for each shipped scene (SVGF, t encoding, the scene's own
-settings, the last of --frames frames) and screenshots/encodings_normalmap.png: the
-normal-mapped scene's noisy frame, then t, sh and rgb after SVGF, side by side.
+settings, the last of --frames frames); screenshots/encodings_normalmap.png: the
+normal-mapped scene's noisy frame, then t, sh and rgb after SVGF, side by side;
+screenshots/encodings_noisy_denoised.png: for each encoding (rows t, sh, rgb) its noisy
+input and its SVGF result; and, through the viewer (hence the X display),
+screenshots/views/normalmap_<view>.png for every view mode plus views_normalmap.png.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
+import subprocess
+import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
+from PIL import Image
 
 from app.gl.context import create_context
 from app.output import tonemap, write_png
@@ -45,23 +53,56 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--size", type=int, default=256)
     parser.add_argument("--frames", type=int, default=16)
+    parser.add_argument("--views-only", action="store_true", help="only the viewer's views")
     args = parser.parse_args()
+    if not args.views_only:
+        render_screenshots(args.size, args.frames)
+    view_screenshots(SCENE_DIR / "normalmap.toml", args.size, args.frames)
+
+
+def render_screenshots(size_px: int, frames: int) -> None:
     ctx = create_context("auto")
-    size = {"width": args.size, "height": args.size}
+    size = {"width": size_px, "height": size_px}
     for name in ("cornell", "sponza", "normalmap", "animated"):
         scene = load_scene(SCENE_DIR / f"{name}.toml")
-        layers = render(ctx, scene, args.frames, **size)
+        layers = render(ctx, scene, frames, **size)
         write_png(OUT / f"{name}.png", tonemap(layers["beauty"]))
         print(f"wrote screenshots/{name}.png")
     scene = load_scene(SCENE_DIR / "normalmap.toml")
-    panels = []
+    noisy, denoised = [], []
     for encoding in ("t", "sh", "rgb"):
-        layers = render(ctx, scene, args.frames, encoding=encoding, **size)
-        if not panels:
-            panels.append(tonemap(noisy_beauty(layers)))
-        panels.append(tonemap(layers["beauty"]))
-    write_png(OUT / "encodings_normalmap.png", np.concatenate(panels, axis=1))
+        layers = render(ctx, scene, frames, encoding=encoding, **size)
+        noisy.append(tonemap(noisy_beauty(layers)))
+        denoised.append(tonemap(layers["beauty"]))
+    write_png(OUT / "encodings_normalmap.png", np.concatenate([noisy[0], *denoised], axis=1))
     print("wrote screenshots/encodings_normalmap.png (noisy | t | sh | rgb)")
+    rows = [np.concatenate(pair, axis=1) for pair in zip(noisy, denoised, strict=True)]
+    write_png(OUT / "encodings_noisy_denoised.png", np.concatenate(rows, axis=0))
+    print("wrote screenshots/encodings_noisy_denoised.png (rows t, sh, rgb: noisy | SVGF)")
+
+
+def _file_name(view_name: str) -> str:
+    return view_name.split(" (")[0].replace(" ", "_").replace("/", "")
+
+
+def view_screenshots(scene_path: Path, size: int, frames: int) -> None:
+    """Every view mode, through the viewer itself (in its own process: a GLX window and
+    this process's EGL context do not mix)."""
+    from app.viewer.display import VIEWS
+
+    paths = [OUT / "views" / f"normalmap_{_file_name(v.name)}.png" for v in VIEWS]
+    actions = [{"frames": frames}, {"key": "SPACE"}]
+    for view, path in zip(VIEWS, paths, strict=True):
+        actions += [{"key": view.key}, {"screenshot": str(path)}]
+    with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as script:
+        json.dump(actions, script)
+    subprocess.run([sys.executable, "-m", "app.cli", "view", str(scene_path), "--size",
+                    f"{size}x{size}", "--script", script.name], check=True)
+    Path(script.name).unlink()
+    tiles = [np.asarray(Image.open(path).convert("RGB")) for path in paths]
+    grid = np.concatenate([np.concatenate(tiles[i:i + 4], axis=1) for i in range(0, 12, 4)])
+    write_png(OUT / "views_normalmap.png", grid)
+    print("wrote screenshots/views_normalmap.png (rows of four, in key order 1-9, 0, -, =)")
 
 
 if __name__ == "__main__":

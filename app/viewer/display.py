@@ -32,7 +32,7 @@ VIEWS = (
     View("7", "geometric normal", 6, "normal_geometric"),
     View("8", "T direction v/Y", 7, "result", signal=True, directional=True),
     View("9", "ambient fraction (Y-|v|)/Y", 8, "result", signal=True, directional=True),
-    View("0", "variance", 9, "variance", scale=4.0),
+    View("0", "variance", 9, "variance", scale=30.0),  # sqrt of exposed-unit variance
     View("MINUS", "history length", 10, "history_length"),
     View("EQUAL", "motion vectors", 11, "motion", scale=0.05),
 )
