@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# One command: system GL packages (and Xvfb + xdotool for the viewer tests) when missing, a
-# virtual environment with tlight and its
-# test tools, then a render of the default scene (out/cornell.exr + .png).
+# One command: system GL packages (and Xvfb + xdotool for the viewer tests) when missing,
+# a virtual environment with tlight and its test tools, then a render of the default scene
+# (out/cornell.exr + .png).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
