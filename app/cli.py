@@ -16,6 +16,7 @@ from tqdm import tqdm
 from app.gl.context import ContextError, create_context, describe
 from app.gl.shaders import ShaderError
 from app.output import tonemap, write_exr, write_png
+from app.paths import SCENE_DIR
 from app.renderer import Renderer, RenderError
 from app.scene import SceneError, load_scene
 from app.settings import ENCODINGS, PRECISIONS, PROJECTIONS, RenderSettings
@@ -92,6 +93,18 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--explain", action="store_true",
                         help="print each effect (on/off and why) and the passes, then exit")
     render.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+
+    bench = commands.add_parser("bench", help="accuracy against time over encodings and "
+                                "settings: results.csv, report.md and plots")
+    bench.add_argument("scenes", nargs="*", type=Path,
+                       help="scene files or names of shipped scenes (default: all shipped)")
+    bench.add_argument("--size", type=_size, default=(256, 256), help="WxH (default 256x256)")
+    bench.add_argument("--out", type=Path, default=Path("out/bench"), help="output folder")
+    bench.add_argument("--quick", action="store_true",
+                       help="a small subset (one scene at 64x64 unless given) in about a minute")
+    bench.add_argument("--readme", type=Path,
+                       help="also rewrite this README's bench section with the headline table")
+    bench.add_argument("--backend", choices=("egl", "osmesa", "auto"), default="auto")
 
     view = commands.add_parser("view", help="the same pipeline in a window (glfw)")
     view.add_argument("scene", type=Path, help="scene TOML file")
@@ -253,9 +266,40 @@ def command_view(args: argparse.Namespace) -> int:
     return 0
 
 
+SHIPPED = ("cornell", "sponza", "normalmap", "animated")
+
+
+def _scene_path(text: Path) -> Path:
+    if text.suffix == "" and (SCENE_DIR / f"{text}.toml").exists():
+        return SCENE_DIR / f"{text}.toml"
+    if not text.exists():
+        raise UsageError(f"{text}: no such scene file (or shipped scene name: "
+                         f"{', '.join(SHIPPED)})")
+    return text
+
+
+def command_bench(args: argparse.Namespace, argv: list[str] | None) -> int:
+    from app.bench import run_bench
+
+    scenes = [_scene_path(p) for p in args.scenes] or (
+        [SCENE_DIR / "cornell.toml"] if args.quick else [SCENE_DIR / f"{n}.toml"
+                                                          for n in SHIPPED])
+    for path in scenes:
+        load_scene(path)  # bad scenes fail before anything renders
+    size = (64, 64) if args.quick and "--size" not in (argv or sys.argv) else args.size
+    _check_writable(args.out / "report.md")
+    ctx = create_context(args.backend)
+    command = "tlight bench " + " ".join(argv if argv is not None else sys.argv[2:])
+    report = run_bench(ctx, scenes, size, args.out, args.quick, command.strip(), args.readme)
+    print(f"wrote {report}, {args.out / 'results.csv'} and one plot per scene", file=sys.stderr)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        if args.command == "bench":
+            return command_bench(args, argv[1:] if argv is not None else None)
         if args.command == "view":
             from app.viewer.app import ViewerError
             try:

@@ -22,7 +22,9 @@ fi
 
 python3 -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
-.venv/bin/python -m pip install -q -e ".[test]"
+.venv/bin/python -m pip install -q -e ".[test,bench]"
+# The OIDN peer of `tlight bench` is optional: the bench reports without it.
+.venv/bin/python -m pip install -q -e ".[peer]" || echo "setup: pyoidn unavailable; tlight bench runs without the OIDN peer"
 
 if [ "${1:-}" != "--no-render" ]; then
     .venv/bin/tlight render assets/scenes/cornell.toml -o out/cornell.exr --frames 16

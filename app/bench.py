@@ -1,0 +1,516 @@
+"""`tlight bench`: what accuracy costs in time, per scene, encoding and setting.
+
+For each scene: a cached ground truth (the unbiased rgb encoding accumulated over many
+frames), each encoding's converged accumulation (its bias), then every configuration
+rendered and scored (relMSE, PSNR, SSIM, FLIP on the final image; relMSE on the
+demodulated lighting) and timed (GL timer queries per pass, wall time per frame; median
+over the measured frames, after warm-up frames on the same renderer). Writes results.csv,
+report.md and one error-vs-time plot per scene.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import hashlib
+import itertools
+import json
+import time as wallclock
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from app import __version__, tmath
+from app.metrics import psnr, rel_mse
+from app.output import tonemap
+from app.paths import SCENE_DIR, SHADER_DIR
+from app.renderer import Renderer
+from app.scene import Scene, load_scene
+
+DEFAULTS = {"encoding": "t", "projection": "document", "spp": 1, "frames": 16,
+            "atrous_iterations": 5, "precision": "fp16", "variance": "moments"}
+AXES = {
+    "encoding": ["t", "sh", "rgb"],
+    "projection": ["document", "quarter", "hemisphere", "document_scale_free"],
+    "spp": [1, 2, 4],
+    "frames": [1, 4, 16, 64],
+    "atrous_iterations": [0, 1, 2, 3, 4, 5],
+    "precision": ["fp16", "fp32"],
+    "variance": ["moments", "t"],
+}
+QUICK_AXES = {"encoding": ["t", "sh", "rgb"], "frames": [1, 4]}
+FLICKER_FRAMES = 4  # the animated scene's last frames scored for temporal flicker
+
+
+@dataclass(frozen=True)
+class Config:
+    label: str
+    axis: str
+    values: dict           # the DEFAULTS keys, all set
+    method: str = "svgf"   # "svgf", "accumulate" (no denoiser) or "oidn" (the peer)
+
+    @property
+    def frames(self) -> int:
+        return int(self.values["frames"])
+
+    def settings_changes(self) -> dict:
+        changes = {k: v for k, v in self.values.items() if k != "frames"}
+        changes["denoise"] = "svgf" if self.method == "svgf" else "none"
+        return changes
+
+
+def _label(values: dict, method: str) -> str:
+    encoding = values["encoding"]
+    if encoding == "t":
+        encoding = f"t/{values['projection']}"
+    parts = [encoding, f"{values['frames']}f"]
+    if method == "svgf":
+        parts.append(f"a{values['atrous_iterations']}")
+    else:
+        parts.append(method)
+    for key in ("spp", "precision", "variance"):
+        if values[key] != DEFAULTS[key]:
+            parts.append(f"{key}={values[key]}")
+    return " ".join(parts)
+
+
+def configurations(quick: bool, oidn: bool) -> list[Config]:
+    """The defaults, each axis varied alone, then combinations for the Pareto front, plain
+    accumulation, and the OIDN peer."""
+    seen: dict[str, Config] = {}
+
+    def add(axis: str, method: str = "svgf", **changes: object) -> None:
+        values = {**DEFAULTS, **changes}
+        if values["encoding"] != "t":
+            values["projection"] = "document"  # projections are t's axis only
+            if values["variance"] == "t" and values["encoding"] == "rgb":
+                return
+        label = _label(values, method)
+        seen.setdefault(label, Config(label, axis, values, method))
+
+    add("defaults")
+    for axis, options in (QUICK_AXES if quick else AXES).items():
+        for option in options:
+            add(axis, **{axis: option})
+    if not quick:
+        for encoding, projection in (("t", "hemisphere"), ("t", "document"), ("sh", "document"),
+                                     ("rgb", "document")):
+            for frames in (4, 16):
+                for iterations in (2, 5):
+                    add("combined", encoding=encoding, projection=projection, frames=frames,
+                        atrous_iterations=iterations)
+        for frames in (1, 4, 16, 64):
+            add("accumulation", "accumulate", encoding="rgb", frames=frames)
+    else:
+        add("accumulation", "accumulate", encoding="rgb", frames=4)
+    if oidn:
+        add("peer", "oidn", encoding="rgb", frames=1)
+    return list(seen.values())
+
+
+# --- ground truth --------------------------------------------------------------------------
+
+def renderer_version() -> str:
+    """Changes whenever a shader or the package's Python changes."""
+    digest = hashlib.sha256(__version__.encode())
+    for root in (SHADER_DIR, Path(__file__).parent):
+        for path in sorted(root.rglob("*")):
+            if path.suffix in (".glsl", ".comp", ".vert", ".frag", ".py"):
+                digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def scene_key(scene: Scene, size: tuple[int, int], frames: int) -> str:
+    digest = hashlib.sha256(scene.path.read_bytes())
+    digest.update(f"{size}{frames}{renderer_version()}".encode())
+    return digest.hexdigest()[:16]
+
+
+def _accumulated(ctx, scene: Scene, size, frames: int, time: float, seed: int,
+                 encoding: str) -> dict[str, np.ndarray]:
+    settings = dataclasses.replace(scene.settings, width=size[0], height=size[1],
+                                   encoding=encoding, seed=seed, precision="fp32")
+    renderer = Renderer(ctx, scene, settings, accumulate=True)
+    try:
+        renderer.run(frames, time=time)
+        return {k: v for k, (v, _) in renderer.layers().items()}
+    finally:
+        renderer.release()
+
+
+@dataclass
+class Truth:
+    beauty: np.ndarray
+    irradiance: np.ndarray
+    covered: np.ndarray
+    noise_rel_mse: float                      # the reference's own error estimate
+    converged: dict[str, np.ndarray]          # "t/<projection>", "sh", "rgb" -> irradiance
+    flicker_beauty: list[np.ndarray] = field(default_factory=list)
+
+
+def ground_truth(ctx, scene: Scene, size, frames: int, time: float, cache: Path,
+                 flicker_times: list[float]) -> Truth:
+    """rgb accumulated over `frames` frames in two independent halves (their difference
+    measures the reference's own noise), plus t's accumulation projected every way."""
+    path = cache / f"{scene.path.stem}_{size[0]}x{size[1]}_{scene_key(scene, size, frames)}.npz"
+    if path.exists():
+        data = np.load(path)
+        converged = {k[10:]: data[k] for k in data.files if k.startswith("converged_")}
+        flicker = [data[f"flicker_{i}"] for i in range(len(flicker_times))]
+        return Truth(data["beauty"], data["irradiance"], data["covered"],
+                     float(data["noise"]), converged, flicker)
+    halves = [_accumulated(ctx, scene, size, frames // 2, time, seed, "rgb")
+              for seed in (1001, 1002)]
+    beauty = (halves[0]["beauty"] + halves[1]["beauty"]) / 2
+    irradiance = (halves[0]["irradiance"] + halves[1]["irradiance"]) / 2
+    covered = halves[0]["mesh_id"][..., 0] >= 0
+    # Independent halves: relMSE(a, b) ~ 2 var(half) ~ 4 var(mean of both).
+    noise = rel_mse(halves[0]["irradiance"][covered], halves[1]["irradiance"][covered]) / 4
+    t = _accumulated(ctx, scene, size, frames // 2, time, 1003, "t")
+    signal = tmath.T(t["T.v_I"].astype(np.float64), t["T.CoCg"].astype(np.float64))
+    converged = {"rgb": irradiance, "sh": tmath.project_SH_irradiance(signal, t["normal"])}
+    for projection in AXES["projection"]:
+        converged[f"t/{projection}"] = tmath.project_irradiance(
+            signal, t["normal"], t["normal_geometric"], projection)
+    flicker = [_accumulated(ctx, scene, size, max(frames // 8, 16), ft, 1004, "rgb")["beauty"]
+               for ft in flicker_times]
+    cache.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez_compressed(tmp, beauty=beauty, irradiance=irradiance, covered=covered, noise=noise,
+                        **{f"converged_{k}": v for k, v in converged.items()},
+                        **{f"flicker_{i}": f for i, f in enumerate(flicker)})
+    tmp.replace(path)
+    return Truth(beauty, irradiance, covered, noise, converged, flicker)
+
+
+# --- one configuration ---------------------------------------------------------------------
+
+def image_metrics(image: np.ndarray, reference: np.ndarray, covered: np.ndarray) -> dict:
+    from flip_evaluator import evaluate as flip
+    from skimage.metrics import structural_similarity
+
+    display, display_ref = tonemap(image) / 255.0, tonemap(reference) / 255.0
+    return {
+        "rel_mse": rel_mse(image[covered], reference[covered]),
+        "psnr": psnr(image[covered], reference[covered]),
+        "ssim": float(structural_similarity(display, display_ref, channel_axis=-1,
+                                            data_range=1.0)),
+        "flip": float(flip(np.ascontiguousarray(reference, np.float32),
+                           np.ascontiguousarray(np.maximum(image, 0), np.float32), "HDR")[1]),
+    }
+
+
+def _flicker(frames: list[np.ndarray], references: list[np.ndarray]) -> float:
+    """Mean frame-to-frame change of the result minus that of the reference sequence,
+    relative to the reference's mean."""
+    def mean_change(sequence: list[np.ndarray]) -> float:
+        return float(np.mean([np.abs(b - a).mean() for a, b in itertools.pairwise(sequence)]))
+
+    return (mean_change(frames) - mean_change(references)) / float(np.mean(references))
+
+
+def run_config(ctx, scene: Scene, size, config: Config, truth: Truth, warmup: int) -> dict:
+    accumulate = config.method == "accumulate"
+    settings = dataclasses.replace(scene.settings, width=size[0], height=size[1],
+                                   **config.settings_changes())
+    renderer = Renderer(ctx, scene, settings, accumulate=accumulate)
+    fps = scene.settings.fps
+    kept: list[np.ndarray] = []
+    try:
+        renderer.run(warmup, time=0.0)  # JIT and uploads, then a fresh history
+        renderer.reset_history()
+        if accumulate:
+            renderer.configure(settings)  # the mean restarts too
+        renderer.timers.frames.clear()
+        renderer.stats.wall_ms.clear()
+        for index in range(config.frames):
+            renderer.render(0.0 if accumulate else index / fps)
+            if index >= config.frames - FLICKER_FRAMES:
+                kept.append(renderer.read("beauty")[..., :3])
+        layers = {k: v for k, (v, _) in renderer.layers().items()}
+        per_pass = renderer.timers.median_ms(skip_warmup=False)
+        wall_ms = float(np.median(renderer.stats.wall_ms))
+        memory = sum(t.width * t.height * t.components * (2 if t.dtype == "f2" else 4)
+                     for t in renderer.pool.textures.values()) / (size[0] * size[1])
+    finally:
+        renderer.release()
+    beauty, irradiance = layers["beauty"], layers["irradiance"]
+    if config.method == "oidn":
+        import pyoidn
+
+        start = wallclock.perf_counter()
+        beauty = pyoidn.denoise(np.ascontiguousarray(beauty, np.float32),
+                                albedo=np.ascontiguousarray(layers["albedo"], np.float32),
+                                normal=np.ascontiguousarray(layers["normal"], np.float32),
+                                hdr=True)
+        per_pass["oidn (CPU)"] = (wallclock.perf_counter() - start) * 1e3
+        wall_ms += per_pass["oidn (CPU)"]
+        irradiance = None
+    row = {"label": config.label, "axis": config.axis, "method": config.method,
+           **config.values, "gpu_ms": sum(per_pass.values()), "wall_ms": wall_ms,
+           "bytes_per_pixel": memory,
+           **{f"final_{k}": v for k, v in image_metrics(beauty, truth.beauty,
+                                                         truth.covered).items()},
+           "lighting_rel_mse": (rel_mse(irradiance[truth.covered],
+                                        truth.irradiance[truth.covered])
+                                if irradiance is not None else float("nan")),
+           "passes_ms": json.dumps({k: round(v, 3) for k, v in per_pass.items()})}
+    if truth.flicker_beauty and config.frames == DEFAULTS["frames"] and not accumulate:
+        row["flicker"] = _flicker(kept, truth.flicker_beauty)
+    return row
+
+
+# --- scaling -------------------------------------------------------------------------------
+
+def _frame_ms(ctx, scene: Scene, size, frames: int = 3, **changes) -> dict[str, float]:
+    renderer = Renderer(ctx, scene, dataclasses.replace(scene.settings, width=size[0],
+                                                        height=size[1], **changes))
+    try:
+        renderer.run(frames + 1)
+        passes = renderer.timers.median_ms()
+        return {"frame": sum(passes.values()), **passes}
+    finally:
+        renderer.release()
+
+
+MESHES = (("teapot", "../meshes/teapot/teapot.obj", 0.35),
+          ("bunny_16k", "../meshes/bunny/bunny_16k.ply", 6.0),
+          ("sponza", "../meshes/sponza/sponza.obj", 0.1),
+          ("bunny_69k", "../meshes/bunny/stanford-bunny.obj", 6.0))
+TRIANGLE_SCENE = """
+[render]
+bounces = 1
+[camera]
+position = [0.0, 1.5, 3.0]
+target = [0.0, 0.5, 0.0]
+fov = 50.0
+[materials.grey]
+albedo = [0.6, 0.6, 0.6]
+[[meshes]]
+primitive = "plane"
+size = [8.0, 8.0]
+material = "grey"
+[[meshes]]
+file = "{file}"
+scale = {scale}
+material = "grey"
+[sun]
+direction = [0.3, 1.0, 0.2]
+irradiance = [3.0, 3.0, 3.0]
+[sky]
+type = "constant"
+radiance = [0.2, 0.25, 0.3]
+"""
+
+
+def scaling(ctx, quick: bool, work: Path) -> dict:
+    """Frame time against pixel count (Cornell box) and the lighting pass against triangle
+    count (one mesh on a floor under sun and sky, one bounce)."""
+    cornell = load_scene(SCENE_DIR / "cornell.toml")
+    sides = (64, 128) if quick else (128, 256, 512, 1024)
+    pixels = {side: _frame_ms(ctx, cornell, (side, side), frames=1 if side > 512 else 3)
+              for side in tqdm(sides, desc="pixel scaling", leave=False)}
+    triangles = {}
+    for name, file, scale in tqdm(MESHES[:1] if quick else MESHES, desc="triangle scaling",
+                                  leave=False):
+        path = work / "cache" / f"triangles_{name}.toml"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(TRIANGLE_SCENE.format(file=(SCENE_DIR / file).resolve(), scale=scale))
+        scene = load_scene(path)
+        triangles[name] = {"triangles": scene.triangle_count,
+                           "lighting_ms": _frame_ms(ctx, scene, (128, 128), denoise="none")[
+                               "lighting"]}
+    memory = {}
+    for encoding in AXES["encoding"]:
+        for precision in AXES["precision"]:
+            renderer = Renderer(ctx, cornell, dataclasses.replace(
+                cornell.settings, width=8, height=8, encoding=encoding, precision=precision))
+            signal = sum(renderer.pool[n].components * (2 if renderer.pool[n].dtype == "f2"
+                                                         else 4)
+                         for n in renderer.pool.textures if n.startswith("T_"))
+            total = sum(t.components * (2 if t.dtype == "f2" else 4)
+                        for t in renderer.pool.textures.values())
+            memory[f"{encoding}/{precision}"] = {"signal_bytes": signal, "all_bytes": total}
+            renderer.release()
+    return {"pixels": pixels, "triangles": triangles, "memory_per_pixel": memory}
+
+
+# --- report --------------------------------------------------------------------------------
+
+def pareto(rows: list[dict], x: str, y: str) -> list[dict]:
+    """Rows no other row beats on both x and y (lower is better), by x."""
+    front, best = [], float("inf")
+    for row in sorted(rows, key=lambda r: (r[x], r[y])):
+        if row[y] < best:
+            front.append(row)
+            best = row[y]
+    return front
+
+
+def plot(scene: str, rows: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 6))
+    colours = {"t": "tab:blue", "sh": "tab:orange", "rgb": "tab:green"}
+    for row in rows:
+        colour = "tab:red" if row["method"] == "oidn" else colours[row["encoding"]]
+        marker = "s" if row["method"] != "svgf" else "o"
+        ax.scatter(row["wall_ms"], row["final_rel_mse"], c=colour, marker=marker, s=18)
+        ax.annotate(row["label"], (row["wall_ms"], row["final_rel_mse"]), fontsize=6,
+                    xytext=(3, 2), textcoords="offset points")
+    front = pareto(rows, "wall_ms", "final_rel_mse")
+    ax.plot([r["wall_ms"] for r in front], [r["final_rel_mse"] for r in front], "k--", lw=0.8,
+            label="Pareto front")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("milliseconds per frame (wall, median)")
+    ax.set_ylabel("relMSE of the final image vs ground truth")
+    ax.set_title(f"{scene}: error vs time per frame (o SVGF, s no denoiser / OIDN; "
+                 "blue t, orange sh, green rgb, red OIDN)", fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def headline(results: dict[str, list[dict]], threshold: float) -> list[str]:
+    """Per scene and encoding: the best error among configurations whose frame costs at most
+    1.25x the default 1-spp frame, and the time to reach `threshold` (frames x frame time)."""
+    lines = ["| scene | encoding | best relMSE at ~1-spp frame cost | configuration | "
+             f"time to relMSE <= {threshold} | configuration |", "|---|---|---|---|---|---|"]
+    for scene, rows in results.items():
+        default = next(r for r in rows if r["axis"] == "defaults")
+        budget = 1.25 * default["wall_ms"]
+        for encoding in ("t", "sh", "rgb"):
+            mine = [r for r in rows if r["encoding"] == encoding and r["method"] == "svgf"]
+            cheap = [r for r in mine if r["wall_ms"] <= budget] or mine
+            best = min(cheap, key=lambda r: r["final_rel_mse"])
+            reaching = [r for r in mine if r["final_rel_mse"] <= threshold]
+            fastest = min(reaching, key=lambda r: r["frames"] * r["wall_ms"], default=None)
+            reach = (f"{fastest['frames'] * fastest['wall_ms'] / 1e3:.1f} s | "
+                     f"{fastest['label']}" if fastest else "not reached | -")
+            lines.append(f"| {scene} | {encoding} | {best['final_rel_mse']:.4f} | "
+                         f"{best['label']} | {reach} |")
+    return lines
+
+
+def write_report(out: Path, results: dict[str, list[dict]], truths: dict[str, Truth],
+                 scaling_results: dict, size, device: str, command: str,
+                 threshold: float) -> list[str]:
+    rows = [r for scene_rows in results.values() for r in scene_rows]
+    columns = list(dict.fromkeys(k for r in rows for k in r))
+    with (out / "results.csv").open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=["scene", *columns])
+        writer.writeheader()
+        for scene, scene_rows in results.items():
+            for r in scene_rows:
+                writer.writerow({"scene": scene, **r})
+    head = headline(results, threshold)
+    lines = [f"# tlight bench ({device})", "", f"Made by `{command}`, {size[0]}x{size[1]}. "
+             "Errors are against the ground truth (the rgb encoding accumulated; its own noise "
+             "is given per scene); times are medians over the measured frames after warm-up "
+             "frames on the same renderer, wall clock per frame and GL timer queries per "
+             "pass. relMSE and PSNR on covered pixels, SSIM on the tonemapped image, FLIP "
+             "(HDR) on the linear image.", "", "## Headline", "", *head, ""]
+    for scene, scene_rows in results.items():
+        truth = truths[scene]
+        smallest = min(r["final_rel_mse"] for r in scene_rows)
+        covered = truth.covered
+        biases = ", ".join(f"{k} {rel_mse(v[covered], truth.irradiance[covered]):.4f}"
+                           for k, v in truth.converged.items())
+        lines += [f"## {scene}", "", f"![{scene}]({scene}.png)", "",
+                  f"Ground truth noise (relMSE, from two independent halves): "
+                  f"{truth.noise_rel_mse:.2e}; the smallest error reported is {smallest:.2e} "
+                  f"({smallest / max(truth.noise_rel_mse, 1e-30):.0f}x larger).", "",
+                  "Converged bias of each encoding/projection (its own accumulation vs the "
+                  f"ground truth, relMSE of the lighting): {biases}", "",
+                  "| configuration | axis | frames | final relMSE | PSNR | SSIM | FLIP | "
+                  "lighting relMSE | flicker | GPU ms/frame | wall ms/frame |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+        for r in scene_rows:
+            flicker = f"{r['flicker']:.4f}" if "flicker" in r else "-"
+            lines.append(f"| {r['label']} | {r['axis']} | {r['frames']} | "
+                         f"{r['final_rel_mse']:.4f} | {r['final_psnr']:.2f} | "
+                         f"{r['final_ssim']:.4f} | {r['final_flip']:.4f} | "
+                         f"{r['lighting_rel_mse']:.4f} | {flicker} | {r['gpu_ms']:.1f} | "
+                         f"{r['wall_ms']:.1f} |")
+        lines.append("")
+        plot(scene, scene_rows, out / f"{scene}.png")
+    lines += ["## Scaling", "", "Frame time (GPU ms, default settings) against pixels, "
+              "Cornell box:", "", "| size | frame | lighting | denoiser (temporal + variance "
+              "+ a-trous) |", "|---|---|---|---|"]
+    for side, p in scaling_results["pixels"].items():
+        denoiser = sum(v for k, v in p.items() if k in ("temporal", "variance")
+                       or k.startswith("atrous"))
+        lines.append(f"| {side}x{side} | {p['frame']:.1f} | {p['lighting']:.1f} | "
+                     f"{denoiser:.1f} |")
+    lines += ["", "Lighting pass (GPU ms at 128x128, one bounce, sun + sky) against "
+              "triangles:", "", "| mesh | triangles | lighting ms |", "|---|---|---|"]
+    for name, t in scaling_results["triangles"].items():
+        lines.append(f"| {name} | {t['triangles']} | {t['lighting_ms']:.1f} |")
+    lines += ["", "Memory per pixel (bytes): the signal's textures (noisy, history, "
+              "temporal, a-trous ping-pong) and every texture of the frame:", "",
+              "| encoding/precision | signal | all |", "|---|---|---|"]
+    for key, m in scaling_results["memory_per_pixel"].items():
+        lines.append(f"| {key} | {m['signal_bytes']} | {m['all_bytes']} |")
+    (out / "report.md").write_text("\n".join(lines) + "\n")
+    return head
+
+
+def update_readme(readme: Path, head: list[str], command: str) -> None:
+    """Replace the README's section between the bench markers with the headline table."""
+    begin, end = "<!-- bench:begin -->", "<!-- bench:end -->"
+    text = readme.read_text()
+    if begin not in text or end not in text:
+        raise ValueError(f"{readme}: no {begin} ... {end} section to update")
+    section = "\n".join([begin, f"*Generated by `{command}`; do not edit by hand.*", "",
+                          *head, "", end])
+    readme.write_text(text[:text.index(begin)] + section + text[text.index(end) + len(end):])
+
+
+def run_bench(ctx, scenes: list[Path], size: tuple[int, int], out: Path, quick: bool,
+              command: str, readme: Path | None) -> Path:
+    try:
+        import pyoidn  # noqa: F401
+        oidn = True
+    except ImportError:
+        oidn = False
+    configs = configurations(quick, oidn)
+    reference_frames = 64 if quick else 512
+    warmup = 1 if quick else 2
+    out.mkdir(parents=True, exist_ok=True)
+    cache = out / "cache"
+    results: dict[str, list[dict]] = {}
+    truths: dict[str, Truth] = {}
+    progress = tqdm(total=len(configs) * len(scenes), desc="configurations", unit="config")
+    for path in scenes:
+        scene = load_scene(path)
+        name = path.stem
+        flicker_times = ([(DEFAULTS["frames"] - FLICKER_FRAMES + i) / scene.settings.fps
+                          for i in range(FLICKER_FRAMES)] if scene.animated else [])
+        time = (DEFAULTS["frames"] - 1) / scene.settings.fps if scene.animated else 0.0
+        truths[name] = ground_truth(ctx, scene, size, reference_frames, time, cache,
+                                    flicker_times)
+        results[name] = []
+        for config in configs:
+            progress.set_postfix_str(f"{name}: {config.label}")
+            if scene.animated and config.frames != DEFAULTS["frames"]:
+                # Only the default frame count ends at the ground truth's animation time.
+                progress.update(1)
+                continue
+            results[name].append(run_config(ctx, scene, size, config, truths[name], warmup))
+            progress.update(1)
+    progress.close()
+    scaling_results = scaling(ctx, quick, out)
+    (out / "scaling.json").write_text(json.dumps(scaling_results, indent=1))
+    head = write_report(out, results, truths, scaling_results, size,
+                        ctx.info["GL_RENDERER"], command, threshold=0.05)
+    if readme is not None:
+        update_readme(readme, head, command)
+    return out / "report.md"
