@@ -1,0 +1,79 @@
+"""`tlight bench --quick`: the report is computed from the runs (not that they are fast)."""
+
+from __future__ import annotations
+
+import csv
+import math
+import re
+
+import pytest
+
+from app import bench
+from app.cli import main
+from app.paths import SCENE_DIR
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory) -> dict:
+    out = tmp_path_factory.mktemp("bench")
+    readme = out / "README.md"
+    readme.write_text("intro\n<!-- bench:begin -->\nold\n<!-- bench:end -->\nrest\n")
+    assert main(["bench", "--quick", "--out", str(out), "--readme", str(readme)]) == 0
+    with (out / "results.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    return {"out": out, "rows": rows, "report": (out / "report.md").read_text(),
+            "readme": readme.read_text()}
+
+
+def test_every_configuration_was_measured(quick) -> None:
+    rows = quick["rows"]
+    labels = {r["label"] for r in rows}
+    assert {"t/document 16f a5", "sh 16f a5", "rgb 16f a5", "rgb 4f accumulate"} <= labels
+    for r in rows:
+        for key in ("final_rel_mse", "final_psnr", "final_ssim", "final_flip", "gpu_ms",
+                    "wall_ms"):
+            assert math.isfinite(float(r[key])), (r["label"], key)
+        assert float(r["wall_ms"]) > 0 and float(r["bytes_per_pixel"]) > 0
+    # Computed, not constant: the configurations' errors and times differ.
+    assert len({r["final_rel_mse"] for r in rows}) == len(rows)
+    assert len({r["gpu_ms"] for r in rows}) > 1
+
+
+def test_report_and_readme_agree_with_the_csv(quick) -> None:
+    report, rows = quick["report"], quick["rows"]
+    for r in rows:
+        assert f"| {r['label']} | {r['axis']} | {r['frames']} | {float(r['final_rel_mse']):.4f} |" \
+            in report
+    svgf = [r for r in rows if r["method"] == "svgf"]
+    default = next(r for r in rows if r["axis"] == "defaults")
+    for encoding in ("t", "sh", "rgb"):
+        mine = [r for r in svgf if r["encoding"] == encoding]
+        cheap = [r for r in mine if float(r["wall_ms"]) <= 1.25 * float(default["wall_ms"])]
+        best = min(cheap or mine, key=lambda r: float(r["final_rel_mse"]))
+        line = next(ln for ln in report.splitlines() if ln.startswith(f"| cornell | {encoding} |"))
+        assert f"{float(best['final_rel_mse']):.4f}" in line
+        assert line in quick["readme"], "README headline is the report's"
+    assert quick["readme"].startswith("intro\n<!-- bench:begin -->")
+    assert "old" not in quick["readme"] and quick["readme"].endswith("rest\n")
+    assert (quick["out"] / "cornell.png").stat().st_size > 10_000
+    noise = float(re.search(r"two independent halves\): ([0-9.e+-]+)", report).group(1))
+    assert 0 < noise < 0.05
+
+
+def test_ground_truth_cache_follows_scene_and_renderer(quick, tmp_path, monkeypatch) -> None:
+    cached = list((quick["out"] / "cache").glob("cornell_64x64_*.npz"))
+    assert len(cached) == 1
+    scene = bench.load_scene(SCENE_DIR / "cornell.toml")
+    assert cached[0].stem.endswith(bench.scene_key(scene, (64, 64), 64))
+    copy = tmp_path / "cornell.toml"
+    copy.write_text((SCENE_DIR / "cornell.toml").read_text().replace(
+        "../meshes/", str(SCENE_DIR.parent / "meshes") + "/") + "\n# edited\n")
+    assert bench.scene_key(bench.load_scene(copy), (64, 64), 64) != bench.scene_key(
+        scene, (64, 64), 64)
+    monkeypatch.setattr(bench, "__version__", "changed")
+    assert bench.scene_key(scene, (64, 64), 64) != cached[0].stem.rsplit("_", 1)[1]
+
+
+def test_unknown_scene_is_one_line(capsys) -> None:
+    assert main(["bench", "nosuchscene", "--quick"]) == 2
+    assert "nosuchscene: no such scene file" in capsys.readouterr().err
