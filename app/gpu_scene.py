@@ -78,9 +78,10 @@ class GpuScene:
     def __init__(self, ctx: moderngl.Context, scene: Scene) -> None:
         self.ctx = ctx
         self.scene = scene
-        self.bounce_albedo: list[np.ndarray] = []
         self.meshes: list[GpuMesh] = []
-        self._textures: list[moderngl.Texture] = []
+        # Per material: its textures, loaded once, and the albedo bounce rays see.
+        self._textures: dict[tuple[int, str], moderngl.Texture] = {}
+        self.bounce_albedo = [self._bounce_albedo(i) for i in range(len(scene.materials))]
         for index, mesh in enumerate(scene.meshes):
             self.meshes.append(self._upload_mesh(index, mesh))
         self._add_light_geometry()
@@ -110,17 +111,22 @@ class GpuScene:
         if needs_uv and mesh.uvs is None:
             raise SceneError(f"{self.scene.path}: meshes[{index}]: material {material.name!r} "
                              "uses a texture but the mesh has no UVs")
-        if material.albedo_texture is not None:
-            gpu.albedo_texture, mean = _load_texture(self.ctx, material.albedo_texture, "srgb")
-            self._textures.append(gpu.albedo_texture)
-        else:
-            mean = np.ones(3)
-        if material.normal_map is not None and material.normal_map.kind == "texture":
-            gpu.normal_texture, _ = _load_texture(self.ctx, material.normal_map.texture, "linear")
-            self._textures.append(gpu.normal_texture)
-        # Bounce rays see the material's albedo times its texture's mean colour.
-        self.bounce_albedo.append(material.albedo * mean)
+        gpu.albedo_texture = self._textures.get((mesh.material, "albedo"))
+        gpu.normal_texture = self._textures.get((mesh.material, "normal"))
         return gpu
+
+    def _bounce_albedo(self, index: int) -> np.ndarray:
+        """Load the material's textures; bounce rays see its albedo times the albedo
+        texture's mean colour (they carry no UVs)."""
+        material = self.scene.materials[index]
+        mean = np.ones(3)
+        if material.albedo_texture is not None:
+            self._textures[index, "albedo"], mean = _load_texture(
+                self.ctx, material.albedo_texture, "srgb")
+        if material.normal_map is not None and material.normal_map.kind == "texture":
+            self._textures[index, "normal"], _ = _load_texture(
+                self.ctx, material.normal_map.texture, "linear")
+        return material.albedo * mean
 
     def _add_light_geometry(self) -> None:
         for positions, normals, indices, one_sided, radiance in _light_meshes(self.scene):
@@ -140,11 +146,9 @@ class GpuScene:
 
     # --- ray tracing ---------------------------------------------------------------------
     def _material_block(self) -> bytes:
+        """Per material index: (bounce albedo, 0), (emission, 0)."""
         rows = [np.concatenate([[*albedo, 0.0], [*m.emission, 0.0]])
-                for albedo, m in zip(self.bounce_albedo, self.scene.materials, strict=False)]
-        # Materials used by no mesh still need a row, so material indices stay valid.
-        for m in self.scene.materials[len(rows):]:
-            rows.append(np.concatenate([[*m.albedo, 0.0], [*m.emission, 0.0]]))
+                for albedo, m in zip(self.bounce_albedo, self.scene.materials, strict=True)]
         return np.asarray(rows or [np.zeros(8)], np.float32).tobytes()
 
     def area_light_power(self) -> np.ndarray:
@@ -208,7 +212,7 @@ class GpuScene:
         for mesh in self.meshes:
             for buffer in (mesh.positions, mesh.normals, mesh.uvs, mesh.indices):
                 buffer.release()
-        for obj in [*self._textures, self.materials, self.lights, self.bvh_nodes,
+        for obj in [*self._textures.values(), self.materials, self.lights, self.bvh_nodes,
                     self.bvh_triangles]:
             if obj is not None:
                 obj.release()
