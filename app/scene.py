@@ -8,6 +8,7 @@ unless said otherwise. Every problem with a scene file raises SceneError with on
 from __future__ import annotations
 
 import bisect
+import logging
 import math
 import os
 import tomllib
@@ -42,6 +43,10 @@ from app.settings import (
     settings_from_table,
     show,
 )
+
+# trimesh logs optional-dependency fallbacks (with tracebacks) as warnings; problems that
+# matter reach the user as SceneError instead.
+logging.getLogger("trimesh").setLevel(logging.ERROR)
 
 __all__ = [
     "Camera", "Keyframe", "Material", "Mesh", "NormalMap", "QuadLight", "Scene", "SceneError",
