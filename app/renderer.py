@@ -215,17 +215,17 @@ class Renderer:
         # Stages of the denoiser, as irradiance on the shading normal.
         stages = {"noisy": "T_noisy", "temporal": "T_temporal", "denoised": self.t_source}
         if "temporal" in self.plan.passes:
+            normals = layers["normal"][0], layers["normal_geometric"][0]
             for layer, name in stages.items():
-                layers[layer] = (self.irradiance_of(name), None)
+                layers[layer] = (self.irradiance_of(name, *normals), None)
             layers["variance"] = (read("variance"), ("V",))
             layers["history_length"] = (read("history_length"), ("N",))
         return layers
 
-    def irradiance_of(self, name: str) -> np.ndarray:
+    def irradiance_of(self, name: str, normal: np.ndarray, geometric: np.ndarray
+                      ) -> np.ndarray:
         """A signal projected onto the shading normal with this renderer's projection."""
         v_I, CoCg = self._signal(name)
-        normal = self.read("normal_shading")[..., :3]
-        geometric = self.read("normal_geometric")[..., :3]
         return signal_irradiance(tmath.T(v_I.astype(np.float64), CoCg.astype(np.float64)),
                                  normal, geometric, self.settings.encoding,
                                  self.settings.projection).astype(np.float32)

@@ -166,7 +166,7 @@ def build_report(name: str, triangles: np.ndarray) -> tuple[dict, Bvh]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path("out/bench_bvh.json"))
+    parser.add_argument("--out", type=Path, default=Path("docs/bench/bvh.json"))
     parser.add_argument("--backend", default="egl", choices=["egl", "osmesa", "auto"])
     parser.add_argument("--side", type=int, default=256, help="rays = side * side")
     args = parser.parse_args()

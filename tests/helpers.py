@@ -25,8 +25,10 @@ def render_layers(ctx: moderngl.Context, scene: Scene | Path, accumulate: bool =
         scene = load_scene(scene)
     settings = dataclasses.replace(scene.settings, **overrides)
     renderer = Renderer(ctx, scene, settings, accumulate=accumulate)
+    if accumulate and time is None:
+        time = 0.0  # a mean over frames at one animation time
     try:
-        renderer.run(settings.frames, time=time if time is not None or not accumulate else 0.0)
+        renderer.run(settings.frames, time=time)
         return {name: pixels for name, (pixels, _) in renderer.layers().items()}
     finally:
         renderer.release()
