@@ -211,7 +211,11 @@ def _flicker(frames: list[np.ndarray], references: list[np.ndarray]) -> float:
     return (mean_change(frames) - mean_change(references)) / float(np.mean(references))
 
 
-def run_config(ctx, scene: Scene, size, config: Config, truth: Truth, warmup: int) -> dict:
+def run_config(ctx, scene: Scene, size, config: Config, truth: Truth, warmup: int,
+               truth_time: float) -> dict:
+    """truth_time: the animation time of the ground truth. SVGF runs frames 0..n-1 at
+    i / fps (n is the default frame count on animated scenes, so the last frame is at
+    truth_time); accumulation and the peer render every frame at truth_time."""
     accumulate = config.method == "accumulate"
     settings = dataclasses.replace(scene.settings, width=size[0], height=size[1],
                                    **config.settings_changes())
@@ -226,7 +230,7 @@ def run_config(ctx, scene: Scene, size, config: Config, truth: Truth, warmup: in
         renderer.timers.frames.clear()
         renderer.stats.wall_ms.clear()
         for index in range(config.frames):
-            renderer.render(0.0 if accumulate else index / fps)
+            renderer.render(truth_time if config.method != "svgf" else index / fps)
             if index >= config.frames - FLICKER_FRAMES:
                 kept.append(renderer.read("beauty")[..., :3])
         layers = {k: v for k, (v, _) in renderer.layers().items()}
@@ -500,11 +504,13 @@ def run_bench(ctx, scenes: list[Path], size: tuple[int, int], out: Path, quick: 
         results[name] = []
         for config in configs:
             progress.set_postfix_str(f"{name}: {config.label}")
-            if scene.animated and config.frames != DEFAULTS["frames"]:
+            if (scene.animated and config.method == "svgf"
+                    and config.frames != DEFAULTS["frames"]):
                 # Only the default frame count ends at the ground truth's animation time.
                 progress.update(1)
                 continue
-            results[name].append(run_config(ctx, scene, size, config, truths[name], warmup))
+            results[name].append(run_config(ctx, scene, size, config, truths[name], warmup,
+                                            time))
             progress.update(1)
     progress.close()
     scaling_results = scaling(ctx, quick, out)
