@@ -479,14 +479,14 @@ def update_readme(readme: Path, head: list[str], command: str) -> None:
 
 
 def run_bench(ctx, scenes: list[Path], size: tuple[int, int], out: Path, quick: bool,
-              command: str, readme: Path | None) -> Path:
+              command: str, readme: Path | None, reference_frames: int | None = None) -> Path:
     try:
         import pyoidn  # noqa: F401
         oidn = True
     except ImportError:
         oidn = False
     configs = configurations(quick, oidn)
-    reference_frames = 64 if quick else 512
+    reference_frames = reference_frames or (64 if quick else 512)
     warmup = 1 if quick else 2
     out.mkdir(parents=True, exist_ok=True)
     cache = out / "cache"
