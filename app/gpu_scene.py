@@ -12,8 +12,7 @@ from PIL import Image
 
 from app.bvh import build_bvh
 from app.scene import Material, Mesh, Scene, SceneError
-
-LUMA = np.array([0.25, 0.5, 0.25])  # the Y of YCoCg, as irradiance_to_T computes it
+from app.tmath import LUMA
 
 
 @dataclass

@@ -13,6 +13,8 @@ import numpy as np
 
 from app.settings import PROJECTIONS
 
+LUMA = np.array([0.25, 0.5, 0.25])  # the Y of YCoCg: irradiance_to_T's luma weights
+
 
 class T(NamedTuple):
     v_I: np.ndarray

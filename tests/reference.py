@@ -10,8 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from app import tmath
-
-LUMA = np.array([0.25, 0.5, 0.25])
+from app.tmath import LUMA
 
 
 def signal_luma(v_I: np.ndarray, CoCg: np.ndarray, ng: np.ndarray, encoding: str,

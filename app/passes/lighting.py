@@ -13,8 +13,7 @@ from app.passes.base import FrameState, Pass, TexturePool, groups, set_uniforms
 from app.passes.signal import signal_outputs, signal_units
 from app.scene import Scene
 from app.settings import RenderSettings
-
-LUMA = np.array([0.25, 0.5, 0.25])
+from app.tmath import LUMA
 
 
 def auto_exposure(scene: Scene) -> float:
