@@ -140,6 +140,14 @@ def _accumulated(ctx, scene: Scene, size, frames: int, time: float, seed: int,
         renderer.release()
 
 
+def reproject(layers: dict[str, np.ndarray], encoding: str, projection: str) -> np.ndarray:
+    """The T signal of rendered layers (T.v_I, T.CoCg, normals) as irradiance with another
+    encoding's projection: t and sh store the same signal, so one accumulation serves both."""
+    signal = tmath.T(layers["T.v_I"].astype(np.float64), layers["T.CoCg"].astype(np.float64))
+    return tmath.signal_irradiance(signal, layers["normal"], layers["normal_geometric"],
+                                   encoding, projection)
+
+
 @dataclass
 class Truth:
     beauty: np.ndarray
@@ -169,11 +177,8 @@ def ground_truth(ctx, scene: Scene, size, frames: int, time: float, cache: Path,
     # Independent halves: relMSE(a, b) ~ 2 var(half) ~ 4 var(mean of both).
     noise = rel_mse(halves[0]["irradiance"][covered], halves[1]["irradiance"][covered]) / 4
     t = _accumulated(ctx, scene, size, frames // 2, time, 1003, "t")
-    signal = tmath.T(t["T.v_I"].astype(np.float64), t["T.CoCg"].astype(np.float64))
-    converged = {"rgb": irradiance, "sh": tmath.project_SH_irradiance(signal, t["normal"])}
-    for projection in AXES["projection"]:
-        converged[f"t/{projection}"] = tmath.project_irradiance(
-            signal, t["normal"], t["normal_geometric"], projection)
+    converged = {"rgb": irradiance, "sh": reproject(t, "sh", "document"),
+                 **{f"t/{p}": reproject(t, "t", p) for p in AXES["projection"]}}
     flicker = [_accumulated(ctx, scene, size, max(frames // 8, 16), ft, 1004, "rgb")["beauty"]
                for ft in flicker_times]
     cache.mkdir(parents=True, exist_ok=True)

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from app import tmath
+from app.bench import reproject
 from app.gl.context import create_context, describe
 from app.metrics import rel_mse
 from app.paths import SCENE_DIR
@@ -44,12 +44,8 @@ def layers_after(ctx, scene, frames: int, time: float | None, accumulate: bool,
 
 
 def own_references(t_layers: dict, rgb: np.ndarray) -> dict[tuple[str, str], np.ndarray]:
-    signal = tmath.T(t_layers["T.v_I"].astype(np.float64), t_layers["T.CoCg"].astype(np.float64))
-    out = {}
-    for encoding, projection in CONFIGS:
-        out[encoding, projection] = rgb if encoding == "rgb" else tmath.signal_irradiance(
-            signal, t_layers["normal"], t_layers["normal_geometric"], encoding, projection)
-    return out
+    return {(encoding, projection): rgb if encoding == "rgb"
+            else reproject(t_layers, encoding, projection) for encoding, projection in CONFIGS}
 
 
 def main() -> None:

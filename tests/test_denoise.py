@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app import tmath
+from app.bench import reproject
 from app.metrics import rel_mse
 from app.paths import SCENE_DIR
 from app.scene import load_scene
@@ -36,10 +36,9 @@ def references(ctx) -> dict[str, dict[str, np.ndarray]]:
         scene = load_scene(SCENE_DIR / f"{name}.toml")
         t = render_layers(ctx, scene, accumulate=True, frames=REFERENCE_FRAMES, encoding="t",
                           **SIZE)
-        signal = tmath.T(t["T.v_I"].astype(np.float64), t["T.CoCg"].astype(np.float64))
         out[name] = {
             "t": t["irradiance"],
-            "sh": tmath.project_SH_irradiance(signal, t["normal"]),
+            "sh": reproject(t, "sh", "document"),
             "rgb": render_layers(ctx, scene, accumulate=True, frames=REFERENCE_FRAMES,
                                  encoding="rgb", **SIZE)["irradiance"],
         }
