@@ -1,8 +1,9 @@
 """`tlight bench`: what accuracy costs in time, per scene, encoding and setting.
 
-For each scene: a cached ground truth (the unbiased rgb encoding accumulated over many
-frames), each encoding's converged accumulation (its bias), then every configuration
-rendered and scored (relMSE, PSNR, SSIM, FLIP on the final image; relMSE on the
+For each scene: a cached ground truth (app/reference.py: the unbiased rgb encoding
+accumulated over many frames) and each encoding's converged accumulation (its bias); every
+configuration rendered, the truth refined until its own noise is far below their errors,
+then each scored (relMSE, PSNR, SSIM, FLIP on the final image; relMSE on the
 demodulated lighting) and timed (GL timer queries per pass, wall time per frame; median
 over the measured frames, after warm-up frames on the same renderer). Writes results.csv,
 report.md and one error-vs-time plot per scene.
@@ -12,20 +13,19 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import hashlib
 import itertools
 import json
 import time as wallclock
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
-from app import __version__, tmath
 from app.metrics import psnr, rel_mse
 from app.output import tonemap
-from app.paths import SCENE_DIR, SHADER_DIR
+from app.paths import SCENE_DIR
+from app.reference import PROJECTIONS, Reference, reference, refine
 from app.renderer import Renderer
 from app.scene import Scene, load_scene
 
@@ -33,7 +33,7 @@ DEFAULTS = {"encoding": "t", "projection": "document", "spp": 1, "frames": 16,
             "atrous_iterations": 5, "precision": "fp16", "variance": "moments"}
 AXES = {
     "encoding": ["t", "sh", "rgb"],
-    "projection": ["document", "quarter", "hemisphere", "document_scale_free"],
+    "projection": list(PROJECTIONS),
     "spp": [1, 2, 4],
     "frames": [1, 4, 16, 64],
     "atrous_iterations": [0, 1, 2, 3, 4, 5],
@@ -42,6 +42,9 @@ AXES = {
 }
 QUICK_AXES = {"encoding": ["t", "sh", "rgb"], "frames": [1, 4]}
 FLICKER_FRAMES = 4  # the animated scene's last frames scored for temporal flicker
+# The ground truth is refined until its own noise is this many times below the smallest
+# error it scores (on the final image and on the lighting), so it adds under 10% to each.
+NOISE_MARGIN = 10.0
 
 
 @dataclass(frozen=True)
@@ -110,86 +113,6 @@ def configurations(quick: bool, oidn: bool) -> list[Config]:
     return list(seen.values())
 
 
-# --- ground truth --------------------------------------------------------------------------
-
-def renderer_version() -> str:
-    """Changes whenever a shader or the package's Python changes."""
-    digest = hashlib.sha256(__version__.encode())
-    for root in (SHADER_DIR, Path(__file__).parent):
-        for path in sorted(root.rglob("*")):
-            if path.suffix in (".glsl", ".comp", ".vert", ".frag", ".py"):
-                digest.update(path.read_bytes())
-    return digest.hexdigest()[:16]
-
-
-def scene_key(scene: Scene, size: tuple[int, int], frames: int) -> str:
-    digest = hashlib.sha256(scene.path.read_bytes())
-    digest.update(f"{size}{frames}{renderer_version()}".encode())
-    return digest.hexdigest()[:16]
-
-
-def _accumulated(ctx, scene: Scene, size, frames: int, time: float, seed: int,
-                 encoding: str) -> dict[str, np.ndarray]:
-    settings = dataclasses.replace(scene.settings, width=size[0], height=size[1],
-                                   encoding=encoding, seed=seed, precision="fp32")
-    renderer = Renderer(ctx, scene, settings, accumulate=True)
-    try:
-        renderer.run(frames, time=time)
-        return {k: v for k, (v, _) in renderer.layers().items()}
-    finally:
-        renderer.release()
-
-
-def reproject(layers: dict[str, np.ndarray], encoding: str, projection: str) -> np.ndarray:
-    """The T signal of rendered layers (T.v_I, T.CoCg, normals) as irradiance with another
-    encoding's projection: t and sh store the same signal, so one accumulation serves both."""
-    signal = tmath.T(layers["T.v_I"].astype(np.float64), layers["T.CoCg"].astype(np.float64))
-    return tmath.signal_irradiance(signal, layers["normal"], layers["normal_geometric"],
-                                   encoding, projection)
-
-
-@dataclass
-class Truth:
-    beauty: np.ndarray
-    irradiance: np.ndarray
-    covered: np.ndarray
-    noise_rel_mse: float                      # the reference's own error estimate
-    converged: dict[str, np.ndarray]          # "t/<projection>", "sh", "rgb" -> irradiance
-    flicker_beauty: list[np.ndarray] = field(default_factory=list)
-
-
-def ground_truth(ctx, scene: Scene, size, frames: int, time: float, cache: Path,
-                 flicker_times: list[float]) -> Truth:
-    """rgb accumulated over `frames` frames in two independent halves (their difference
-    measures the reference's own noise), plus t's accumulation projected every way."""
-    path = cache / f"{scene.path.stem}_{size[0]}x{size[1]}_{scene_key(scene, size, frames)}.npz"
-    if path.exists():
-        data = np.load(path)
-        converged = {k[10:]: data[k] for k in data.files if k.startswith("converged_")}
-        flicker = [data[f"flicker_{i}"] for i in range(len(flicker_times))]
-        return Truth(data["beauty"], data["irradiance"], data["covered"],
-                     float(data["noise"]), converged, flicker)
-    halves = [_accumulated(ctx, scene, size, frames // 2, time, seed, "rgb")
-              for seed in (1001, 1002)]
-    beauty = (halves[0]["beauty"] + halves[1]["beauty"]) / 2
-    irradiance = (halves[0]["irradiance"] + halves[1]["irradiance"]) / 2
-    covered = halves[0]["mesh_id"][..., 0] >= 0
-    # Independent halves: relMSE(a, b) ~ 2 var(half) ~ 4 var(mean of both).
-    noise = rel_mse(halves[0]["irradiance"][covered], halves[1]["irradiance"][covered]) / 4
-    t = _accumulated(ctx, scene, size, frames // 2, time, 1003, "t")
-    converged = {"rgb": irradiance, "sh": reproject(t, "sh", "document"),
-                 **{f"t/{p}": reproject(t, "t", p) for p in AXES["projection"]}}
-    flicker = [_accumulated(ctx, scene, size, max(frames // 8, 16), ft, 1004, "rgb")["beauty"]
-               for ft in flicker_times]
-    cache.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp.npz")
-    np.savez_compressed(tmp, beauty=beauty, irradiance=irradiance, covered=covered, noise=noise,
-                        **{f"converged_{k}": v for k, v in converged.items()},
-                        **{f"flicker_{i}": f for i, f in enumerate(flicker)})
-    tmp.replace(path)
-    return Truth(beauty, irradiance, covered, noise, converged, flicker)
-
-
 # --- one configuration ---------------------------------------------------------------------
 
 def image_metrics(image: np.ndarray, reference: np.ndarray, covered: np.ndarray) -> dict:
@@ -216,9 +139,17 @@ def _flicker(frames: list[np.ndarray], references: list[np.ndarray]) -> float:
     return (mean_change(frames) - mean_change(references)) / float(np.mean(references))
 
 
-def run_config(ctx, scene: Scene, size, config: Config, truth: Truth, warmup: int,
-               truth_time: float) -> dict:
-    """truth_time: the animation time of the ground truth. SVGF runs frames 0..n-1 at
+@dataclass
+class Rendered:
+    row: dict                       # the configuration, its times, memory and flicker
+    beauty: np.ndarray
+    irradiance: np.ndarray | None   # None for the peer, which denoises the beauty only
+
+
+def run_config(ctx, scene: Scene, size, config: Config, flicker_reference: list[np.ndarray],
+               warmup: int, truth_time: float) -> Rendered:
+    """Renders and times one configuration; `score` measures it against the truth.
+    truth_time: the animation time of the ground truth. SVGF runs frames 0..n-1 at
     i / fps (n is the default frame count on animated scenes, so the last frame is at
     truth_time); accumulation and the peer render every frame at truth_time."""
     accumulate = config.method == "accumulate"
@@ -260,15 +191,42 @@ def run_config(ctx, scene: Scene, size, config: Config, truth: Truth, warmup: in
     row = {"label": config.label, "axis": config.axis, "method": config.method,
            **config.values, "gpu_ms": sum(per_pass.values()), "wall_ms": wall_ms,
            "bytes_per_pixel": memory,
-           **{f"final_{k}": v for k, v in image_metrics(beauty, truth.beauty,
-                                                         truth.covered).items()},
-           "lighting_rel_mse": (rel_mse(irradiance[truth.covered],
-                                        truth.irradiance[truth.covered])
-                                if irradiance is not None else float("nan")),
            "passes_ms": json.dumps({k: round(v, 3) for k, v in per_pass.items()})}
-    if truth.flicker_beauty and config.frames == DEFAULTS["frames"] and not accumulate:
-        row["flicker"] = _flicker(kept, truth.flicker_beauty)
-    return row
+    if flicker_reference and config.frames == DEFAULTS["frames"] and not accumulate:
+        row["flicker"] = _flicker(kept, flicker_reference)
+    return Rendered(row, beauty, irradiance)
+
+
+def score(rendered: Rendered, truth: Reference) -> dict:
+    covered = truth.covered
+    return {**rendered.row,
+            **{f"final_{k}": v for k, v in image_metrics(rendered.beauty, truth.beauty,
+                                                         covered).items()},
+            "lighting_rel_mse": (rel_mse(rendered.irradiance[covered],
+                                         truth.irradiance[covered])
+                                 if rendered.irradiance is not None else float("nan"))}
+
+
+def noise_ratios(truth: Reference, rendered: list[Rendered]) -> dict[str, float]:
+    """The smallest error of the configurations over the truth's own noise, on the final
+    image ("beauty") and on the lighting ("irradiance")."""
+    covered = truth.covered
+    smallest = {
+        "beauty": min(rel_mse(r.beauty[covered], truth.beauty[covered]) for r in rendered),
+        "irradiance": min(rel_mse(r.irradiance[covered], truth.irradiance[covered])
+                          for r in rendered if r.irradiance is not None)}
+    return {k: v / max(truth.noise(k), 1e-30) for k, v in smallest.items()}
+
+
+def converge(ctx, scene: Scene, truth: Reference, rendered: list[Rendered], max_spp: int,
+             progress: tqdm) -> Reference:
+    """Doubles the truth's samples until its noise is NOISE_MARGIN times below the smallest
+    error on both quantities, or until another doubling would pass max_spp."""
+    while min(noise_ratios(truth, rendered).values()) < NOISE_MARGIN \
+            and 2 * truth.spp <= max_spp:
+        progress.set_postfix_str(f"{scene.path.stem}: ground truth to {2 * truth.spp} spp")
+        truth = refine(ctx, scene, truth)
+    return truth
 
 
 # --- scaling -------------------------------------------------------------------------------
@@ -409,7 +367,26 @@ def headline(results: dict[str, list[dict]], threshold: float) -> list[str]:
     return lines
 
 
-def write_report(out: Path, results: dict[str, list[dict]], truths: dict[str, Truth],
+def truth_lines(truth: Reference, rows: list[dict]) -> list[str]:
+    """How converged the ground truth is, against the smallest errors it scores."""
+    smallest = {"beauty": min(r["final_rel_mse"] for r in rows),
+                "irradiance": min(r["lighting_rel_mse"] for r in rows
+                                  if np.isfinite(r["lighting_rel_mse"]))}
+    ratios = {k: v / max(truth.noise(k), 1e-30) for k, v in smallest.items()}
+    met = min(ratios.values()) >= NOISE_MARGIN
+    return [f"Ground truth: {truth.spp} samples per pixel in each of two independent rgb "
+            f"halves (and in t's accumulation for the biases). Its own noise (relMSE of the "
+            f"halves' difference / 4): final image {truth.noise('beauty'):.2e}, lighting "
+            f"{truth.noise('irradiance'):.2e}. The smallest errors reported are "
+            f"{smallest['beauty']:.2e} (final, {ratios['beauty']:.0f}x the noise) and "
+            f"{smallest['irradiance']:.2e} (lighting, {ratios['irradiance']:.0f}x). "
+            + (f"Criterion, at least {NOISE_MARGIN:.0f}x on both: met." if met else
+               f"Criterion, at least {NOISE_MARGIN:.0f}x on both: NOT met, the "
+               "--max-reference-spp cap stopped the refinement; rankings below "
+               f"{NOISE_MARGIN:.0f}x the noise are not resolved.")]
+
+
+def write_report(out: Path, results: dict[str, list[dict]], truths: dict[str, Reference],
                  scaling_results: dict, size, device: str, command: str,
                  threshold: float) -> list[str]:
     rows = [r for scene_rows in results.values() for r in scene_rows]
@@ -429,14 +406,11 @@ def write_report(out: Path, results: dict[str, list[dict]], truths: dict[str, Tr
              "(HDR) on the linear image.", "", "## Headline", "", *head, ""]
     for scene, scene_rows in results.items():
         truth = truths[scene]
-        smallest = min(r["final_rel_mse"] for r in scene_rows)
         covered = truth.covered
         biases = ", ".join(f"{k} {rel_mse(v[covered], truth.irradiance[covered]):.4f}"
-                           for k, v in truth.converged.items())
+                           for k, v in truth.converged().items())
         lines += [f"## {scene}", "", f"![{scene}]({scene}.png)", "",
-                  f"Ground truth noise (relMSE, from two independent halves): "
-                  f"{truth.noise_rel_mse:.2e}; the smallest error reported is {smallest:.2e} "
-                  f"({smallest / max(truth.noise_rel_mse, 1e-30):.0f}x larger).", "",
+                  *truth_lines(truth, scene_rows), "",
                   "Converged bias of each encoding/projection (its own accumulation vs the "
                   f"ground truth, relMSE of the lighting): {biases}", "",
                   "| configuration | axis | frames | final relMSE | PSNR | SSIM | FLIP | "
@@ -484,19 +458,21 @@ def update_readme(readme: Path, head: list[str], command: str) -> None:
 
 
 def run_bench(ctx, scenes: list[Path], size: tuple[int, int], out: Path, quick: bool,
-              command: str, readme: Path | None, reference_frames: int | None = None) -> Path:
+              command: str, readme: Path | None, reference_spp: int | None = None,
+              max_reference_spp: int | None = None) -> Path:
     try:
         import pyoidn  # noqa: F401
         oidn = True
     except ImportError:
         oidn = False
     configs = configurations(quick, oidn)
-    reference_frames = reference_frames or (64 if quick else 512)
+    reference_spp = reference_spp or (64 if quick else 256)
+    max_reference_spp = max(max_reference_spp or (256 if quick else 4096), reference_spp)
     warmup = 1 if quick else 2
     out.mkdir(parents=True, exist_ok=True)
     cache = out / "cache"
     results: dict[str, list[dict]] = {}
-    truths: dict[str, Truth] = {}
+    truths: dict[str, Reference] = {}
     progress = tqdm(total=len(configs) * len(scenes), desc="configurations", unit="config")
     for path in scenes:
         scene = load_scene(path)
@@ -504,9 +480,9 @@ def run_bench(ctx, scenes: list[Path], size: tuple[int, int], out: Path, quick: 
         flicker_times = ([(DEFAULTS["frames"] - FLICKER_FRAMES + i) / scene.settings.fps
                           for i in range(FLICKER_FRAMES)] if scene.animated else [])
         time = (DEFAULTS["frames"] - 1) / scene.settings.fps if scene.animated else 0.0
-        truths[name] = ground_truth(ctx, scene, size, reference_frames, time, cache,
-                                    flicker_times)
-        results[name] = []
+        progress.set_postfix_str(f"{name}: ground truth")
+        truth = reference(ctx, scene, size, reference_spp, time, cache, flicker_times)
+        rendered = []
         for config in configs:
             progress.set_postfix_str(f"{name}: {config.label}")
             if (scene.animated and config.method == "svgf"
@@ -514,9 +490,11 @@ def run_bench(ctx, scenes: list[Path], size: tuple[int, int], out: Path, quick: 
                 # Only the default frame count ends at the ground truth's animation time.
                 progress.update(1)
                 continue
-            results[name].append(run_config(ctx, scene, size, config, truths[name], warmup,
-                                            time))
+            rendered.append(run_config(ctx, scene, size, config, truth.flicker_beauty,
+                                       warmup, time))
             progress.update(1)
+        truths[name] = converge(ctx, scene, truth, rendered, max_reference_spp, progress)
+        results[name] = [score(r, truths[name]) for r in rendered]
     progress.close()
     scaling_results = scaling(ctx, quick, out)
     (out / "scaling.json").write_text(json.dumps(scaling_results, indent=1))

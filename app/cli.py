@@ -98,9 +98,12 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--out", type=Path, default=Path("out/bench"), help="output folder")
     bench.add_argument("--quick", action="store_true",
                        help="a small subset (one scene at 64x64 unless given) in about a minute")
-    bench.add_argument("--reference-frames", type=_integer(16), dest="reference_frames",
-                       help="frames accumulated for the ground truth (default 512; 64 with "
-                            "--quick); its noise falls as 1/frames")
+    bench.add_argument("--reference-spp", type=_integer(4), dest="reference_spp",
+                       help="samples per pixel in each half of the ground truth to start "
+                            "from (default 256; 64 with --quick)")
+    bench.add_argument("--max-reference-spp", type=_integer(4), dest="max_reference_spp",
+                       help="the most it may be refined to, doubling, until its noise is 10x "
+                            "below the smallest error (default 4096; 256 with --quick)")
     bench.add_argument("--readme", type=Path,
                        help="also rewrite this README's bench section with the headline table")
     bench.add_argument("--backend", choices=("egl", "osmesa", "auto"), default="auto")
@@ -290,7 +293,7 @@ def command_bench(args: argparse.Namespace, argv: list[str] | None) -> int:
     ctx = create_context(args.backend)
     command = "tlight bench " + " ".join(argv if argv is not None else sys.argv[2:])
     report = run_bench(ctx, scenes, size, args.out, args.quick, command.strip(), args.readme,
-                       args.reference_frames)
+                       args.reference_spp, args.max_reference_spp)
     print(f"wrote {report}, {args.out / 'results.csv'} and one plot per scene", file=sys.stderr)
     return 0
 

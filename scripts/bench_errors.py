@@ -21,10 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from app.bench import reproject
 from app.gl.context import create_context, describe
 from app.metrics import rel_mse
 from app.paths import SCENE_DIR
+from app.reference import reproject
 from app.renderer import Renderer
 from app.scene import load_scene
 

@@ -8,7 +8,7 @@ import re
 
 import pytest
 
-from app import bench
+from app import bench, reference
 from app.cli import main
 from app.paths import SCENE_DIR
 
@@ -56,22 +56,32 @@ def test_report_and_readme_agree_with_the_csv(quick) -> None:
     assert quick["readme"].startswith("intro\n<!-- bench:begin -->")
     assert "old" not in quick["readme"] and quick["readme"].endswith("rest\n")
     assert (quick["out"] / "cornell.png").stat().st_size > 10_000
-    noise = float(re.search(r"two independent halves\): ([0-9.e+-]+)", report).group(1))
-    assert 0 < noise < 0.05
+    found = re.search(r"Ground truth: (\d+) samples .* final image ([0-9.e+-]+), lighting "
+                      r"([0-9.e+-]+)\. The smallest errors reported are ([0-9.e+-]+) .* and "
+                      r"([0-9.e+-]+) .*Criterion, at least 10x on both: (met|NOT met)", report)
+    spp, noise_final, noise_lighting, final, lighting, verdict = found.groups()
+    assert 64 <= int(spp) <= 256 and 0 < float(noise_final) and 0 < float(noise_lighting)
+    assert float(final) == pytest.approx(min(float(r["final_rel_mse"]) for r in rows), rel=1e-2)
+    assert float(lighting) == pytest.approx(min(float(r["lighting_rel_mse"]) for r in rows
+                                                if r["method"] != "oidn"), rel=1e-2)
+    ratio = min(float(final) / float(noise_final), float(lighting) / float(noise_lighting))
+    assert (verdict == "met") == (ratio >= bench.NOISE_MARGIN)
+    assert verdict == "met" or int(spp) == 256, "refined until met or at the --quick cap"
 
 
 def test_ground_truth_cache_follows_scene_and_renderer(quick, tmp_path, monkeypatch) -> None:
     cached = list((quick["out"] / "cache").glob("cornell_64x64_*.npz"))
     assert len(cached) == 1
     scene = bench.load_scene(SCENE_DIR / "cornell.toml")
-    assert cached[0].stem.endswith(bench.scene_key(scene, (64, 64), 64))
+    key = reference.cache_key(scene, (64, 64))
+    assert cached[0].stem.endswith(key)
+    assert reference.cache_key(scene, (32, 32)) != key
     copy = tmp_path / "cornell.toml"
     copy.write_text((SCENE_DIR / "cornell.toml").read_text().replace(
         "../meshes/", str(SCENE_DIR.parent / "meshes") + "/") + "\n# edited\n")
-    assert bench.scene_key(bench.load_scene(copy), (64, 64), 64) != bench.scene_key(
-        scene, (64, 64), 64)
-    monkeypatch.setattr(bench, "__version__", "changed")
-    assert bench.scene_key(scene, (64, 64), 64) != cached[0].stem.rsplit("_", 1)[1]
+    assert reference.cache_key(bench.load_scene(copy), (64, 64)) != key
+    monkeypatch.setattr(reference, "__version__", "changed")
+    assert reference.cache_key(scene, (64, 64)) != key
 
 
 def test_unknown_scene_is_one_line(capsys) -> None:

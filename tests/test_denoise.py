@@ -18,9 +18,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.bench import reproject
 from app.metrics import rel_mse
 from app.paths import SCENE_DIR
+from app.reference import reproject
 from app.scene import load_scene
 from tests.helpers import render_layers
 

@@ -1,0 +1,159 @@
+"""The bench's ground truth: the unbiased rgb encoding accumulated in two independent halves,
+whose difference measures the reference's own noise, plus t's accumulation (each encoding's
+converged bias). `refine` doubles the samples of all three; the bench refines until the
+noise is far below every error it scores. Cached on disk per scene, size and renderer.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from app import __version__, tmath
+from app.metrics import rel_mse
+from app.paths import SHADER_DIR
+from app.renderer import Renderer
+from app.scene import Scene
+
+# Lighting samples per pixel in one reference frame: per sample, 4 per dispatch is 7% faster
+# than 1 (llvmpipe, Cornell box 256x256) and the estimator is the same.
+SPP_PER_FRAME = 4
+STREAMS = ("rgb_a", "rgb_b", "t")  # the two halves of the truth, and t for the biases
+SEED_BASE = 1001                   # chunk k of stream s uses SEED_BASE + 3k + s
+PROJECTIONS = ("document", "quarter", "hemisphere", "document_scale_free")
+T_LAYERS = ("T.v_I", "T.CoCg", "normal", "normal_geometric")
+# Modules that cannot change a pixel: editing the report or the CLI keeps the cache.
+NOT_RENDERING = ("bench.py", "cli.py", "viewer")
+
+
+def renderer_version() -> str:
+    """Changes whenever a shader or the Python that renders changes."""
+    digest = hashlib.sha256(__version__.encode())
+    package = Path(__file__).parent
+    for root in (SHADER_DIR, package):
+        for path in sorted(root.rglob("*")):
+            if root == package and path.relative_to(package).parts[0] in NOT_RENDERING:
+                continue
+            if path.suffix in (".glsl", ".comp", ".vert", ".frag", ".py"):
+                digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def cache_key(scene: Scene, size: tuple[int, int]) -> str:
+    digest = hashlib.sha256(scene.path.read_bytes())
+    digest.update(f"{size}{renderer_version()}".encode())
+    return digest.hexdigest()[:16]
+
+
+def reproject(layers: dict[str, np.ndarray], encoding: str, projection: str) -> np.ndarray:
+    """The T signal of rendered layers (T.v_I, T.CoCg, normals) as irradiance with another
+    encoding's projection: t and sh store the same signal, so one accumulation serves both."""
+    signal = tmath.T(layers["T.v_I"].astype(np.float64), layers["T.CoCg"].astype(np.float64))
+    return tmath.signal_irradiance(signal, layers["normal"], layers["normal_geometric"],
+                                   encoding, projection)
+
+
+@dataclass
+class Reference:
+    path: Path                       # the cache file
+    time: float                      # animation time
+    spp: int                         # samples per pixel in each stream
+    chunks: int                      # accumulations merged per stream (seeds used)
+    beauty_halves: np.ndarray        # (2, H, W, 3)
+    irradiance_halves: np.ndarray    # (2, H, W, 3)
+    t_layers: dict[str, np.ndarray]  # t's accumulation: T_LAYERS
+    covered: np.ndarray              # (H, W) pixels with geometry
+    flicker_beauty: list[np.ndarray] = field(default_factory=list)
+
+    @property
+    def beauty(self) -> np.ndarray:
+        return self.beauty_halves.mean(axis=0)
+
+    @property
+    def irradiance(self) -> np.ndarray:
+        return self.irradiance_halves.mean(axis=0)
+
+    def noise(self, quantity: str) -> float:
+        """The relMSE of the truth itself, "beauty" or "irradiance": independent halves give
+        relMSE(a, b) ~ 2 var(half) ~ 4 var(mean of both)."""
+        a, b = getattr(self, f"{quantity}_halves")
+        return rel_mse(a[self.covered], b[self.covered]) / 4
+
+    def converged(self) -> dict[str, np.ndarray]:
+        """Each encoding's own converged lighting: "rgb", "sh", "t/<projection>"."""
+        return {"rgb": self.irradiance, "sh": reproject(self.t_layers, "sh", "document"),
+                **{f"t/{p}": reproject(self.t_layers, "t", p) for p in PROJECTIONS}}
+
+    def save(self) -> None:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.path.with_suffix(".tmp.npz")
+        np.savez_compressed(tmp, time=self.time, spp=self.spp, chunks=self.chunks,
+                            beauty_halves=self.beauty_halves,
+                            irradiance_halves=self.irradiance_halves, covered=self.covered,
+                            **{f"t_{k}": v for k, v in self.t_layers.items()},
+                            **{f"flicker_{i}": f for i, f in enumerate(self.flicker_beauty)})
+        tmp.replace(self.path)
+
+
+def _accumulated(ctx, scene: Scene, size, spp: int, time: float, seed: int,
+                 encoding: str) -> dict[str, np.ndarray]:
+    settings = dataclasses.replace(scene.settings, width=size[0], height=size[1],
+                                   encoding=encoding, seed=seed, precision="fp32",
+                                   spp=SPP_PER_FRAME)
+    renderer = Renderer(ctx, scene, settings, accumulate=True)
+    try:
+        renderer.run(max(spp // SPP_PER_FRAME, 1), time=time)
+        return {k: v for k, (v, _) in renderer.layers().items()}
+    finally:
+        renderer.release()
+
+
+def _chunk(ctx, scene: Scene, size, spp: int, time: float, chunk: int) -> list[dict]:
+    return [_accumulated(ctx, scene, size, spp, time, SEED_BASE + 3 * chunk + s,
+                         "t" if name == "t" else "rgb") for s, name in enumerate(STREAMS)]
+
+
+def reference(ctx, scene: Scene, size, spp: int, time: float, cache: Path,
+              flicker_times: list[float]) -> Reference:
+    """The cached reference with at least `spp` samples per stream (rendered or extended)."""
+    path = cache / f"{scene.path.stem}_{size[0]}x{size[1]}_{cache_key(scene, size)}.npz"
+    if path.exists():
+        data = np.load(path)
+        ref = Reference(path, float(data["time"]), int(data["spp"]), int(data["chunks"]),
+                        data["beauty_halves"], data["irradiance_halves"],
+                        {k: data[f"t_{k}"] for k in T_LAYERS}, data["covered"],
+                        [data[f"flicker_{i}"] for i in range(len(flicker_times))])
+        while ref.spp < spp:
+            ref = refine(ctx, scene, ref)
+        return ref
+    spp = max(spp // SPP_PER_FRAME, 1) * SPP_PER_FRAME
+    a, b, t = _chunk(ctx, scene, size, spp, time, 0)
+    # One seed for every flicker time: common random numbers, so the reference sequence's
+    # frame-to-frame change is the scene's, not its noise's.
+    flicker = [_accumulated(ctx, scene, size, max(spp // 4, 64), ft, SEED_BASE - 1,
+                            "rgb")["beauty"] for ft in flicker_times]
+    ref = Reference(path, time, spp, 1, np.stack([a["beauty"], b["beauty"]]),
+                    np.stack([a["irradiance"], b["irradiance"]]),
+                    {k: t[k] for k in T_LAYERS}, a["mesh_id"][..., 0] >= 0, flicker)
+    ref.save()
+    return ref
+
+
+def refine(ctx, scene: Scene, ref: Reference) -> Reference:
+    """Doubles the samples of every stream with fresh seeds (an equal-weight merge of two
+    independent accumulations of ref.spp samples each), and saves it."""
+    size = (ref.covered.shape[1], ref.covered.shape[0])
+    a, b, t = _chunk(ctx, scene, size, ref.spp, ref.time, ref.chunks)
+    merged = dataclasses.replace(
+        ref, spp=2 * ref.spp, chunks=ref.chunks + 1,
+        beauty_halves=(ref.beauty_halves + np.stack([a["beauty"], b["beauty"]])) / 2,
+        irradiance_halves=(ref.irradiance_halves
+                           + np.stack([a["irradiance"], b["irradiance"]])) / 2,
+        t_layers={k: (ref.t_layers[k] + t[k]) / 2 if k.startswith("T.") else ref.t_layers[k]
+                  for k in T_LAYERS})
+    merged.save()
+    return merged
