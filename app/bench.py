@@ -177,6 +177,7 @@ def run_config(ctx, scene: Scene, size, config: Config, flicker_reference: list[
     finally:
         renderer.release()
     beauty, irradiance = layers["beauty"], layers["irradiance"]
+    gpu_ms = sum(per_pass.values())
     if config.method == "oidn":
         import pyoidn
 
@@ -189,7 +190,7 @@ def run_config(ctx, scene: Scene, size, config: Config, flicker_reference: list[
         wall_ms += per_pass["oidn (CPU)"]
         irradiance = None
     row = {"label": config.label, "axis": config.axis, "method": config.method,
-           **config.values, "gpu_ms": sum(per_pass.values()), "wall_ms": wall_ms,
+           **config.values, "gpu_ms": gpu_ms, "wall_ms": wall_ms,
            "bytes_per_pixel": memory,
            "passes_ms": json.dumps({k: round(v, 3) for k, v in per_pass.items()})}
     if flicker_reference and config.frames == DEFAULTS["frames"] and not accumulate:
@@ -198,13 +199,16 @@ def run_config(ctx, scene: Scene, size, config: Config, flicker_reference: list[
 
 
 def score(rendered: Rendered, truth: Reference) -> dict:
+    """The four metrics on the final image and on the demodulated lighting (NaN for the
+    peer, which has no lighting of its own)."""
     covered = truth.covered
+    lighting = (image_metrics(rendered.irradiance, truth.irradiance, covered)
+                if rendered.irradiance is not None
+                else dict.fromkeys(("rel_mse", "psnr", "ssim", "flip"), float("nan")))
     return {**rendered.row,
             **{f"final_{k}": v for k, v in image_metrics(rendered.beauty, truth.beauty,
                                                          covered).items()},
-            "lighting_rel_mse": (rel_mse(rendered.irradiance[covered],
-                                         truth.irradiance[covered])
-                                 if rendered.irradiance is not None else float("nan"))}
+            **{f"lighting_{k}": v for k, v in lighting.items()}}
 
 
 def noise_ratios(truth: Reference, rendered: list[Rendered]) -> dict[str, float]:
@@ -386,6 +390,28 @@ def truth_lines(truth: Reference, rows: list[dict]) -> list[str]:
                f"{NOISE_MARGIN:.0f}x the noise are not resolved.")]
 
 
+PASS_COLUMNS = ("gbuffer", "lighting", "temporal", "variance", "atrous", "accumulate",
+                "resolve", "oidn (CPU)")
+
+
+def pass_table(rows: list[dict]) -> list[str]:
+    """GPU ms per pass (timer queries; a-trous summed over its steps) for each encoding at
+    the defaults, plain accumulation and the peer."""
+    lines = ["GPU ms per pass (median over the measured frames; the peer's OIDN is CPU "
+             "time):", "", f"| configuration | {' | '.join(PASS_COLUMNS)} | GPU total | "
+             "wall |", "|---|" + "---|" * (len(PASS_COLUMNS) + 2)]
+    for r in rows:
+        if not (r["axis"] in ("defaults", "encoding", "projection") or r["method"] == "oidn"
+                or (r["method"] == "accumulate" and r["frames"] == DEFAULTS["frames"])):
+            continue
+        passes = json.loads(r["passes_ms"])
+        passes["atrous"] = sum(v for k, v in passes.items() if k.startswith("atrous["))
+        cells = [f"{passes[k]:.1f}" if passes.get(k) else "-" for k in PASS_COLUMNS]
+        lines.append(f"| {r['label']} | {' | '.join(cells)} | {r['gpu_ms']:.1f} | "
+                     f"{r['wall_ms']:.1f} |")
+    return lines
+
+
 def write_report(out: Path, results: dict[str, list[dict]], truths: dict[str, Reference],
                  scaling_results: dict, size, device: str, command: str,
                  threshold: float) -> list[str]:
@@ -413,17 +439,24 @@ def write_report(out: Path, results: dict[str, list[dict]], truths: dict[str, Re
                   *truth_lines(truth, scene_rows), "",
                   "Converged bias of each encoding/projection (its own accumulation vs the "
                   f"ground truth, relMSE of the lighting): {biases}", "",
+                  "Final image and demodulated lighting, each: relMSE, PSNR (dB), SSIM, FLIP.",
+                  "",
                   "| configuration | axis | frames | final relMSE | PSNR | SSIM | FLIP | "
-                  "lighting relMSE | flicker | GPU ms/frame | wall ms/frame |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "lighting relMSE | PSNR | SSIM | FLIP | flicker | GPU ms/frame | "
+                  "wall ms/frame |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in scene_rows:
             flicker = f"{r['flicker']:.4f}" if "flicker" in r else "-"
             lines.append(f"| {r['label']} | {r['axis']} | {r['frames']} | "
                          f"{r['final_rel_mse']:.4f} | {r['final_psnr']:.2f} | "
                          f"{r['final_ssim']:.4f} | {r['final_flip']:.4f} | "
-                         f"{r['lighting_rel_mse']:.4f} | {flicker} | {r['gpu_ms']:.1f} | "
+                         + " | ".join("-" if np.isnan(r[f"lighting_{k}"]) else
+                                      f"{r[f'lighting_{k}']:.{digits}f}"
+                                      for k, digits in (("rel_mse", 4), ("psnr", 2),
+                                                        ("ssim", 4), ("flip", 4)))
+                         + f" | {flicker} | {r['gpu_ms']:.1f} | "
                          f"{r['wall_ms']:.1f} |")
-        lines.append("")
+        lines += ["", *pass_table(scene_rows), ""]
         plot(scene, scene_rows, out / f"{scene}.png")
     lines += ["## Scaling", "", "Frame time (GPU ms, default settings) against pixels, "
               "Cornell box:", "", "| size | frame | lighting | denoiser (temporal + variance "

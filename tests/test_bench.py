@@ -34,6 +34,9 @@ def test_every_configuration_was_measured(quick) -> None:
                     "wall_ms"):
             assert math.isfinite(float(r[key])), (r["label"], key)
         assert float(r["wall_ms"]) > 0 and float(r["bytes_per_pixel"]) > 0
+        lighting = [float(r[f"lighting_{k}"]) for k in ("rel_mse", "psnr", "ssim", "flip")]
+        # The peer denoises the final image only; everything else has its own lighting.
+        assert all(map(math.isnan if r["method"] == "oidn" else math.isfinite, lighting))
     # Computed, not constant: the configurations' errors and times differ.
     assert len({r["final_rel_mse"] for r in rows}) == len(rows)
     assert len({r["gpu_ms"] for r in rows}) > 1
@@ -56,6 +59,18 @@ def test_report_and_readme_agree_with_the_csv(quick) -> None:
     assert quick["readme"].startswith("intro\n<!-- bench:begin -->")
     assert "old" not in quick["readme"] and quick["readme"].endswith("rest\n")
     assert (quick["out"] / "cornell.png").stat().st_size > 10_000
+    # The per-pass table: a row's passes add up to its GPU total.
+    header = next(ln for ln in report.splitlines() if ln.startswith("| configuration | gbuffer"))
+    columns = [c.strip() for c in header.strip("|").split("|")]
+    for r in (r for r in rows if r["axis"] in ("defaults", "encoding")):
+        line = next(ln for ln in report.splitlines() if ln.startswith(f"| {r['label']} | ")
+                    and ln.count("|") == len(columns) + 1)
+        cells = dict(zip(columns, (c.strip() for c in line.strip("|").split("|")), strict=True))
+        passes = sum(float(v) for k, v in cells.items()
+                     if k not in ("configuration", "GPU total", "wall") and v != "-")
+        assert passes == pytest.approx(float(r["gpu_ms"]), abs=0.5)
+        assert float(cells["GPU total"]) == pytest.approx(float(r["gpu_ms"]), abs=0.06)
+        assert cells["lighting"] != "-" and cells["atrous"] != "-"
     found = re.search(r"Ground truth: (\d+) samples .* final image ([0-9.e+-]+), lighting "
                       r"([0-9.e+-]+)\. The smallest errors reported are ([0-9.e+-]+) .* and "
                       r"([0-9.e+-]+) .*Criterion, at least 10x on both: (met|NOT met)", report)
