@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
@@ -361,6 +361,11 @@ def _valid_T(rows: np.ndarray, Y: np.ndarray) -> np.ndarray:
        Yb=hnp.arrays(np.float64, 64, elements=_positive),
        s=hnp.arrays(np.float64, 64, elements=st.floats(0.0, 1.0)),
        rgb=hnp.arrays(np.float64, (64, 3), elements=st.one_of(_extreme, st.just(np.nan))))
+# Found by CI: mix(3, 2^-23, 1) cancels to Y = 0 on llvmpipe (x + s(y - x)), so keeping
+# |v| <= Y zeroes the v = (2^-23, 0, 0) that the mirror keeps.
+@example(a=np.zeros((64, 3)), b=np.pad(np.full((1, 1), 2.0 ** -23), ((0, 63), (0, 2))),
+         Ya=np.full(64, 3.0), Yb=np.full(64, 2.0 ** -23), s=np.ones(64),
+         rgb=np.full((64, 3), np.nan))
 def test_ambient_part_never_negative_after_storage(ctx, programs, a, b, Ya, Yb, s, rgb) -> None:
     """|v| <= Y for every stored blend, fp16 and fp32, denormals and extremes included;
     negative and NaN RGB into irradiance_to_T store a finite T with Y >= 0. The numpy
@@ -385,6 +390,8 @@ def test_ambient_part_never_negative_after_storage(ctx, programs, a, b, Ya, Yb, 
         # where the blend cancels (mix's evaluation order is the implementation's).
         scale = np.maximum(np.abs(a_v_I), np.abs(b_v_I))
         allowed = 2 ** -10 * np.abs(mirror.v_I) + 4 * 2 ** -23 * scale + 1e-7
+        # Keeping |v| <= Y moves v by at most Y's own error.
+        allowed[:, :3] += allowed[:, 3:]
         assert (np.abs(result.blend_v_I - mirror.v_I) <= allowed).all()
 
 
