@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import trimesh
 from tqdm import tqdm
 
 from app.metrics import psnr, rel_mse
@@ -246,10 +247,13 @@ def _frame_ms(ctx, scene: Scene, size, frames: int = 3, **changes) -> dict[str, 
         renderer.release()
 
 
-MESHES = (("teapot", "../meshes/teapot/teapot.obj", 0.35),
-          ("bunny_16k", "../meshes/bunny/bunny_16k.ply", 6.0),
-          ("sponza", "../meshes/sponza/sponza.obj", 0.1),
-          ("bunny_69k", "../meshes/bunny/stanford-bunny.obj", 6.0))
+# (name, mesh file, scale, times split in four). The bunnies are one shape at 16k to 278k
+# triangles, so their rows isolate the triangle count from screen coverage.
+MESHES = (("teapot", "../meshes/teapot/teapot.obj", 0.35, 0),
+          ("bunny_16k", "../meshes/bunny/bunny_16k.ply", 6.0, 0),
+          ("sponza", "../meshes/sponza/sponza.obj", 0.1, 0),
+          ("bunny_69k", "../meshes/bunny/stanford-bunny.obj", 6.0, 0),
+          ("bunny_278k", "../meshes/bunny/stanford-bunny.obj", 6.0, 1))
 TRIANGLE_SCENE = """
 [render]
 bounces = 1
@@ -276,6 +280,17 @@ radiance = [0.2, 0.25, 0.3]
 """
 
 
+def _subdivided(source: Path, splits: int, out: Path) -> Path:
+    """The mesh with every triangle split in four `splits` times: same shape, 4^n faces."""
+    mesh = trimesh.load(source, force="mesh", process=False)
+    for _ in range(splits):
+        mesh = mesh.subdivide()
+    tmp = out.with_suffix(".tmp.ply")
+    mesh.export(tmp)
+    tmp.replace(out)
+    return out
+
+
 def scaling(ctx, quick: bool, work: Path) -> dict:
     """Frame time against pixel count (Cornell box) and the lighting pass against triangle
     count (one mesh on a floor under sun and sky, one bounce)."""
@@ -284,11 +299,14 @@ def scaling(ctx, quick: bool, work: Path) -> dict:
     pixels = {side: _frame_ms(ctx, cornell, (side, side), frames=1 if side > 512 else 3)
               for side in tqdm(sides, desc="pixel scaling", leave=False)}
     triangles = {}
-    for name, file, scale in tqdm(MESHES[:1] if quick else MESHES, desc="triangle scaling",
-                                  leave=False):
+    for name, file, scale, splits in tqdm(MESHES[:1] if quick else MESHES,
+                                          desc="triangle scaling", leave=False):
         path = work / "cache" / f"triangles_{name}.toml"
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(TRIANGLE_SCENE.format(file=(SCENE_DIR / file).resolve(), scale=scale))
+        mesh = (SCENE_DIR / file).resolve()
+        if splits:
+            mesh = _subdivided(mesh, splits, path.with_suffix(".ply"))
+        path.write_text(TRIANGLE_SCENE.format(file=mesh, scale=scale))
         scene = load_scene(path)
         triangles[name] = {"triangles": scene.triangle_count,
                            "lighting_ms": _frame_ms(ctx, scene, (128, 128), denoise="none")[
@@ -467,7 +485,9 @@ def write_report(out: Path, results: dict[str, list[dict]], truths: dict[str, Re
         lines.append(f"| {side}x{side} | {p['frame']:.1f} | {p['lighting']:.1f} | "
                      f"{denoiser:.1f} |")
     lines += ["", "Lighting pass (GPU ms at 128x128, one bounce, sun + sky) against "
-              "triangles:", "", "| mesh | triangles | lighting ms |", "|---|---|---|"]
+              "triangles; the bunnies are one shape (bunny_278k is bunny_69k with each "
+              "triangle split in four), the other meshes also differ in what they cover:", "",
+              "| mesh | triangles | lighting ms |", "|---|---|---|"]
     for name, t in scaling_results["triangles"].items():
         lines.append(f"| {name} | {t['triangles']} | {t['lighting_ms']:.1f} |")
     lines += ["", "Memory per pixel (bytes): the signal's textures (noisy, history, "

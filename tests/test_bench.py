@@ -6,6 +6,7 @@ import csv
 import math
 import re
 
+import numpy as np
 import pytest
 
 from app import bench, reference
@@ -102,3 +103,14 @@ def test_ground_truth_cache_follows_scene_and_renderer(quick, tmp_path, monkeypa
 def test_unknown_scene_is_one_line(capsys) -> None:
     assert main(["bench", "nosuchscene", "--quick"]) == 2
     assert "nosuchscene: no such scene file" in capsys.readouterr().err
+
+
+def test_subdivided_mesh_keeps_its_shape_with_four_times_the_triangles(tmp_path) -> None:
+    source = (SCENE_DIR / "../meshes/teapot/teapot.obj").resolve()
+    out = bench._subdivided(source, 1, tmp_path / "teapot.ply")
+    original = bench.trimesh.load(source, force="mesh", process=False)
+    split = bench.trimesh.load(out, force="mesh", process=False)
+    assert len(split.faces) == 4 * len(original.faces)
+    np.testing.assert_allclose(split.bounds, original.bounds, atol=1e-6)
+    assert split.area == pytest.approx(original.area, rel=1e-6)
+    assert [p.name for p in tmp_path.iterdir()] == ["teapot.ply"]  # no temporary left
