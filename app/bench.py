@@ -281,14 +281,15 @@ radiance = [0.2, 0.25, 0.3]
 
 
 def _subdivided(source: Path, splits: int, out: Path) -> Path:
-    """The mesh with every triangle split in four `splits` times: same shape, 4^n faces."""
+    """The mesh with every triangle split in four `splits` times: same shape, 4^n faces.
+    Returns the absolute path: a scene resolves relative mesh paths from its own folder."""
     mesh = trimesh.load(source, force="mesh", process=False)
     for _ in range(splits):
         mesh = mesh.subdivide()
     tmp = out.with_suffix(".tmp.ply")
     mesh.export(tmp)
     tmp.replace(out)
-    return out
+    return out.resolve()
 
 
 def scaling(ctx, quick: bool, work: Path) -> dict:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import math
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -105,9 +106,12 @@ def test_unknown_scene_is_one_line(capsys) -> None:
     assert "nosuchscene: no such scene file" in capsys.readouterr().err
 
 
-def test_subdivided_mesh_keeps_its_shape_with_four_times_the_triangles(tmp_path) -> None:
+def test_subdivided_mesh_keeps_its_shape_with_four_times_the_triangles(tmp_path,
+                                                                      monkeypatch) -> None:
     source = (SCENE_DIR / "../meshes/teapot/teapot.obj").resolve()
-    out = bench._subdivided(source, 1, tmp_path / "teapot.ply")
+    monkeypatch.chdir(tmp_path)  # a relative --out, as `tlight bench --out docs/...` gives
+    out = bench._subdivided(source, 1, Path("teapot.ply"))
+    assert out == tmp_path / "teapot.ply"
     original = bench.trimesh.load(source, force="mesh", process=False)
     split = bench.trimesh.load(out, force="mesh", process=False)
     assert len(split.faces) == 4 * len(original.faces)
