@@ -1,4 +1,4 @@
-"""Running shaders/tests/t_hard_cases.comp on arrays of inputs."""
+"""Running the T test kernels (shaders/tests/*.comp) on arrays of inputs."""
 
 from __future__ import annotations
 
@@ -21,6 +21,37 @@ class HardCaseResult:
     encoded_CoCg: np.ndarray
 
 
+def run_t_kernel(ctx: moderngl.Context, programs: ProgramCache, shader: str,
+                 inputs: np.ndarray, *, rows: int, outputs: int, fp32: bool,
+                 stages: tuple[dict, ...] = ({},)) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Runs `shader` once per stage (extra defines) over n items: `inputs` (n, k, 4) at
+    storage buffer 0, `outputs` vec4 per item at buffer 1, T images of `rows` rows in the
+    storage precision (v_I at image 0, CoCg at 1). Returns the stored v_I (rows, n, 4) and
+    CoCg (rows, n, 2) as float64 and the outputs' xyz (n, outputs, 3)."""
+    n = len(inputs)
+    dtype = "f4" if fp32 else "f2"
+    v_I = ctx.texture((n, rows), 4, dtype=dtype)
+    CoCg = ctx.texture((n, rows), 2, dtype=dtype)
+    buffer = ctx.buffer(inputs.astype(np.float32).tobytes())
+    out = ctx.buffer(reserve=n * outputs * 16)
+    buffer.bind_to_storage_buffer(0)
+    out.bind_to_storage_buffer(1)
+    v_I.bind_to_image(0, read=True, write=True)
+    CoCg.bind_to_image(1, read=True, write=True)
+    for defines in stages:
+        program = programs.compute(shader, {**defines, "T_PRECISION_FP32": int(fp32)})
+        program["count"] = n
+        program.run((n + 63) // 64)
+        ctx.memory_barrier()
+    np_dtype = np.float32 if fp32 else np.float16
+    stored_v = np.frombuffer(v_I.read(), np_dtype).reshape(rows, n, 4).astype(np.float64)
+    stored_c = np.frombuffer(CoCg.read(), np_dtype).reshape(rows, n, 2).astype(np.float64)
+    projected = np.frombuffer(out.read(), np.float32).reshape(n, outputs, 4)[:, :, :3]
+    for obj in (v_I, CoCg, buffer, out):
+        obj.release()
+    return stored_v, stored_c, projected
+
+
 def run_hard_cases(ctx: moderngl.Context, programs: ProgramCache, *, a_v_I, a_CoCg,
                    b_v_I=None, b_CoCg=None, s=None, N=None, Ng=None, rgb=None,
                    fp32: bool = False) -> HardCaseResult:
@@ -35,25 +66,8 @@ def run_hard_cases(ctx: moderngl.Context, programs: ProgramCache, *, a_v_I, a_Co
     items[:, 4, :3] = [0.0, 0.0, 1.0] if N is None else N
     items[:, 5, :3] = [0.0, 0.0, 1.0] if Ng is None else Ng
     items[:, 6, :3] = 0.0 if rgb is None else rgb
-    dtype = "f4" if fp32 else "f2"
-    v_I = ctx.texture((n, 2), 4, dtype=dtype)
-    CoCg = ctx.texture((n, 2), 2, dtype=dtype)
-    buffer = ctx.buffer(items.tobytes())
-    out = ctx.buffer(reserve=n * 5 * 16)
-    buffer.bind_to_storage_buffer(0)
-    out.bind_to_storage_buffer(1)
-    v_I.bind_to_image(0, read=False, write=True)
-    CoCg.bind_to_image(1, read=False, write=True)
-    shader = programs.compute("tests/t_hard_cases.comp", {"T_PRECISION_FP32": int(fp32)})
-    shader["count"] = n
-    shader.run((n + 63) // 64)
-    ctx.memory_barrier()
-    np_dtype = np.float32 if fp32 else np.float16
-    stored_v = np.frombuffer(v_I.read(), np_dtype).reshape(2, n, 4).astype(np.float64)
-    stored_c = np.frombuffer(CoCg.read(), np_dtype).reshape(2, n, 2).astype(np.float64)
-    projected = np.frombuffer(out.read(), np.float32).reshape(n, 5, 4)[:, :, :3]
-    for obj in (v_I, CoCg, buffer, out):
-        obj.release()
+    stored_v, stored_c, projected = run_t_kernel(ctx, programs, "tests/t_hard_cases.comp",
+                                                 items, rows=2, outputs=5, fp32=fp32)
     return HardCaseResult({name: projected[:, k].astype(np.float64)
                            for k, name in enumerate(PROJECTION_ORDER)},
                           stored_v[0], stored_c[0], stored_v[1], stored_c[1])

@@ -7,6 +7,7 @@ import pytest
 
 from app import tmath
 from app.gl.shaders import ProgramCache
+from tests.kernels import run_t_kernel
 
 N_ITEMS = 512
 
@@ -33,28 +34,8 @@ def _run_glsl(ctx, programs: ProgramCache, x: dict[str, np.ndarray], fp32: bool)
     for slot, key in enumerate(["rgb_a", "dir_a", "rgb_b", "dir_b", "N", "Ng"]):
         packed[:, slot, :3] = x[key]
     packed[:, 6, 0], packed[:, 6, 1] = x["s"], x["scale"]
-    dtype = "f4" if fp32 else "f2"
-    v_I = ctx.texture((n, 4), 4, dtype=dtype)
-    CoCg = ctx.texture((n, 4), 2, dtype=dtype)
-    inputs = ctx.buffer(packed.tobytes())
-    outputs = ctx.buffer(reserve=n * 3 * 16)
-    inputs.bind_to_storage_buffer(0)
-    outputs.bind_to_storage_buffer(1)
-    v_I.bind_to_image(0, read=True, write=True)
-    CoCg.bind_to_image(1, read=True, write=True)
-    for stage in (0, 1):
-        shader = programs.compute("tests/t_functions.comp",
-                                  {"STAGE": stage, "T_PRECISION_FP32": fp32})
-        shader["count"] = n
-        shader.run((n + 63) // 64)
-        ctx.memory_barrier()
-    stored_v_I = np.frombuffer(v_I.read(), np.float16 if not fp32 else np.float32)
-    stored_CoCg = np.frombuffer(CoCg.read(), np.float16 if not fp32 else np.float32)
-    projected = np.frombuffer(outputs.read(), np.float32).reshape(n, 3, 4)[:, :, :3]
-    for obj in (v_I, CoCg, inputs, outputs):
-        obj.release()
-    return (stored_v_I.reshape(4, n, 4).astype(np.float64),
-            stored_CoCg.reshape(4, n, 2).astype(np.float64), projected)
+    return run_t_kernel(ctx, programs, "tests/t_functions.comp", packed, rows=4, outputs=3,
+                        fp32=fp32, stages=({"STAGE": 0}, {"STAGE": 1}))
 
 
 def _numpy_reference(x: dict[str, np.ndarray], storage: type):
