@@ -26,9 +26,10 @@ from tqdm import tqdm
 from app.metrics import psnr, rel_mse
 from app.output import tonemap
 from app.paths import SCENE_DIR
-from app.reference import PROJECTIONS, Reference, reference, refine
+from app.reference import Reference, reference, refine
 from app.renderer import Renderer
 from app.scene import Scene, load_scene
+from app.shared import PROJECTIONS
 
 DEFAULTS = {"encoding": "t", "projection": "document", "spp": 1, "frames": 16,
             "atrous_iterations": 5, "precision": "fp16", "variance": "moments"}

@@ -19,7 +19,8 @@ from app.output import tonemap, write_exr, write_png
 from app.paths import SCENE_DIR
 from app.renderer import Renderer, RenderError
 from app.scene import SceneError, load_scene
-from app.settings import ENCODINGS, PRECISIONS, PROJECTIONS, RenderSettings
+from app.settings import RenderSettings
+from app.shared import ENCODINGS, PRECISIONS, PROJECTIONS
 
 
 class UsageError(RuntimeError):

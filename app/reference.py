@@ -18,13 +18,13 @@ from app.metrics import rel_mse
 from app.paths import SHADER_DIR
 from app.renderer import Renderer
 from app.scene import Scene
+from app.shared import PROJECTIONS
 
 # Lighting samples per pixel in one reference frame: per sample, 4 per dispatch is 7% faster
 # than 1 (llvmpipe, Cornell box 256x256) and the estimator is the same.
 SPP_PER_FRAME = 4
 STREAMS = ("rgb_a", "rgb_b", "t")  # the two halves of the truth, and t for the biases
 SEED_BASE = 1001                   # chunk k of stream s uses SEED_BASE + 3k + s
-PROJECTIONS = ("document", "quarter", "hemisphere", "document_scale_free")
 T_LAYERS = ("T.v_I", "T.CoCg", "normal", "normal_geometric")
 # Modules that cannot change a pixel: editing the report or the CLI keeps the cache.
 NOT_RENDERING = ("bench.py", "cli.py", "viewer")

@@ -18,6 +18,8 @@ from typing import Any, NoReturn
 
 import numpy as np
 
+from app.shared import ENCODINGS, PRECISIONS, PROJECTIONS, VARIANCE_SOURCES
+
 
 class SceneError(Exception):
     """One line for people: '<file>: <key path>: <problem>'."""
@@ -48,10 +50,6 @@ class RenderSettings:
     poison: float = 0.0  # debug: fraction of lighting samples replaced by NaN, +Inf or -Inf
 
 
-# index = the GLSL PROJECTION define (shaders/include/t_projection.glsl)
-PROJECTIONS = ("document", "quarter", "hemisphere", "document_scale_free")
-PRECISIONS = ("fp16", "fp32")
-ENCODINGS = ("t", "sh", "rgb")  # index = the GLSL ENCODING define
 
 
 # ---------------------------------------------------------------------------------------
@@ -264,7 +262,7 @@ _SETTING_NUMBERS: dict[str, tuple[Bounds, bool]] = {
 
 _SETTING_CHOICES = {"projection": PROJECTIONS, "precision": PRECISIONS,
                     "encoding": ENCODINGS, "denoise": ("svgf", "none"),
-                    "variance": ("moments", "t"), "feedback": ("atrous", "temporal")}
+                    "variance": VARIANCE_SOURCES, "feedback": ("atrous", "temporal")}
 
 
 def settings_from_table(table: dict[str, Any], where: str) -> RenderSettings:

@@ -11,7 +11,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from app.settings import PROJECTIONS
+from app.shared import PROJECTIONS
 
 LUMA = np.array([0.25, 0.5, 0.25])  # the Y of YCoCg: irradiance_to_T's luma weights
 

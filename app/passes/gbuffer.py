@@ -9,8 +9,7 @@ from app.camera import gl_matrix
 from app.gl.shaders import ProgramCache
 from app.gpu_scene import GpuMesh, GpuScene
 from app.passes.base import FrameState, Pass, Resource, TexturePool
-
-NORMAL_MAP_KIND = {None: 0, "bumps": 1, "texture": 2}
+from app.shared import NORMAL_MAP_KINDS
 
 
 class GBufferPass(Pass):
@@ -53,7 +52,7 @@ class GBufferPass(Pass):
     def _defines(self, mesh: GpuMesh) -> dict[str, int]:
         normal_map = mesh.material.normal_map
         return {"MOTION_VECTORS": int(self.motion_vectors),
-                "NORMAL_MAP": NORMAL_MAP_KIND[normal_map.kind if normal_map else None],
+                "NORMAL_MAP": NORMAL_MAP_KINDS.index(normal_map.kind if normal_map else "none"),
                 "ALBEDO_TEXTURE": int(mesh.albedo_texture is not None)}
 
     def _framebuffer_for(self, pool: TexturePool) -> moderngl.Framebuffer:

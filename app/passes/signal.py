@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from app.passes.base import Resource
-from app.settings import ENCODINGS, PROJECTIONS
+from app.shared import ENCODINGS, PROJECTIONS
 
 
 def has_cocg(encoding: str) -> bool:

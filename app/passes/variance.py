@@ -9,8 +9,7 @@ from app.gl.shaders import ProgramCache
 from app.passes.base import FrameState, Pass, Resource, TexturePool, groups, set_uniforms
 from app.passes.signal import signal_defines, signal_inputs, signal_units
 from app.settings import RenderSettings
-
-VARIANCE_SOURCES = ("moments", "t")  # index = VARIANCE_SOURCE define
+from app.shared import VARIANCE_SOURCES
 
 
 class VariancePass(Pass):

@@ -23,7 +23,8 @@ from app.output import write_exr, write_png
 from app.paths import ASSET_DIR
 from app.renderer import Renderer
 from app.scene import Scene
-from app.settings import ENCODINGS, PROJECTIONS, RenderSettings
+from app.settings import RenderSettings
+from app.shared import ENCODINGS, PROJECTIONS
 from app.viewer.camera import FreeCamera
 from app.viewer.display import VIEWS, Display, View
 from app.viewer.overlay import Overlay
