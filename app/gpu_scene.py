@@ -4,14 +4,17 @@ as storage buffers for ray tracing (world space, rebuilt only when something mov
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import moderngl
 import numpy as np
-import trimesh
 from PIL import Image
 
 from app.bvh import build_bvh
 from app.scene import Material, Mesh, Scene, SceneError
+
+if TYPE_CHECKING:
+    import trimesh
 from app.tmath import LUMA
 
 
@@ -54,6 +57,12 @@ def _load_texture(ctx: moderngl.Context, path, mode: str) -> tuple[moderngl.Text
     return texture, mean
 
 
+def _icosphere(radius: float) -> trimesh.Trimesh:
+    import trimesh  # here, not at the top: its import is 0.5 s of start-up
+
+    return trimesh.creation.icosphere(subdivisions=3, radius=radius)
+
+
 def _light_meshes(scene: Scene) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, bool,
                                                np.ndarray]]:
     """Rasterisable geometry of the lights: (positions, normals, indices, one-sided, radiance)."""
@@ -66,7 +75,7 @@ def _light_meshes(scene: Scene) -> list[tuple[np.ndarray, np.ndarray, np.ndarray
         out.append((positions, normals.astype(np.float32),
                     np.array([[0, 1, 2], [0, 2, 3]], np.uint32), True, quad.radiance))
     for sphere in scene.sphere_lights:
-        ico = trimesh.creation.icosphere(subdivisions=3, radius=float(sphere.radius))
+        ico = _icosphere(float(sphere.radius))
         out.append(((ico.vertices + sphere.center).astype(np.float32),
                     ico.vertex_normals.astype(np.float32), ico.faces.astype(np.uint32), False,
                     sphere.radiance))

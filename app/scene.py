@@ -16,10 +16,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import trimesh
 from PIL import Image
 
 from app import primitives
@@ -43,6 +42,9 @@ from app.settings import (
     settings_from_table,
     show,
 )
+
+if TYPE_CHECKING:  # trimesh (with scipy, networkx) is 0.5 s of start-up: imported on use
+    import trimesh
 
 # trimesh logs optional-dependency fallbacks (with tracebacks) as warnings; problems that
 # matter reach the user as SceneError instead.
@@ -452,6 +454,8 @@ def _one_line(error: BaseException) -> str:
 
 def _load_trimesh(path: Path, where: str) -> trimesh.Trimesh:
     """The file as one Trimesh: a trimesh.Scene is flattened with its node transforms."""
+    import trimesh
+
     try:
         # process=False: trimesh would otherwise drop NaN vertices silently, and this
         # loader must report them.

@@ -7,17 +7,24 @@
 struct AreaLight { vec4 a; vec4 b; vec4 c; vec4 radiance_cdf; };
 layout(std430, binding = LIGHTS_BINDING) readonly buffer AreaLights { AreaLight area_lights[]; };
 
-// One light sample seen from p: direction, distance to the emitter, and radiance / pdf
-// (solid-angle pdf times the probability of picking this light). false: no contribution.
-bool sample_area_light(vec3 p, vec3 u, out vec3 dir, out float dist, out vec3 value) {
+// The light that u in [0, 1) picks by power, and the probability of picking it.
+int pick_area_light(float u, out float pick) {
     int index = 0;
     float cdf_below = 0.0;
-    while (index < NUM_AREA_LIGHTS - 1 && u.x >= area_lights[index].radiance_cdf.w) {
+    while (index < NUM_AREA_LIGHTS - 1 && u >= area_lights[index].radiance_cdf.w) {
         cdf_below = area_lights[index].radiance_cdf.w;
         ++index;
     }
+    pick = area_lights[index].radiance_cdf.w - cdf_below;
+    return index;
+}
+
+// One light sample seen from p: direction, distance to the emitter, and radiance / pdf
+// (solid-angle pdf times the probability of picking this light). false: no contribution.
+bool sample_area_light(vec3 p, vec3 u, out vec3 dir, out float dist, out vec3 value) {
+    float pick;
+    int index = pick_area_light(u.x, pick);
     AreaLight light = area_lights[index];
-    float pick = light.radiance_cdf.w - cdf_below;
     if (index < NUM_QUAD_LIGHTS) {
         vec3 q = light.a.xyz + u.y * light.b.xyz + u.z * light.c.xyz;
         vec3 to_light = q - p;
