@@ -396,48 +396,6 @@ def test_ambient_part_never_negative_after_storage(ctx, programs, a, b, Ya, Yb, 
 
 
 # ---------------------------------------------------------------------------------------
-# 8. Variance
-
-
-@pytest.mark.parametrize(("precision", "rtol"), [("fp32", 1e-4), ("fp16", 0.02)])
-def test_variance_pass_scales_with_lambda_squared_and_is_never_negative(
-        ctx, precision: str, rtol: float) -> None:
-    """D(lambda V) = lambda^2 D(V): within 1e-4 in fp32; fp16 rounds V and lambda V
-    differently and D = Y^2 - |v|^2 cancels, so 2% there."""
-    from app.gl.shaders import ProgramCache
-    from app.passes.variance import VariancePass
-    from app.settings import RenderSettings
-    from tests.passes import harness
-
-    size = (16, 8)
-    rng = np.random.default_rng(9)
-    Y = rng.uniform(0.01, 2.0, (size[1], size[0]))
-    v = rng.normal(size=(*Y.shape, 3))
-    v *= (Y / np.linalg.norm(v, axis=-1))[..., None]  # |v| = Y: D = 0 up to rounding
-    v[:, :8] *= rng.uniform(0, 1, (size[1], 8, 1))
-    position = np.zeros((*Y.shape, 4))
-    position[..., 3] = 1.0
-    gbuffer = {"linear_depth": np.ones((*Y.shape, 2)),
-               "normal_geometric": np.zeros((*Y.shape, 3)) + [0, 0, 1], "position": position,
-               "moments": np.zeros((*Y.shape, 2)), "history_length": np.ones((*Y.shape, 1))}
-    results = {}
-    for lam in (1.0, 37.0):
-        pass_ = VariancePass(ctx, ProgramCache(ctx), dataclasses.replace(
-            RenderSettings(), variance="t", precision=precision))
-        pool = harness.allocate(ctx, size, pass_)
-        v_I = np.concatenate([v, Y[..., None]], -1) * lam
-        harness.run(pool, pass_, {"T_temporal.v_I": v_I,
-                                  "T_temporal.CoCg": np.zeros((*Y.shape, 2)), **gbuffer})
-        results[lam] = harness.read(pool, "variance")[..., 0]
-        pool.release()
-    for variance in results.values():
-        assert (variance >= 0).all()
-    spread = results[1.0] > 1e-2
-    np.testing.assert_allclose(results[37.0][spread], 37.0 ** 2 * results[1.0][spread],
-                               rtol=rtol)
-
-
-# ---------------------------------------------------------------------------------------
 # 6. Long runs
 
 
@@ -625,6 +583,48 @@ def test_an_appearing_object_starts_its_own_history(ctx, tmp_path) -> None:
         assert (length[~box & (renderer.read("position")[..., 3] == 1.0)] > 1.0).mean() > 0.9
     finally:
         renderer.release()
+
+
+# ---------------------------------------------------------------------------------------
+# 8. Variance
+
+
+@pytest.mark.parametrize(("precision", "rtol"), [("fp32", 1e-4), ("fp16", 0.02)])
+def test_variance_pass_scales_with_lambda_squared_and_is_never_negative(
+        ctx, precision: str, rtol: float) -> None:
+    """D(lambda V) = lambda^2 D(V): within 1e-4 in fp32; fp16 rounds V and lambda V
+    differently and D = Y^2 - |v|^2 cancels, so 2% there."""
+    from app.gl.shaders import ProgramCache
+    from app.passes.variance import VariancePass
+    from app.settings import RenderSettings
+    from tests.passes import harness
+
+    size = (16, 8)
+    rng = np.random.default_rng(9)
+    Y = rng.uniform(0.01, 2.0, (size[1], size[0]))
+    v = rng.normal(size=(*Y.shape, 3))
+    v *= (Y / np.linalg.norm(v, axis=-1))[..., None]  # |v| = Y: D = 0 up to rounding
+    v[:, :8] *= rng.uniform(0, 1, (size[1], 8, 1))
+    position = np.zeros((*Y.shape, 4))
+    position[..., 3] = 1.0
+    gbuffer = {"linear_depth": np.ones((*Y.shape, 2)),
+               "normal_geometric": np.zeros((*Y.shape, 3)) + [0, 0, 1], "position": position,
+               "moments": np.zeros((*Y.shape, 2)), "history_length": np.ones((*Y.shape, 1))}
+    results = {}
+    for lam in (1.0, 37.0):
+        pass_ = VariancePass(ctx, ProgramCache(ctx), dataclasses.replace(
+            RenderSettings(), variance="t", precision=precision))
+        pool = harness.allocate(ctx, size, pass_)
+        v_I = np.concatenate([v, Y[..., None]], -1) * lam
+        harness.run(pool, pass_, {"T_temporal.v_I": v_I,
+                                  "T_temporal.CoCg": np.zeros((*Y.shape, 2)), **gbuffer})
+        results[lam] = harness.read(pool, "variance")[..., 0]
+        pool.release()
+    for variance in results.values():
+        assert (variance >= 0).all()
+    spread = results[1.0] > 1e-2
+    np.testing.assert_allclose(results[37.0][spread], 37.0 ** 2 * results[1.0][spread],
+                               rtol=rtol)
 
 
 # ---------------------------------------------------------------------------------------
