@@ -11,7 +11,8 @@ from __future__ import annotations
 # enumeration -> its names; the GLSL define of a value is f"{ENUM}_{NAME.upper()}"
 ENUMS: dict[str, tuple[str, ...]] = {
     "ENCODING": ("t", "sh", "rgb"),
-    "PROJECTION": ("document", "quarter", "hemisphere", "document_scale_free"),
+    "PROJECTION": ("document", "quarter", "hemisphere", "document_scale_free",
+                   "hemisphere_ring"),
     "VARIANCE_SOURCE": ("moments", "t"),
     "NORMAL_MAP": ("none", "bumps", "texture"),
 }

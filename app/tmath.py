@@ -96,18 +96,41 @@ def project_T_irradiance_quarter(L: T, N: np.ndarray) -> np.ndarray:
 
 def hemisphere_split(v: np.ndarray, Y: np.ndarray, Ng: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(a*u, b): one direction plus a uniform hemisphere around Ng (ALGORITHM.md section 4)."""
-    len2 = np.minimum(_dot(v, v), Y * Y)
-    p = 2.0 * Y - _dot(v, Ng)
-    disc = np.maximum(p * p - 3.0 * (Y * Y - len2), 0.0)
+    len_v = np.minimum(_length(v), Y)
+    v_n = _dot(v, Ng)
+    v_t = v - v_n[..., None] * Ng
+    p = 2.0 * Y - v_n
+    c = (Y - len_v) * (Y + len_v)
+    disc = (Y - 2.0 * v_n) ** 2 + 3.0 * _dot(v_t, v_t)
     q = p + np.sqrt(disc)
     safe_q = np.where(q > 0.0, q, 1.0)
-    b = np.where(q > 0.0, np.clip(2.0 * (Y * Y - len2) / safe_q, 0.0, Y), 0.0)
+    b = np.where(q > 0.0, np.clip(2.0 * c / safe_q, 0.0, Y), 0.0)
     return v - 0.5 * b[..., None] * Ng, b
 
 
 def project_T_irradiance_hemisphere(L: T, N: np.ndarray, Ng: np.ndarray) -> np.ndarray:
     a_u, b = hemisphere_split(L.v_I[..., :3], L.v_I[..., 3], Ng)
     luma = np.maximum(_dot(a_u, N), 0.0) + 0.25 * b * (1.0 + _dot(Ng, N))
+    return np.maximum(T_chroma(L) * luma[..., None], 0.0)
+
+
+def hemisphere_ring_split(v: np.ndarray, Y: np.ndarray, Ng: np.ndarray
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(a*u, b, ring): hemisphere_split with u kept in Ng's hemisphere (ALGORITHM.md 4b)."""
+    a_u, b = hemisphere_split(v, Y, Ng)
+    below = _dot(a_u, Ng) < 0.0
+    v_n = _dot(v, Ng)
+    tangential = v - v_n[..., None] * Ng
+    b = np.where(below, 2.0 * np.maximum(v_n, 0.0), b)
+    ring = np.where(below, np.maximum(Y - _length(tangential) - b, 0.0), 0.0)
+    return np.where(below[..., None], tangential, a_u), b, ring
+
+
+def project_T_irradiance_hemisphere_ring(L: T, N: np.ndarray, Ng: np.ndarray) -> np.ndarray:
+    a_u, b, ring = hemisphere_ring_split(L.v_I[..., :3], L.v_I[..., 3], Ng)
+    sin_n = _length(np.cross(N, Ng))
+    luma = (np.maximum(_dot(a_u, N), 0.0) + 0.25 * b * (1.0 + _dot(Ng, N))
+            + ring * sin_n / np.pi)
     return np.maximum(T_chroma(L) * luma[..., None], 0.0)
 
 
@@ -120,6 +143,8 @@ def project_irradiance(L: T, N: np.ndarray, Ng: np.ndarray, projection: str) -> 
         return project_T_irradiance_hemisphere(L, N, Ng)
     if projection == "document_scale_free":
         return project_T_irradiance_scale_free(L, N)
+    if projection == "hemisphere_ring":
+        return project_T_irradiance_hemisphere_ring(L, N, Ng)
     raise ValueError(f"projection: expected one of {PROJECTIONS}, got {projection!r}")
 
 

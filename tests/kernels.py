@@ -9,7 +9,8 @@ import numpy as np
 
 from app.gl.shaders import ProgramCache
 
-PROJECTION_ORDER = ("document", "quarter", "hemisphere", "document_scale_free", "sh")
+PROJECTION_ORDER = ("document", "quarter", "hemisphere", "document_scale_free", "sh",
+                    "hemisphere_ring")
 
 
 @dataclass
@@ -66,8 +67,9 @@ def run_hard_cases(ctx: moderngl.Context, programs: ProgramCache, *, a_v_I, a_Co
     items[:, 4, :3] = [0.0, 0.0, 1.0] if N is None else N
     items[:, 5, :3] = [0.0, 0.0, 1.0] if Ng is None else Ng
     items[:, 6, :3] = 0.0 if rgb is None else rgb
-    stored_v, stored_c, projected = run_t_kernel(ctx, programs, "tests/t_hard_cases.comp",
-                                                 items, rows=2, outputs=5, fp32=fp32)
+    stored_v, stored_c, projected = run_t_kernel(
+        ctx, programs, "tests/t_hard_cases.comp", items, rows=2,
+        outputs=len(PROJECTION_ORDER), fp32=fp32)
     return HardCaseResult({name: projected[:, k].astype(np.float64)
                            for k, name in enumerate(PROJECTION_ORDER)},
                           stored_v[0], stored_c[0], stored_v[1], stored_c[1])
