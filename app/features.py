@@ -5,7 +5,7 @@ Nothing is simulated that the scene does not contain; `tlight render --explain` 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from app.passes.signal import signal_defines
 from app.scene import Scene
@@ -24,15 +24,75 @@ class Effect:
 
 
 @dataclass(frozen=True)
+class PassSpec:
+    """One pass of the frame: which pass (kind), its name, and where its signals go.
+
+    Signals are named by prefix (textures <name>.v_I and <name>.CoCg); the G-buffer
+    targets and the temporal pass's moments have fixed names and are not routed here.
+    """
+
+    kind: str                            # the pass: a key of the renderer's constructors
+    name: str                            # unique in the frame; GPU timers use it too
+    source: str | None = None            # the signal it reads
+    target: str | None = None            # the signal it writes
+    variance_source: str | None = None   # a-trous: the variance that guides the step
+    variance_target: str | None = None   # the variance it writes (variance pass, a-trous)
+    history_source: str | None = None    # temporal: what becomes next frame's T_history
+    params: dict[str, object] = field(default_factory=dict)  # what the plan decided
+
+    @property
+    def reads(self) -> tuple[str, ...]:
+        return tuple(x for x in (self.source, self.variance_source) if x is not None)
+
+    @property
+    def writes(self) -> tuple[str, ...]:
+        return tuple(x for x in (self.target, self.variance_target) if x is not None)
+
+    def describe(self) -> str:
+        """One line of --explain: inputs -> outputs, and what the plan decided."""
+        reads = ", ".join(self.reads) or _FIXED_INPUTS.get(self.kind, "-")
+        writes = ", ".join(self.writes) or _FIXED_OUTPUTS.get(self.kind, "-")
+        line = f"{reads} -> {writes}"
+        if self.history_source is not None:
+            line += f"; next frame's history T_history <- {self.history_source}"
+        shown = {k: v for k, v in self.params.items() if k != "defines"}
+        if shown:
+            line += "  (" + ", ".join(f"{k} {v}" for k, v in shown.items()) + ")"
+        return line
+
+
+# What the passes with fixed inputs and outputs read and write, for --explain.
+_FIXED_INPUTS = {"gbuffer": "scene", "lighting": "G-buffer, scene"}
+_FIXED_OUTPUTS = {"gbuffer": "G-buffer", "resolve": "beauty, irradiance"}
+
+
+@dataclass(frozen=True)
 class Plan:
     effects: tuple[Effect, ...]
     lighting_defines: dict[str, int]
     motion_vectors: bool
     stochastic: bool          # any sampled light at all: otherwise there is no noise
-    passes: tuple[str, ...]
+    passes: tuple[PassSpec, ...]
 
     def effect(self, name: str) -> Effect:
         return next(e for e in self.effects if e.name == name)
+
+    @property
+    def pass_names(self) -> tuple[str, ...]:
+        return tuple(p.name for p in self.passes)
+
+    def has(self, kind: str) -> bool:
+        return any(p.kind == kind for p in self.passes)
+
+    @property
+    def signal_source(self) -> str | None:
+        """The signal the resolve projects (None: no stochastic light)."""
+        return self.passes[-1].source
+
+    @property
+    def history_source(self) -> str | None:
+        """The signal that becomes next frame's history (None: no temporal pass)."""
+        return next((p.history_source for p in self.passes if p.kind == "temporal"), None)
 
 
 def _count(n: int, what: str) -> str:
@@ -85,17 +145,52 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
     }
     if settings.variance == "t" and settings.encoding == "rgb":
         raise PlanError("--variance t: needs --encoding t or sh (rgb has no direction)")
-    passes = ["gbuffer"]
-    if stochastic:
-        passes.append("lighting")
-        if accumulate:
-            passes.append("accumulate")
-        elif settings.denoise == "svgf":
-            passes += ["temporal", "variance",
-                       *(f"atrous[{i}]" for i in range(settings.atrous_iterations))]
-    passes.append("resolve")
     return Plan(effects, lighting_defines, scene.animated or interactive, stochastic,
-                tuple(passes))
+                _passes(settings, stochastic, accumulate, scene.animated or interactive,
+                        lighting_defines))
+
+
+def _passes(settings: RenderSettings, stochastic: bool, accumulate: bool,
+            motion_vectors: bool, lighting_defines: dict[str, int]) -> tuple[PassSpec, ...]:
+    """The frame in order, each pass with the signal it reads and writes."""
+    passes = [PassSpec("gbuffer", "gbuffer", params={"motion_vectors": motion_vectors})]
+    signal, precision = None, settings.precision
+    if stochastic:
+        passes.append(PassSpec("lighting", "lighting", target="T_noisy",
+                               params={"defines": lighting_defines}))
+        signal = "T_noisy"
+        if accumulate:
+            # A mean over thousands of frames needs fp32: fp16's 11-bit mantissa stalls 1/n.
+            passes.append(PassSpec("accumulate", "accumulate", source=signal, target="T_mean"))
+            signal, precision = "T_mean", "fp32"
+        elif settings.denoise == "svgf":
+            passes += _svgf(settings)
+            signal = passes[-1].target if passes[-1].kind == "atrous" else "T_temporal"
+    passes.append(PassSpec("resolve", "resolve", source=signal,
+                           params={"source_precision": precision}))
+    return tuple(passes)
+
+
+def _svgf(settings: RenderSettings) -> list[PassSpec]:
+    """Temporal accumulation, the variance estimate and the a-trous steps, ping-ponging
+    between two targets. SVGF feeds its first a-trous output back as next frame's history
+    (--feedback atrous); it is written to its own target, T_feedback, so that the
+    ping-pong does not overwrite it. Without a-trous steps, or with --feedback temporal,
+    the temporal output is the history."""
+    iterations = settings.atrous_iterations
+    from_first = settings.feedback == "atrous" and iterations > 0
+    steps = [PassSpec("temporal", "temporal", source="T_noisy", target="T_temporal",
+                      history_source="T_feedback" if from_first else "T_temporal"),
+             PassSpec("variance", "variance", source="T_temporal", variance_target="variance")]
+    for i in range(iterations):
+        previous = steps[-1]
+        steps.append(PassSpec(
+            "atrous", f"atrous[{i}]",
+            source=previous.target or previous.source,
+            target="T_feedback" if (i == 0 and from_first) else f"T_atrous{i % 2}",
+            variance_source=previous.variance_target, variance_target=f"variance_atrous{i % 2}",
+            params={"iteration": i}))
+    return steps
 
 
 def explain(scene: Scene, plan: Plan) -> str:
@@ -105,9 +200,12 @@ def explain(scene: Scene, plan: Plan) -> str:
         lines.append(f"  {effect.name:<{width}}  {'on ' if effect.on else 'off'}  {effect.reason}")
     if not plan.stochastic:
         lines.append("  no stochastic light: lighting pass skipped, nothing to denoise")
-    elif "temporal" not in plan.passes:
+    elif not plan.has("temporal"):
         lines.append("  denoiser off (--denoise none or --accumulate)")
     defines = " ".join(f"{k}={v}" for k, v in plan.lighting_defines.items())
     lines.append(f"lighting defines: {defines}")
-    lines.append(f"passes: {' -> '.join(plan.passes)}")
+    lines.append(f"passes: {' -> '.join(plan.pass_names)}")
+    width = max(len(name) for name in plan.pass_names)
+    for spec in plan.passes:
+        lines.append(f"  {spec.name:<{width}}  {spec.describe()}")
     return "\n".join(lines)

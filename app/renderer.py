@@ -12,11 +12,11 @@ import numpy as np
 
 from app import tmath
 from app.camera import CameraState, camera_state
-from app.features import PlanError, plan_frame
+from app.features import PassSpec, PlanError, plan_frame
 from app.gl.shaders import ProgramCache
 from app.gpu_scene import GpuScene
 from app.passes.accumulate import AccumulatePass
-from app.passes.atrous import atrous_chain
+from app.passes.atrous import AtrousStep
 from app.passes.base import FrameState, GpuTimers, Pass, TexturePool
 from app.passes.gbuffer import GBufferPass
 from app.passes.lighting import LightingPass, auto_exposure
@@ -68,7 +68,6 @@ class Renderer:
         self.settings, self.size, self.plan = settings, size, plan
         self.exposure = settings.exposure or auto_exposure(self.scene)
         self.pool = TexturePool(self.ctx, self.size)
-        self.lighting: LightingPass | None = None
         self.passes = self._build_passes()
         self._allocate_and_check()
         self.timers = GpuTimers(self.ctx)
@@ -81,32 +80,40 @@ class Renderer:
             self.pool.release()
 
     def _build_passes(self) -> list[Pass]:
-        """The frame, in order; plan.passes names the same list."""
-        s, plan = self.settings, self.plan
-        passes: list[Pass] = [GBufferPass(self.ctx, self.programs, self.gpu_scene,
-                                          plan.motion_vectors)]
-        source, source_precision = None, s.precision
-        if plan.stochastic:
-            self.lighting = LightingPass(self.ctx, self.programs, self.gpu_scene,
-                                         plan.lighting_defines, s, self.exposure)
-            passes.append(self.lighting)
-            source = "T_noisy"
-        if "accumulate" in plan.passes:
-            passes.append(AccumulatePass(self.ctx, self.programs, s.encoding, s.precision))
-            source, source_precision = "T_mean", "fp32"
-        if "temporal" in plan.passes:
-            feedback_from_first = s.feedback == "atrous" and s.atrous_iterations > 0
-            passes.append(TemporalPass(self.ctx, self.programs, s,
-                                       "T_feedback" if feedback_from_first else "T_temporal"))
-            passes.append(VariancePass(self.ctx, self.programs, s))
-            steps = atrous_chain(self.ctx, self.programs, s, feedback_from_first)
-            passes += steps
-            source = steps[-1].target if steps else "T_temporal"
-        self.t_source = source  # the signal the resolve projects (None: no stochastic light)
-        passes.append(ResolvePass(self.ctx, self.programs, source, source_precision, s,
-                                  self.gpu_scene, self.exposure))
-        assert tuple(p.name for p in passes) == plan.passes
+        """The plan's passes, in order, each built from its spec."""
+        build = self._constructors()
+        passes = []
+        for spec in self.plan.passes:
+            p = build[spec.kind](spec)
+            p.name = spec.name  # GPU timers and --explain use the plan's name
+            passes.append(p)
+        self.lighting = next((p for p in passes if isinstance(p, LightingPass)), None)
         return passes
+
+    def _constructors(self) -> dict[str, Callable[[PassSpec], Pass]]:
+        """Pass kind -> its constructor: the spec says what the plan decided (signals,
+        parameters); settings, the scene and the exposure are the frame's."""
+        ctx, programs, s = self.ctx, self.programs, self.settings
+        scene, exposure = self.gpu_scene, self.exposure
+        return {
+            "gbuffer": lambda p: GBufferPass(ctx, programs, scene, p.params["motion_vectors"]),
+            "lighting": lambda p: LightingPass(ctx, programs, scene, p.params["defines"], s,
+                                               exposure, target=p.target),
+            "accumulate": lambda p: AccumulatePass(ctx, programs, s.encoding, s.precision,
+                                                   p.source, p.target),
+            "temporal": lambda p: TemporalPass(ctx, programs, s, p.history_source, p.source,
+                                               p.target),
+            "variance": lambda p: VariancePass(ctx, programs, s, p.source, p.variance_target),
+            "atrous": lambda p: AtrousStep(ctx, programs, s, p.params["iteration"], p.source,
+                                           p.target, p.variance_source, p.variance_target),
+            "resolve": lambda p: ResolvePass(ctx, programs, p.source,
+                                             p.params["source_precision"], s, scene, exposure),
+        }
+
+    @property
+    def t_source(self) -> str | None:
+        """The signal the resolve projects (None: no stochastic light)."""
+        return self.plan.signal_source
 
     def _allocate_and_check(self) -> None:
         """Allocate every declared output; every input must have a producer of its format."""
@@ -214,7 +221,7 @@ class Renderer:
         }
         # Stages of the denoiser, as irradiance on the shading normal.
         stages = {"noisy": "T_noisy", "temporal": "T_temporal", "denoised": self.t_source}
-        if "temporal" in self.plan.passes:
+        if self.plan.has("temporal"):
             normals = layers["normal"][0], layers["normal_geometric"][0]
             for layer, name in stages.items():
                 layers[layer] = (self.irradiance_of(name, *normals), None)

@@ -13,11 +13,12 @@ class AccumulatePass(Pass):
     name = "accumulate"
 
     def __init__(self, ctx: moderngl.Context, programs: ProgramCache, encoding: str,
-                 precision: str) -> None:
+                 precision: str, source: str = "T_noisy", target: str = "T_mean") -> None:
         self.encoding = encoding
-        self.inputs = signal_inputs("T_noisy", encoding, precision)
+        self.source, self.target = source, target
+        self.inputs = signal_inputs(source, encoding, precision)
         # A mean over thousands of frames needs fp32: fp16's 11-bit mantissa stalls 1/n.
-        self.outputs = signal_outputs("T_mean", encoding, "fp32", "running mean, fp32")
+        self.outputs = signal_outputs(target, encoding, "fp32", "running mean, fp32")
         self.ctx = ctx
         self.shader = programs.compute("accumulate/accumulate.comp",
                                        signal_defines(encoding, precision))
@@ -29,8 +30,8 @@ class AccumulatePass(Pass):
     def run(self, pool: TexturePool, frame: FrameState) -> None:
         self.frames += 1
         self.shader["u_weight"].value = 1.0 / self.frames
-        pool.use_textures(*signal_units("T_noisy", self.encoding))
-        for unit, name in enumerate(signal_units("T_mean", self.encoding)):
+        pool.use_textures(*signal_units(self.source, self.encoding))
+        for unit, name in enumerate(signal_units(self.target, self.encoding)):
             if name is not None:
                 pool[name].bind_to_image(unit, read=True, write=True)
         self.shader.run(*groups(pool.size))

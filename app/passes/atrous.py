@@ -41,17 +41,3 @@ class AtrousStep(Pass):
         self.shader.run(*groups(pool.size))
         self.ctx.memory_barrier()
 
-
-def atrous_chain(ctx: moderngl.Context, programs: ProgramCache, settings: RenderSettings,
-                 feedback_from_first: bool) -> list[AtrousStep]:
-    """The steps, ping-ponging between two targets; the first step writes T_feedback when
-    it is to become next frame's history (SVGF feeds back its first iteration)."""
-    steps = []
-    source, variance = "T_temporal", "variance"
-    for i in range(settings.atrous_iterations):
-        target = "T_feedback" if (i == 0 and feedback_from_first) else f"T_atrous{i % 2}"
-        variance_target = f"variance_atrous{i % 2}"
-        steps.append(AtrousStep(ctx, programs, settings, i, source, target, variance,
-                                variance_target))
-        source, variance = target, variance_target
-    return steps

@@ -41,9 +41,11 @@ class LightingPass(Pass):
     inputs = {"position": "rgba32f", "normal_geometric": "rgba16f", "normal_shading": "rgba16f"}
 
     def __init__(self, ctx: moderngl.Context, programs: ProgramCache, scene: GpuScene,
-                 defines: dict[str, int], settings: RenderSettings, exposure: float) -> None:
+                 defines: dict[str, int], settings: RenderSettings, exposure: float,
+                 target: str = "T_noisy") -> None:
         self.encoding = settings.encoding
-        self.outputs = signal_outputs("T_noisy", settings.encoding, settings.precision,
+        self.target = target
+        self.outputs = signal_outputs(target, settings.encoding, settings.precision,
                                       "this frame's noisy lighting")
         self.ctx = ctx
         self.scene = scene
@@ -65,7 +67,7 @@ class LightingPass(Pass):
         self.scene.update_bvh(frame.time)
         set_uniforms(self.shader, {**self._uniforms, "u_frame": frame.index})
         pool.use_textures("position", "normal_geometric", "normal_shading")
-        for unit, name in enumerate(signal_units("T_noisy", self.encoding)):
+        for unit, name in enumerate(signal_units(self.target, self.encoding)):
             if name is not None:
                 pool[name].bind_to_image(unit, read=False, write=True)
         self.scene.bvh_nodes.bind_to_storage_buffer(4)

@@ -18,14 +18,16 @@ class TemporalPass(Pass):
     name = "temporal"
 
     def __init__(self, ctx: moderngl.Context, programs: ProgramCache, settings: RenderSettings,
-                 feedback: str) -> None:
-        """feedback: the signal that becomes next frame's history (T_temporal or T_feedback)."""
+                 feedback: str, source: str = "T_noisy", target: str = "T_temporal") -> None:
+        """feedback: the signal that becomes next frame's history (the plan's history_source:
+        T_temporal or T_feedback); source: this frame's signal; target: the blend."""
         enc, prec = settings.encoding, settings.precision
         self.encoding = enc
-        self.inputs = {**signal_inputs("T_noisy", enc, prec), "motion": "rg16f",
+        self.source, self.target = source, target
+        self.inputs = {**signal_inputs(source, enc, prec), "motion": "rg16f",
                        **_GBUFFER_HISTORY}
         self.outputs = {
-            **signal_outputs("T_temporal", enc, prec, "temporally accumulated signal"),
+            **signal_outputs(target, enc, prec, "temporally accumulated signal"),
             "moments": Resource("rg32f", "E[l] and E[l^2]: l^2 of bright light overflows fp16"),
             "history_length": Resource("r32f", "frames of history per pixel"),
         }
@@ -56,12 +58,12 @@ class TemporalPass(Pass):
 
     def run(self, pool: TexturePool, frame: FrameState) -> None:
         set_uniforms(self.shader, {**self._uniforms, "u_reset": self._reset})
-        pool.use_textures(*signal_units("T_noisy", self.encoding),
+        pool.use_textures(*signal_units(self.source, self.encoding),
                           *signal_units("T_history", self.encoding),
                           "moments_history", "history_length_history", "linear_depth",
                           "normal_geometric", "position", "motion", "previous_linear_depth",
                           "previous_normal_geometric", "previous_position")
-        images = [*signal_units("T_temporal", self.encoding), "moments", "history_length"]
+        images = [*signal_units(self.target, self.encoding), "moments", "history_length"]
         for unit, name in enumerate(images):
             if name is not None:
                 pool[name].bind_to_image(unit, read=False, write=True)

@@ -14,14 +14,16 @@ from app.shared import VARIANCE_SOURCES
 
 class VariancePass(Pass):
     name = "variance"
-    outputs = {"variance": Resource("r32f", "luminance variance, squared units: fp16 "
-                                    "overflows for bright light")}
 
     def __init__(self, ctx: moderngl.Context, programs: ProgramCache,
-                 settings: RenderSettings) -> None:
+                 settings: RenderSettings, source: str = "T_temporal",
+                 target: str = "variance") -> None:
         enc, prec = settings.encoding, settings.precision
         self.encoding = enc
-        self.inputs = {**signal_inputs("T_temporal", enc, prec), "moments": "rg32f",
+        self.source, self.target = source, target
+        self.outputs = {target: Resource("r32f", "luminance variance, squared units: fp16 "
+                                         "overflows for bright light")}
+        self.inputs = {**signal_inputs(source, enc, prec), "moments": "rg32f",
                        "history_length": "r32f", "linear_depth": "rg32f",
                        "normal_geometric": "rgba16f", "position": "rgba32f"}
         self.ctx = ctx
@@ -32,8 +34,8 @@ class VariancePass(Pass):
 
     def run(self, pool: TexturePool, frame: FrameState) -> None:
         set_uniforms(self.shader, self._uniforms)
-        pool.use_textures(*signal_units("T_temporal", self.encoding), "moments",
+        pool.use_textures(*signal_units(self.source, self.encoding), "moments",
                           "history_length", "linear_depth", "normal_geometric", "position")
-        pool["variance"].bind_to_image(0, read=False, write=True)
+        pool[self.target].bind_to_image(0, read=False, write=True)
         self.shader.run(*groups(pool.size))
         self.ctx.memory_barrier()
