@@ -10,7 +10,6 @@ from dataclasses import dataclass
 import moderngl
 import numpy as np
 
-from app import tmath
 from app.camera import CameraState, camera_state
 from app.features import PassSpec, PlanError, plan_frame
 from app.gl.shaders import ProgramCache
@@ -20,12 +19,12 @@ from app.passes.atrous import AtrousStep
 from app.passes.base import FrameState, GpuTimers, Pass, TexturePool
 from app.passes.gbuffer import GBufferPass
 from app.passes.lighting import LightingPass, auto_exposure
+from app.passes.project import ProjectPass
 from app.passes.resolve import ResolvePass
 from app.passes.temporal import TemporalPass
 from app.passes.variance import VariancePass
 from app.scene import Scene
 from app.settings import RenderSettings
-from app.tmath import signal_irradiance
 
 
 class RenderError(RuntimeError):
@@ -50,6 +49,7 @@ class Renderer:
         self.programs = ProgramCache(ctx)
         self.gpu_scene = GpuScene(ctx, scene)
         self.passes: list[Pass] = []
+        self._projections: dict[str, ProjectPass] = {}  # on demand, by signal: layers()
         self.pool: TexturePool | None = None
         self.frame_index = 0
         self.stats = FrameStats([], 0)
@@ -74,8 +74,9 @@ class Renderer:
         self._previous: tuple[float, CameraState] | None = None
 
     def _release_frame(self) -> None:
-        for p in self.passes:
+        for p in [*self.passes, *self._projections.values()]:
             p.release()
+        self._projections = {}
         if self.pool is not None:
             self.pool.release()
 
@@ -222,20 +223,26 @@ class Renderer:
         # Stages of the denoiser, as irradiance on the shading normal.
         stages = {"noisy": "T_noisy", "temporal": "T_temporal", "denoised": self.t_source}
         if self.plan.has("temporal"):
-            normals = layers["normal"][0], layers["normal_geometric"][0]
             for layer, name in stages.items():
-                layers[layer] = (self.irradiance_of(name, *normals), None)
+                layers[layer] = (self.project_signal(name), None)
             layers["variance"] = (read("variance"), ("V",))
             layers["history_length"] = (read("history_length"), ("N",))
         return layers
 
-    def irradiance_of(self, name: str, normal: np.ndarray, geometric: np.ndarray
-                      ) -> np.ndarray:
-        """A signal projected onto the shading normal with this renderer's projection."""
-        v_I, CoCg = self._signal(name)
-        return signal_irradiance(tmath.T(v_I.astype(np.float64), CoCg.astype(np.float64)),
-                                 normal, geometric, self.settings.encoding,
-                                 self.settings.projection).astype(np.float32)
+    def project_signal(self, name: str) -> np.ndarray:
+        """A signal of the last frame (T_noisy, T_temporal, ...) as irradiance on the shading
+        normal, (H, W, 3) float32 in physical units, top row first: the projection pass
+        runs now, on the GPU, with the resolve's projection (not every frame)."""
+        if name not in self._projections:
+            fp32 = self.pool.formats[f"{name}.v_I"] == "rgba32f"
+            self._projections[name] = ProjectPass(self.ctx, self.programs, self.settings,
+                                                  self.exposure, name,
+                                                  "fp32" if fp32 else "fp16")
+        projection = self._projections[name]
+        for output, resource in projection.outputs.items():
+            self.pool.allocate(output, resource.format)  # once per pool (size)
+        projection.run(self.pool)
+        return self.read(projection.target)[..., :3]
 
     def release(self) -> None:
         self._release_frame()

@@ -1,0 +1,27 @@
+#version 430
+// Projection pass, run on demand when the EXR is written, not every frame: one stored
+// signal (T_noisy, T_temporal, the denoised signal) as irradiance on the shading normal,
+// by the same signal_irradiance the resolve applies (include/signal.glsl, per ENCODING
+// and PROJECTION). The EXR's per-stage layers come from here.
+layout(local_size_x = 8, local_size_y = 8) in;
+#include "include/signal_io.glsl"
+
+layout(binding = 0) uniform sampler2D in_v_I;
+layout(binding = 1) uniform sampler2D in_CoCg;
+layout(binding = 2) uniform sampler2D gb_normal_geometric;
+layout(binding = 3) uniform sampler2D gb_normal_shading;
+layout(binding = 0, rgba32f) writeonly uniform image2D out_irradiance;
+
+uniform float u_inverse_exposure;
+
+void main() {
+    ivec2 pixel = ivec2(gl_GlobalInvocationID.xy);
+    if (any(greaterThanEqual(pixel, imageSize(out_irradiance)))) return;
+    // The stage layers are irradiance in physical units, projected after the pre-exposure
+    // is divided out (the resolve projects first and divides after: the two differ only
+    // for the document projection, whose +1e-3 is not scale-free).
+    T signal = scaleT(fetch_signal(in_v_I, in_CoCg, pixel), u_inverse_exposure);
+    vec3 ns = texelFetch(gb_normal_shading, pixel, 0).xyz;
+    vec3 ng = texelFetch(gb_normal_geometric, pixel, 0).xyz;
+    imageStore(out_irradiance, pixel, vec4(signal_irradiance(signal, ns, ng), 1.0));
+}

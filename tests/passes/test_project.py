@@ -1,0 +1,68 @@
+"""The projection pass: the EXR's per-stage layers (noisy, temporal, denoised) come from
+the GPU and agree with the numpy mirror (tmath.signal_irradiance) for every encoding and
+projection; the pass runs when the layers are read, not in the frame."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from app import tmath
+from app.passes.project import ProjectPass
+from app.paths import SCENE_DIR
+from app.renderer import Renderer
+from app.scene import load_scene
+from app.shared import PROJECTIONS
+
+# The normal-mapped scene: shading and geometric normals differ, which the hemisphere
+# projection tells apart; an area light and a sky.
+SCENE = SCENE_DIR / "normalmap.toml"
+CASES = ([("t", projection, "fp16") for projection in PROJECTIONS]
+         + [("sh", "document", "fp16"), ("rgb", "document", "fp16"), ("t", "hemisphere", "fp32")])
+
+
+def _mirror(renderer: Renderer, name: str, encoding: str, projection: str) -> np.ndarray:
+    """The numpy projection of a stored signal in physical units, in float64."""
+    v_I = renderer.read(f"{name}.v_I").astype(np.float64) / renderer.exposure
+    h, w = v_I.shape[:2]
+    CoCg = (renderer.read(f"{name}.CoCg").astype(np.float64) / renderer.exposure
+            if encoding != "rgb" else np.zeros((h, w, 2)))
+    normal, geometric = renderer.read("normal_shading")[..., :3], renderer.read(
+        "normal_geometric")[..., :3]
+    return tmath.signal_irradiance(tmath.T(v_I, CoCg), normal, geometric, encoding,
+                                   projection)
+
+
+@pytest.mark.parametrize(("encoding", "projection", "precision"), CASES)
+def test_stage_layers_agree_with_the_numpy_mirror(ctx, encoding: str, projection: str,
+                                                   precision: str) -> None:
+    """Both project the same stored (fp16 or fp32) values; the shader evaluates in fp32
+    what numpy evaluates in fp64, so they agree to fp32 rounding (measured: 6e-8
+    relative)."""
+    scene = load_scene(SCENE)
+    settings = dataclasses.replace(scene.settings, width=32, height=32, frames=2,
+                                   encoding=encoding, projection=projection,
+                                   precision=precision)
+    renderer = Renderer(ctx, scene, settings)
+    try:
+        renderer.run(settings.frames)
+        layers = {name: pixels for name, (pixels, _) in renderer.layers().items()}
+        assert not any(isinstance(p, ProjectPass) for p in renderer.passes)
+        assert "project" not in renderer.timers.median_ms()
+        stages = {"noisy": "T_noisy", "temporal": "T_temporal", "denoised": renderer.t_source}
+        for layer, name in stages.items():
+            mirror = _mirror(renderer, name, encoding, projection)
+            assert mirror.max() > 0.0, layer
+            np.testing.assert_allclose(layers[layer], mirror, rtol=1e-6,
+                                       atol=1e-6 * mirror.max(), err_msg=layer)
+        if projection != "document":
+            # Scale-free projections: the denoised layer is the resolve's irradiance (the
+            # document's +1e-3 makes it depend on where the pre-exposure is divided out).
+            covered = layers["mesh_id"][..., 0] >= 0
+            np.testing.assert_allclose(layers["denoised"][covered],
+                                       layers["irradiance"][covered], rtol=1e-5,
+                                       atol=1e-6 * layers["irradiance"].max())
+    finally:
+        renderer.release()
