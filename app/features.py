@@ -87,7 +87,7 @@ class Plan:
     @property
     def signal_source(self) -> str | None:
         """The signal the resolve projects (None: no stochastic light)."""
-        return self.passes[-1].source
+        return next(p.source for p in self.passes if p.kind == "resolve")
 
     @property
     def history_source(self) -> str | None:
