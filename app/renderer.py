@@ -10,22 +10,21 @@ from dataclasses import dataclass
 import moderngl
 import numpy as np
 
-from app import tmath
 from app.camera import CameraState, camera_state
-from app.features import PlanError, plan_frame
+from app.features import PassSpec, PlanError, plan_frame
 from app.gl.shaders import ProgramCache
 from app.gpu_scene import GpuScene
 from app.passes.accumulate import AccumulatePass
-from app.passes.atrous import atrous_chain
+from app.passes.atrous import AtrousStep
 from app.passes.base import FrameState, GpuTimers, Pass, TexturePool
 from app.passes.gbuffer import GBufferPass
 from app.passes.lighting import LightingPass, auto_exposure
+from app.passes.project import ProjectPass
 from app.passes.resolve import ResolvePass
 from app.passes.temporal import TemporalPass
 from app.passes.variance import VariancePass
 from app.scene import Scene
 from app.settings import RenderSettings
-from app.tmath import signal_irradiance
 
 
 class RenderError(RuntimeError):
@@ -50,6 +49,7 @@ class Renderer:
         self.programs = ProgramCache(ctx)
         self.gpu_scene = GpuScene(ctx, scene)
         self.passes: list[Pass] = []
+        self._projections: dict[str, ProjectPass] = {}  # on demand, by signal: layers()
         self.pool: TexturePool | None = None
         self.frame_index = 0
         self.stats = FrameStats([], 0)
@@ -68,45 +68,53 @@ class Renderer:
         self.settings, self.size, self.plan = settings, size, plan
         self.exposure = settings.exposure or auto_exposure(self.scene)
         self.pool = TexturePool(self.ctx, self.size)
-        self.lighting: LightingPass | None = None
         self.passes = self._build_passes()
         self._allocate_and_check()
         self.timers = GpuTimers(self.ctx)
         self._previous: tuple[float, CameraState] | None = None
 
     def _release_frame(self) -> None:
-        for p in self.passes:
+        for p in [*self.passes, *self._projections.values()]:
             p.release()
+        self._projections = {}
         if self.pool is not None:
             self.pool.release()
 
     def _build_passes(self) -> list[Pass]:
-        """The frame, in order; plan.passes names the same list."""
-        s, plan = self.settings, self.plan
-        passes: list[Pass] = [GBufferPass(self.ctx, self.programs, self.gpu_scene,
-                                          plan.motion_vectors)]
-        source, source_precision = None, s.precision
-        if plan.stochastic:
-            self.lighting = LightingPass(self.ctx, self.programs, self.gpu_scene,
-                                         plan.lighting_defines, s, self.exposure)
-            passes.append(self.lighting)
-            source = "T_noisy"
-        if "accumulate" in plan.passes:
-            passes.append(AccumulatePass(self.ctx, self.programs, s.encoding, s.precision))
-            source, source_precision = "T_mean", "fp32"
-        if "temporal" in plan.passes:
-            feedback_from_first = s.feedback == "atrous" and s.atrous_iterations > 0
-            passes.append(TemporalPass(self.ctx, self.programs, s,
-                                       "T_feedback" if feedback_from_first else "T_temporal"))
-            passes.append(VariancePass(self.ctx, self.programs, s))
-            steps = atrous_chain(self.ctx, self.programs, s, feedback_from_first)
-            passes += steps
-            source = steps[-1].target if steps else "T_temporal"
-        self.t_source = source  # the signal the resolve projects (None: no stochastic light)
-        passes.append(ResolvePass(self.ctx, self.programs, source, source_precision, s,
-                                  self.gpu_scene, self.exposure))
-        assert tuple(p.name for p in passes) == plan.passes
+        """The plan's passes, in order, each built from its spec."""
+        build = self._constructors()
+        passes = []
+        for spec in self.plan.passes:
+            p = build[spec.kind](spec)
+            p.name = spec.name  # GPU timers and --explain use the plan's name
+            passes.append(p)
+        self.lighting = next((p for p in passes if isinstance(p, LightingPass)), None)
         return passes
+
+    def _constructors(self) -> dict[str, Callable[[PassSpec], Pass]]:
+        """Pass kind -> its constructor: the spec says what the plan decided (signals,
+        parameters); settings, the scene and the exposure are the frame's."""
+        ctx, programs, s = self.ctx, self.programs, self.settings
+        scene, exposure = self.gpu_scene, self.exposure
+        return {
+            "gbuffer": lambda p: GBufferPass(ctx, programs, scene, p.params["motion_vectors"]),
+            "lighting": lambda p: LightingPass(ctx, programs, scene, p.params["defines"], s,
+                                               exposure, target=p.target),
+            "accumulate": lambda p: AccumulatePass(ctx, programs, s.encoding, s.precision,
+                                                   p.source, p.target),
+            "temporal": lambda p: TemporalPass(ctx, programs, s, p.history_source, p.source,
+                                               p.target),
+            "variance": lambda p: VariancePass(ctx, programs, s, p.source, p.variance_target),
+            "atrous": lambda p: AtrousStep(ctx, programs, s, p.params["iteration"], p.source,
+                                           p.target, p.variance_source, p.variance_target),
+            "resolve": lambda p: ResolvePass(ctx, programs, p.source,
+                                             p.params["source_precision"], s, scene, exposure),
+        }
+
+    @property
+    def t_source(self) -> str | None:
+        """The signal the resolve projects (None: no stochastic light)."""
+        return self.plan.signal_source
 
     def _allocate_and_check(self) -> None:
         """Allocate every declared output; every input must have a producer of its format."""
@@ -214,21 +222,27 @@ class Renderer:
         }
         # Stages of the denoiser, as irradiance on the shading normal.
         stages = {"noisy": "T_noisy", "temporal": "T_temporal", "denoised": self.t_source}
-        if "temporal" in self.plan.passes:
-            normals = layers["normal"][0], layers["normal_geometric"][0]
+        if self.plan.has("temporal"):
             for layer, name in stages.items():
-                layers[layer] = (self.irradiance_of(name, *normals), None)
+                layers[layer] = (self.project_signal(name), None)
             layers["variance"] = (read("variance"), ("V",))
             layers["history_length"] = (read("history_length"), ("N",))
         return layers
 
-    def irradiance_of(self, name: str, normal: np.ndarray, geometric: np.ndarray
-                      ) -> np.ndarray:
-        """A signal projected onto the shading normal with this renderer's projection."""
-        v_I, CoCg = self._signal(name)
-        return signal_irradiance(tmath.T(v_I.astype(np.float64), CoCg.astype(np.float64)),
-                                 normal, geometric, self.settings.encoding,
-                                 self.settings.projection).astype(np.float32)
+    def project_signal(self, name: str) -> np.ndarray:
+        """A signal of the last frame (T_noisy, T_temporal, ...) as irradiance on the shading
+        normal, (H, W, 3) float32 in physical units, top row first: the projection pass
+        runs now, on the GPU, with the resolve's projection (not every frame)."""
+        if name not in self._projections:
+            fp32 = self.pool.formats[f"{name}.v_I"] == "rgba32f"
+            self._projections[name] = ProjectPass(self.ctx, self.programs, self.settings,
+                                                  self.exposure, name,
+                                                  "fp32" if fp32 else "fp16")
+        projection = self._projections[name]
+        for output, resource in projection.outputs.items():
+            self.pool.allocate(output, resource.format)  # once per pool (size)
+        projection.run(self.pool)
+        return self.read(projection.target)[..., :3]
 
     def release(self) -> None:
         self._release_frame()
