@@ -19,8 +19,7 @@ from app.output import tonemap, write_exr, write_png
 from app.paths import SCENE_DIR
 from app.renderer import Renderer, RenderError
 from app.scene import SceneError, load_scene
-from app.settings import RenderSettings
-from app.shared import ENCODINGS, PRECISIONS, PROJECTIONS
+from app.settings import OPTIONS, Option, RenderSettings, add_flags, changes_from_args
 
 
 class UsageError(RuntimeError):
@@ -33,6 +32,11 @@ def _size(text: str) -> tuple[int, int]:
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected WxH such as 256x256, got {text!r}") from None
     return w, h
+
+
+# `tlight view`'s --size is the window's and its --frames says when to exit, so those two
+# settings are the scene's there.
+VIEW_OPTIONS = tuple(o for o in OPTIONS if o.key not in ("size", "frames"))
 
 
 def _integer(minimum: int):
@@ -48,7 +52,7 @@ def _integer(minimum: int):
     return parse
 
 
-_positive, _non_negative = _integer(1), _integer(0)
+_positive = _integer(1)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -57,39 +61,19 @@ def build_parser() -> argparse.ArgumentParser:
     render = commands.add_parser("render", help="render a scene to EXR + PNG")
     render.add_argument("scene", type=Path, help="scene TOML file")
     render.add_argument("-o", "--output", type=Path, help="output EXR (a PNG is written beside)")
-    render.add_argument("--size", type=_size, help="WxH (default: the scene's [render] size)")
-    render.add_argument("--frames", type=_positive, help="frames to render; the last is written")
-    render.add_argument("--spp", type=_positive, help="lighting samples per pixel per frame")
-    render.add_argument("--bounces", type=_non_negative, help="diffuse bounces")
-    render.add_argument("--seed", type=_non_negative, help="RNG seed (same seed, same image)")
     render.add_argument("--accumulate", action="store_true",
                         help="average all frames in T space at one animation time: the "
                              "converged reference of this renderer")
     render.add_argument("--time", type=float, default=0.0,
                         help="animation time in seconds for --accumulate (default 0)")
-    render.add_argument("--projection", choices=PROJECTIONS,
-                        help="how T is projected onto the normal (default: document)")
-    render.add_argument("--precision", choices=PRECISIONS, help="signal storage precision")
-    render.add_argument("--encoding", choices=ENCODINGS,
-                        help="lighting signal: t (the document's), sh (SH L1) or rgb")
-    render.add_argument("--denoise", choices=("svgf", "none"), help="denoiser (default svgf)")
-    render.add_argument("--atrous-iterations", type=_non_negative, dest="atrous_iterations",
-                        help="a-trous steps of SVGF (default 5)")
-    render.add_argument("--variance", choices=("moments", "t"),
-                        help="SVGF's luminance moments or the document's estimate from T")
-    render.add_argument("--alpha", type=float, help="temporal blend floor (default 0.2)")
-    render.add_argument("--feedback", choices=("atrous", "temporal"),
-                        help="next frame's history: the first a-trous output (SVGF) or the "
-                             "temporal result")
-    render.add_argument("--poison", type=float, metavar="FRACTION",
-                        help="debug: replace this fraction of lighting samples by NaN/+Inf/-Inf")
     render.add_argument("--sequence", type=Path, metavar="DIR",
                         help="also write every frame as DIR/frame_NNNN.exr and .png")
-    render.add_argument("--exposure", type=float, help="pre-exposure (default: automatic)")
     render.add_argument("--backend", choices=("egl", "osmesa", "auto"), default="auto")
     render.add_argument("--explain", action="store_true",
                         help="print each effect (on/off and why) and the passes, then exit")
     render.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    add_flags(render.add_argument_group("settings (a scene's [render] table sets them too)"),
+              OPTIONS)
 
     bench = commands.add_parser("bench", help="accuracy against time over encodings and "
                                 "settings: results.csv, report.md and plots")
@@ -114,37 +98,24 @@ def build_parser() -> argparse.ArgumentParser:
     view.add_argument("--size", type=_size, help="window WxH (default: the scene's size)")
     view.add_argument("--scale", type=float, default=1.0,
                       help="render at this fraction of the window and upscale (default 1)")
-    for name in ("encoding", "projection", "precision", "denoise", "variance"):
-        view.add_argument(f"--{name}", choices=render._option_string_actions[f"--{name}"].choices)
-    view.add_argument("--spp", type=_positive)
-    view.add_argument("--bounces", type=_non_negative)
     view.add_argument("--frames", type=_positive,
                       help="render this many frames, then exit (with --screenshot)")
     view.add_argument("--screenshot", type=Path, help="with --frames: write the view here")
     view.add_argument("--script", type=Path,
                       help="JSON list of actions to run instead of the interactive loop")
+    add_flags(view.add_argument_group("settings (a scene's [render] table sets them too)"),
+              VIEW_OPTIONS)
     return parser
 
 
-def settings_from_args(base: RenderSettings, args: argparse.Namespace) -> RenderSettings:
-    changes = {name: getattr(args, name) for name in
-               ("frames", "spp", "bounces", "seed", "projection", "precision", "exposure",
-                "encoding", "denoise", "atrous_iterations", "variance", "alpha", "feedback",
-                "poison")
-               if getattr(args, name, None) is not None}
-    if args.alpha is not None and not 0.0 < args.alpha <= 1.0:
-        raise UsageError(f"--alpha: expected a number in (0, 1], got {args.alpha}")
-    if args.poison is not None and not 0.0 <= args.poison <= 1.0:
-        raise UsageError(f"--poison: expected a fraction in [0, 1], got {args.poison}")
-    if args.atrous_iterations is not None and args.atrous_iterations > 8:
-        raise UsageError(f"--atrous-iterations: expected 0 to 8, got {args.atrous_iterations}")
-    if args.size is not None:
-        changes["width"], changes["height"] = args.size
-    if args.exposure is not None and not (np.isfinite(args.exposure) and args.exposure > 0):
-        raise UsageError(f"--exposure: expected a positive finite number, got {args.exposure}")
-    if not np.isfinite(args.time):
-        raise UsageError(f"--time: expected a finite number of seconds, got {args.time}")
-    return dataclasses.replace(base, **changes)
+def settings_from_args(base: RenderSettings, args: argparse.Namespace,
+                       options: tuple[Option, ...] = OPTIONS) -> RenderSettings:
+    """`base` (the scene's settings) with the setting flags given; a value out of its
+    bounds is a one-line UsageError naming the flag, as the [render] table's reader says."""
+    try:
+        return dataclasses.replace(base, **changes_from_args(args, options))
+    except SceneError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def _summary(renderer: Renderer, seconds: float) -> str:
@@ -185,6 +156,8 @@ def _check_writable(path: Path) -> None:
 
 
 def command_render(args: argparse.Namespace) -> int:
+    if not np.isfinite(args.time):
+        raise UsageError(f"--time: expected a finite number of seconds, got {args.time}")
     scene = load_scene(args.scene)
     settings = settings_from_args(scene.settings, args)
     if args.explain:
@@ -253,10 +226,7 @@ def command_view(args: argparse.Namespace) -> int:
         raise UsageError(f"--scale: expected a number in (0, 1], got {args.scale}")
     actions = _script(args)
     scene = load_scene(args.scene)
-    changes = {name: getattr(args, name) for name in
-               ("encoding", "projection", "precision", "denoise", "variance", "spp", "bounces")
-               if getattr(args, name) is not None}
-    settings = dataclasses.replace(scene.settings, **changes)
+    settings = settings_from_args(scene.settings, args, VIEW_OPTIONS)
     size = args.size or (settings.width, settings.height)
     viewer = Viewer(scene, settings, size, args.scale)
     try:

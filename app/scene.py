@@ -24,12 +24,12 @@ from PIL import Image
 
 from app import primitives
 from app.primitives import Geometry
-from app.settings import (
+from app.settings import RenderSettings, settings_from_table
+from app.toml_read import (
     NON_NEGATIVE,
     POSITIVE,
     UNIT_INTERVAL,
     Bounds,
-    RenderSettings,
     SceneError,
     check_keys,
     fail,
@@ -40,7 +40,6 @@ from app.settings import (
     read_table,
     read_tables,
     read_vector,
-    settings_from_table,
     show,
 )
 

@@ -1,282 +1,311 @@
-"""Render settings, and the strict readers for TOML values that the scene loader shares.
+"""Render settings, declared once.
 
-The readers live here rather than in app/scene.py because the `[render]` table needs them
-and app/scene.py imports this module; putting them in scene.py would make the two import
-each other.
-
-Every reader takes `where`, the key path of the table it reads from ("" for the document
-root, "meshes[2]", "camera.keyframes[0]"), and raises SceneError("<key path>: <problem>").
-load_scene puts the file name in front, so people get '<file>: <key path>: <problem>'.
+Each RenderSettings field carries a `Setting` (its help line, its bounds or choices, and the
+viewer key that switches it at run time, if any). From those declarations come the
+scene's `[render]` reader (here), the flags of `tlight render` and `tlight view`
+(app/cli.py), the viewer's switches (app/viewer/app.py), the bench's axes
+(app/bench/configs.py) and the table of settings in assets/README.md
+(`python -m app.settings --readme assets/README.md` rewrites it). TOML values and
+command-line values go through the same readers (app/toml_read.py), so both refuse the
+same values with the same words.
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Collection
-from dataclasses import dataclass
-from typing import Any, NoReturn
-
-import numpy as np
+import argparse
+import dataclasses
+import sys
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
 from app.shared import ENCODINGS, PRECISIONS, PROJECTIONS, VARIANCE_SOURCES
+from app.toml_read import (
+    NON_NEGATIVE,
+    POSITIVE,
+    UNIT_INTERVAL,
+    Bounds,
+    check_keys,
+    describe_choices,
+    read_number,
+    read_str,
+    read_vector,
+)
 
 
-class SceneError(Exception):
-    """One line for people: '<file>: <key path>: <problem>'."""
+@dataclass(frozen=True)
+class Setting:
+    """What the readers, the CLI, the viewer and the settings table know of one field."""
+
+    help: str
+    bounds: Bounds | None = None   # numbers: the range a value must lie in
+    choices: tuple[str, ...] = ()  # strings: the values allowed, in the viewer's cycle order
+    viewer_key: str = ""           # the viewer key that cycles it at run time ("": none)
+    key: str = ""                  # its [render] key, when not the field's name (size)
+    unset: str = ""                # what None means, for a field that may be None
+
+
+def _setting(default: Any, help: str, **declaration: Any) -> Any:
+    return field(default=default, metadata={"setting": Setting(help, **declaration)})
+
+
+_SIZE = Bounds(1, 16384)
 
 
 @dataclass(frozen=True)
 class RenderSettings:
-    width: int = 256
-    height: int = 256
-    spp: int = 1  # lighting samples per pixel per frame (>=1)
-    bounces: int = 1  # diffuse bounces (>=0, <=4)
-    seed: int = 0
-    frames: int = 1  # >=1
-    fps: float = 30.0  # animation time = frame_index / fps
-    exposure: float | None = None  # None = automatic pre-exposure; else >0 finite
-    projection: str = "document"  # how T meets the normal: one of PROJECTIONS
-    precision: str = "fp16"  # T storage: "fp16" (the document's mediump layout) or "fp32"
-    encoding: str = "t"  # lighting signal: "t" (the document's), "sh" (SH L1) or "rgb"
-    denoise: str = "svgf"  # "svgf" or "none"
-    atrous_iterations: int = 5  # a-trous steps of SVGF (0..8)
-    variance: str = "moments"  # SVGF's luminance moments, or "t": the document's estimate
-    alpha: float = 0.2  # temporal blend floor for the signal (SVGF paper's default)
-    alpha_moments: float = 0.2  # the same for the luminance moments
-    sigma_z: float = 1.0  # a-trous edge-stopping on depth
-    sigma_n: float = 128.0  # on geometric normals (an exponent)
-    sigma_l: float = 4.0  # on luminance, scaled by the filtered standard deviation
-    feedback: str = "atrous"  # history for the next frame: first a-trous output or "temporal"
-    poison: float = 0.0  # debug: fraction of lighting samples replaced by NaN, +Inf or -Inf
-
-
+    width: int = _setting(256, "image width in pixels", bounds=_SIZE, key="size")
+    height: int = _setting(256, "image height in pixels", bounds=_SIZE, key="size")
+    spp: int = _setting(1, "lighting samples per pixel per frame", bounds=Bounds(1))
+    bounces: int = _setting(1, "diffuse bounces", bounds=Bounds(0, 4))
+    seed: int = _setting(0, "random seed (same seed, same image); the shaders hash it as "
+                         "a uint", bounds=Bounds(0, 2**32 - 1))
+    frames: int = _setting(1, "frames to render; the last is written", bounds=Bounds(1))
+    fps: float = _setting(30.0, "frames per second: the animation time of frame i is i / fps",
+                          bounds=POSITIVE)
+    exposure: float | None = _setting(None, "pre-exposure", bounds=POSITIVE,
+                                      unset="automatic")
+    projection: str = _setting("document", "how T is projected onto the normal",
+                               choices=PROJECTIONS, viewer_key="J")
+    precision: str = _setting("fp16", "T storage precision; fp16 is the document's "
+                              "mediump layout", choices=PRECISIONS)
+    encoding: str = _setting("t", "lighting signal: t (the document's), sh (SH L1) or rgb",
+                             choices=ENCODINGS, viewer_key="T")
+    denoise: str = _setting("svgf", "denoiser", choices=("svgf", "none"), viewer_key="N")
+    atrous_iterations: int = _setting(5, "a-trous steps of SVGF", bounds=Bounds(0, 8))
+    variance: str = _setting("moments", "SVGF's luminance moments, or t: the document's "
+                             "estimate from T", choices=VARIANCE_SOURCES, viewer_key="V")
+    alpha: float = _setting(0.2, "temporal blend floor for the signal, as in the SVGF paper",
+                            bounds=Bounds(0.0, 1.0, low_open=True))
+    alpha_moments: float = _setting(0.2, "temporal blend floor for the luminance moments",
+                                    bounds=Bounds(0.0, 1.0, low_open=True))
+    sigma_z: float = _setting(1.0, "a-trous edge-stopping on depth", bounds=NON_NEGATIVE)
+    sigma_n: float = _setting(128.0, "a-trous edge-stopping exponent on geometric "
+                              "normals", bounds=NON_NEGATIVE)
+    sigma_l: float = _setting(4.0, "a-trous edge-stopping on luminance, scaled by the "
+                              "filtered standard deviation", bounds=POSITIVE)
+    feedback: str = _setting("atrous", "the next frame's history: the first a-trous output "
+                             "(SVGF) or the temporal result", choices=("atrous", "temporal"))
+    poison: float = _setting(0.0, "debug: the fraction of lighting samples replaced by NaN, "
+                             "+Inf or -Inf", bounds=UNIT_INTERVAL)
 
 
 # ---------------------------------------------------------------------------------------
-# Strict readers for TOML values
+# Options: one [render] key and one command-line flag each, setting one field (two: size)
 
 
 @dataclass(frozen=True)
-class Bounds:
-    """The range a number must lie in; also says so in words for error messages."""
+class Option:
+    key: str                  # the [render] key
+    fields: tuple[str, ...]   # the RenderSettings fields it sets
+    kind: type                # int, float or str
+    optional: bool            # the field may be None (the `unset` meaning)
+    setting: Setting
 
-    low: float = -math.inf
-    high: float = math.inf
-    low_open: bool = False  # True excludes `low` itself
-    high_open: bool = False
+    @property
+    def help(self) -> str:
+        return "; ".join(_FIELDS[name].metadata["setting"].help for name in self.fields)
 
-    def contains(self, x: float) -> bool:
-        above = x > self.low if self.low_open else x >= self.low
-        below = x < self.high if self.high_open else x <= self.high
-        return above and below
+    @property
+    def flag(self) -> str:
+        return "--" + self.key.replace("_", "-")
 
-    def describe(self, count: int, integer: bool) -> str:
-        """'a positive number', '3 numbers in [0, 1]', 'an integer >= 1', ..."""
-        noun = ("integer" if integer else "number") + ("" if count == 1 else "s")
-        prefix = suffix = ""
-        if self.low == 0 and self.high == math.inf:
-            prefix = "positive " if self.low_open else "non-negative "
-        elif self.high == math.inf and self.low > -math.inf:
-            suffix = f" {'>' if self.low_open else '>='} {_number_text(self.low)}"
-        elif self.low == -math.inf and self.high < math.inf:
-            suffix = f" {'<' if self.high_open else '<='} {_number_text(self.high)}"
-        elif self.low > -math.inf:
-            suffix = (f" in {'(' if self.low_open else '['}{_number_text(self.low)}, "
-                      f"{_number_text(self.high)}{')' if self.high_open else ']'}")
-        words = prefix + noun + suffix
-        if count != 1:
-            return f"{count} {words}"
-        return f"{'an' if words[0] in 'aeiou' else 'a'} {words}"
+    @property
+    def default(self) -> Any:
+        values = tuple(_FIELDS[name].default for name in self.fields)
+        return values if len(values) > 1 else values[0]
 
+    @property
+    def metavar(self) -> str:
+        if self.setting.choices:
+            return "{" + ",".join(self.setting.choices) + "}"
+        if len(self.fields) == 2:
+            return "WxH"
+        return "N" if self.kind is int else "X"
 
-ANY = Bounds()
-POSITIVE = Bounds(0.0, low_open=True)
-NON_NEGATIVE = Bounds(0.0)
-UNIT_INTERVAL = Bounds(0.0, 1.0)
-REQUIRED: Any = object()  # default= value meaning "the key must be present"
+    def expected(self) -> str:
+        """'an integer in [0, 4]', '"fp16" or "fp32"', '2 integers in [1, 16384]'."""
+        if self.setting.choices:
+            return describe_choices(self.setting.choices)
+        assert self.setting.bounds is not None, self.key
+        return self.setting.bounds.describe(len(self.fields), self.kind is int)
 
+    def default_text(self, toml: bool = False) -> str:
+        """The default as a scene file writes it (`toml`) or as the command line does."""
+        value = self.default
+        if value is None:
+            return self.setting.unset
+        if isinstance(value, tuple):
+            return f"[{', '.join(map(str, value))}]" if toml else "x".join(map(str, value))
+        if isinstance(value, str):
+            return f'"{value}"' if toml else value
+        return str(value)
 
-def _number_text(x: float) -> str:
-    return str(int(x)) if float(x).is_integer() else f"{x:g}"
+    def read(self, table: dict[str, Any], key: str, where: str) -> dict[str, Any]:
+        """The fields this option sets, from table[key]; SceneError('<where.key>: ...')
+        when the value is not what `expected` says. The [render] reader and the command
+        line both come here."""
+        if self.kind is str:
+            return {self.fields[0]: read_str(table, key, where, choices=self.setting.choices)}
+        integer = self.kind is int
+        if len(self.fields) > 1:
+            values = read_vector(table, key, where, len(self.fields), self.setting.bounds,
+                                 integer=integer)
+            return {name: self.kind(v) for name, v in zip(self.fields, values, strict=True)}
+        number = read_number(table, key, where, self.setting.bounds, integer=integer)
+        return {self.fields[0]: self.kind(number)}
 
-
-def show(value: object) -> str:
-    """A TOML value (or a vector read from one) as TOML writes it, shortened, for messages."""
-    if isinstance(value, bool):
-        text = "true" if value else "false"
-    elif isinstance(value, str):
-        text = '"' + value.replace('"', '\\"') + '"'
-    elif isinstance(value, list):
-        text = "[" + ", ".join(show(item) for item in value) + "]"
-    elif isinstance(value, np.ndarray):  # a vector already read; %g hides float32 noise
-        text = "[" + ", ".join(f"{x:.7g}" for x in value.tolist()) + "]"
-    elif isinstance(value, dict):
-        text = "a table"
-    else:  # int, float (repr spells nan/inf as TOML does), dates and times
-        text = str(value)
-    return text if len(text) <= 60 else text[:57] + "..."
-
-
-def fail(where: str, problem: str) -> NoReturn:
-    raise SceneError(f"{where}: {problem}")
-
-
-def key_path(where: str, key: str | int) -> str:
-    """The key path of `key` (a table key or an array index) inside the value at `where`."""
-    if isinstance(key, int):
-        return f"{where}[{key}]"
-    return f"{where}.{key}" if where else key
-
-
-def check_keys(table: dict[str, Any], where: str, allowed: Collection[str]) -> None:
-    for key in table:
-        if key not in allowed:
-            fail(key_path(where, key), f"unknown key; allowed keys: {', '.join(allowed)}")
+    def from_text(self, text: str) -> Any:
+        """A command-line value as TOML would hold it: a number or [W, H] where the text
+        spells one, else the text itself, which the reader then refuses by name."""
+        if self.kind is str:
+            return text
+        if len(self.fields) > 1:
+            parts = [_number(part) for part in text.lower().split("x")]
+            return parts if all(not isinstance(p, str) for p in parts) else text
+        return _number(text)
 
 
-# Numbers end up in float32 arrays and GPU buffers, so anything float32 cannot hold is
-# rejected here, where the message can still name the key: too large, and also so small
-# that it would become 0 (GPUs flush denormals), which would let a positive scale through.
-_FLOAT32_MAX = float(np.finfo(np.float32).max)
-_FLOAT32_TINY = float(np.finfo(np.float32).tiny)
+def _number(text: str) -> Any:
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
 
 
-def _is_number(value: object, bounds: Bounds, integer: bool) -> bool:
-    # bool is a subclass of int, but `true` is never a number in a scene file
-    kinds = (int,) if integer else (int, float)
-    return (isinstance(value, kinds) and not isinstance(value, bool)
-            and abs(value) <= _FLOAT32_MAX  # False for nan and inf too
-            and (value == 0 or abs(value) >= _FLOAT32_TINY)
-            and bounds.contains(value))
+_FIELDS = {f.name: f for f in dataclasses.fields(RenderSettings)}
 
 
-def _absent(key: str, where: str, default: Any, expected: str) -> Any:
-    """What a reader returns for a key the table lacks: its default, unless required."""
-    if default is REQUIRED:
-        fail(key_path(where, key), f"missing required key; expected {expected}")
-    return default
+def _options() -> tuple[Option, ...]:
+    hints = typing.get_type_hints(RenderSettings)
+    grouped: dict[str, list[str]] = {}
+    for name, f in _FIELDS.items():
+        grouped.setdefault(f.metadata["setting"].key or name, []).append(name)
+    options = []
+    for key, names in grouped.items():
+        kinds = [a for a in typing.get_args(hints[names[0]]) if a is not type(None)]
+        kind = kinds[0] if kinds else hints[names[0]]
+        options.append(Option(key, tuple(names), kind, bool(kinds),
+                              _FIELDS[names[0]].metadata["setting"]))
+    return tuple(options)
 
 
-def read_number(table: dict[str, Any], key: str, where: str, bounds: Bounds = ANY, *,
-                default: Any = REQUIRED, integer: bool = False) -> Any:
-    """A finite number (int or float; int only when `integer`) within `bounds`."""
-    expected = bounds.describe(1, integer)
-    if key not in table:
-        return _absent(key, where, default, expected)
-    value = table[key]
-    if not _is_number(value, bounds, integer):
-        fail(key_path(where, key), f"expected {expected}, got {show(value)}")
-    return value
+OPTIONS: tuple[Option, ...] = _options()
+OPTION_OF_FIELD: dict[str, Option] = {name: o for o in OPTIONS for name in o.fields}
 
 
-def _vector_value(value: object, where: str, count: int, bounds: Bounds,
-                  integer: bool, expected: str) -> np.ndarray:
-    if not (isinstance(value, list) and len(value) == count
-            and all(_is_number(item, bounds, integer) for item in value)):
-        fail(where, f"expected {expected}, got {show(value)}")
-    return np.array(value, dtype=np.int64 if integer else np.float32)
+def setting(name: str) -> Setting:
+    """The declaration of RenderSettings field `name`."""
+    return OPTION_OF_FIELD[name].setting
 
 
-def read_vector(table: dict[str, Any], key: str, where: str, count: int = 3,
-                bounds: Bounds = ANY, *, default: Any = REQUIRED,
-                integer: bool = False) -> np.ndarray:
-    """`count` finite numbers within `bounds`: float32 array, or int64 when `integer`."""
-    expected = bounds.describe(count, integer)
-    if key not in table:
-        return _absent(key, where, default, expected)
-    value = table[key]
-    return _vector_value(value, key_path(where, key), count, bounds, integer, expected)
+def default(name: str) -> Any:
+    """The RenderSettings default of field `name`."""
+    return _FIELDS[name].default
 
 
-def read_number_or_vector(table: dict[str, Any], key: str, where: str, bounds: Bounds, *,
-                          default: Any = REQUIRED) -> np.ndarray:
-    """One number meaning the same on all 3 axes, or 3 numbers: a float32 (3,) array."""
-    expected = f"{bounds.describe(1, False)} or {bounds.describe(3, False)}"
-    if key not in table:
-        return _absent(key, where, default, expected)
-    value = table[key]
-    if isinstance(value, list):
-        return _vector_value(value, key_path(where, key), 3, bounds, False, expected)
-    if not _is_number(value, bounds, False):
-        fail(key_path(where, key), f"expected {expected}, got {show(value)}")
-    return np.full(3, value, dtype=np.float32)
+def viewer_switches() -> dict[str, str]:
+    """Viewer key -> the field it cycles through its choices."""
+    return {o.setting.viewer_key: o.fields[0] for o in OPTIONS if o.setting.viewer_key}
 
 
-def read_str(table: dict[str, Any], key: str, where: str, *,
-             choices: Collection[str] | None = None, default: Any = REQUIRED) -> Any:
-    expected = "a string" if choices is None else " or ".join(f'"{c}"' for c in choices)
-    if key not in table:
-        return _absent(key, where, default, expected)
-    value = table[key]
-    if not isinstance(value, str) or (choices is not None and value not in choices):
-        fail(key_path(where, key), f"expected {expected}, got {show(value)}")
-    return value
-
-
-def read_table(table: dict[str, Any], key: str, where: str, *,
-               required: bool = False) -> dict[str, Any] | None:
-    """The sub-table `key`, or None when it is absent and not required."""
-    if key not in table:
-        return _absent(key, where, REQUIRED if required else None, "a table")
-    value = table[key]
-    if not isinstance(value, dict):
-        fail(key_path(where, key), f"expected a table, got {show(value)}")
-    return value
-
-
-def read_tables(table: dict[str, Any], key: str, where: str, *,
-                required: bool = False) -> list[dict[str, Any]]:
-    """The array of tables `key` ([[key]] in TOML); [] when absent and not required."""
-    expected = f"an array of tables ([[{key}]] sections)"
-    if key not in table:
-        return _absent(key, where, REQUIRED if required else [], expected)
-    value = table[key]
-    if not (isinstance(value, list) and all(isinstance(item, dict) for item in value)):
-        fail(key_path(where, key), f"expected {expected}, got {show(value)}")
-    if required and not value:
-        fail(key_path(where, key), f"expected at least one entry in {expected}")
-    return value
+def next_choice(settings: RenderSettings, name: str) -> str:
+    """The choice after the current one of field `name`, wrapping around."""
+    choices = setting(name).choices
+    return choices[(choices.index(getattr(settings, name)) + 1) % len(choices)]
 
 
 # ---------------------------------------------------------------------------------------
-# The [render] table
-
-_SIZE_BOUNDS = Bounds(1, 16384)
-# RenderSettings field -> (bounds, integer); `size` is handled apart since it fills two fields
-_SETTING_NUMBERS: dict[str, tuple[Bounds, bool]] = {
-    "spp": (Bounds(1), True),
-    "bounces": (Bounds(0, 4), True),
-    "seed": (Bounds(0, 2**32 - 1), True),  # the shaders hash it as a uint
-    "frames": (Bounds(1), True),
-    "fps": (POSITIVE, False),
-    "exposure": (POSITIVE, False),
-    "atrous_iterations": (Bounds(0, 8), True),
-    "alpha": (Bounds(0.0, 1.0, low_open=True), False),
-    "alpha_moments": (Bounds(0.0, 1.0, low_open=True), False),
-    "sigma_z": (NON_NEGATIVE, False),
-    "sigma_n": (NON_NEGATIVE, False),
-    "sigma_l": (POSITIVE, False),
-    "poison": (UNIT_INTERVAL, False),
-}
-
-
-_SETTING_CHOICES = {"projection": PROJECTIONS, "precision": PRECISIONS,
-                    "encoding": ENCODINGS, "denoise": ("svgf", "none"),
-                    "variance": VARIANCE_SOURCES, "feedback": ("atrous", "temporal")}
+# The [render] table and the command line
 
 
 def settings_from_table(table: dict[str, Any], where: str) -> RenderSettings:
     """RenderSettings from a scene's [render] table; keys left out keep their defaults."""
-    check_keys(table, where, ["size", *_SETTING_NUMBERS, *_SETTING_CHOICES])
+    check_keys(table, where, [o.key for o in OPTIONS])
     values: dict[str, Any] = {}
-    if "size" in table:
-        width, height = read_vector(table, "size", where, 2, _SIZE_BOUNDS, integer=True)
-        values.update(width=int(width), height=int(height))
-    for key, (bounds, integer) in _SETTING_NUMBERS.items():
-        if key in table:
-            number = read_number(table, key, where, bounds, integer=integer)
-            values[key] = number if integer else float(number)
-    for key, choices in _SETTING_CHOICES.items():
-        if key in table:
-            values[key] = read_str(table, key, where, choices=choices)
+    for option in OPTIONS:
+        if option.key in table:
+            values.update(option.read(table, option.key, where))
     return RenderSettings(**values)
+
+
+def add_flags(parser: Any, options: tuple[Option, ...]) -> None:
+    """One flag per option on `parser` (an ArgumentParser or a group of one). Values stay
+    text here and are read by `changes_from_args`, so a bad value gets the [render]
+    reader's one-line message, naming the flag. The help gives the range (choices are in
+    the metavar) and the default."""
+    for option in options:
+        values = "" if option.setting.choices else option.expected() + (
+            f" or auto ({option.setting.unset})" if option.optional else "") + "; "
+        parser.add_argument(option.flag, dest=option.key, metavar=option.metavar,
+                            help=f"{option.help} ({values}default: the scene's value, "
+                                 f"else {option.default_text()})")
+
+
+def changes_from_args(args: argparse.Namespace, options: tuple[Option, ...]) -> dict[str, Any]:
+    """The fields the flags of `add_flags` set; SceneError('--flag: expected ..., got ...')
+    for a value the [render] table would refuse too."""
+    changes: dict[str, Any] = {}
+    for option in options:
+        text = getattr(args, option.key)
+        if text is None:
+            continue
+        if option.optional and text == "auto":
+            changes.update(dict.fromkeys(option.fields))
+        else:
+            changes.update(option.read({option.flag: option.from_text(text)}, option.flag, ""))
+    return changes
+
+
+# ---------------------------------------------------------------------------------------
+# The table of settings in assets/README.md
+
+TABLE_BEGIN, TABLE_END = "<!-- settings:begin -->", "<!-- settings:end -->"
+
+
+def settings_table() -> list[str]:
+    """The markdown table of every setting, one row per [render] key."""
+    lines = ["| TOML key | CLI flag | type | default | range / choices | viewer key | help |",
+             "|---|---|---|---|---|---|---|"]
+    for o in OPTIONS:
+        kind = o.kind.__name__ + ("" if len(o.fields) == 1 else f" x{len(o.fields)}")
+        if o.optional:
+            kind += " or unset"
+        values = o.expected() + (f", or unset ({o.setting.unset})" if o.optional else "")
+        default_cell = (f"`{o.default_text(toml=True)}`" if o.default is not None
+                        else f"unset: {o.setting.unset}")
+        lines.append(f"| `{o.key}` | `{o.flag} {o.metavar}` | {kind} | {default_cell} | "
+                     f"{values} | "
+                     f"{o.setting.viewer_key or '-'} | {o.help} |")
+    return lines
+
+
+def readme_with_table(text: str) -> str:
+    """`text` (assets/README.md) with the section between the markers regenerated."""
+    if TABLE_BEGIN not in text or TABLE_END not in text:
+        raise ValueError(f"no {TABLE_BEGIN} ... {TABLE_END} section")
+    section = "\n".join([TABLE_BEGIN, "<!-- generated by `python -m app.settings --readme "
+                         "assets/README.md`; do not edit by hand -->", "",
+                         *settings_table(), "", TABLE_END])
+    return (text[:text.index(TABLE_BEGIN)] + section
+            + text[text.index(TABLE_END) + len(TABLE_END):])
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m app.settings",
+                                     description="print the table of settings (markdown)")
+    parser.add_argument("--readme", type=Path,
+                        help="instead, rewrite this file's section between the markers")
+    args = parser.parse_args(argv)
+    if args.readme is None:
+        print("\n".join(settings_table()))
+    else:
+        args.readme.write_text(readme_with_table(args.readme.read_text()))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

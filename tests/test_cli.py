@@ -55,10 +55,12 @@ def test_output_must_be_exr(capsys, tmp_path) -> None:
     assert "-o" in line and ".exr" in line
 
 
-def test_size_beyond_the_gl_limit_is_refused(capsys, tmp_path) -> None:
+def test_size_beyond_the_bounds_is_refused(capsys, tmp_path) -> None:
+    """--size has the [render] size's bounds (16384, within GL_MAX_TEXTURE_SIZE of the GL
+    implementations tlight runs on; the renderer still checks the real limit)."""
     out = tmp_path / "big.exr"
     line = _one_line_error(capsys, ["render", CORNELL, "-o", str(out), "--size", "100000x4"])
-    assert "--size 100000x4" in line and "GL_MAX_TEXTURE_SIZE" in line
+    assert line.endswith("--size: expected 2 integers in [1, 16384], got [100000, 4]")
     assert not out.exists()
 
 
@@ -77,9 +79,14 @@ def test_unwritable_output_leaves_nothing(capsys, tmp_path) -> None:
 
 
 @pytest.mark.parametrize("argv", [["--size", "abc"], ["--frames", "0"], ["--spp", "-1"]])
-def test_bad_arguments_are_usage_errors(argv: list[str], tmp_path) -> None:
+def test_bad_arguments_are_usage_errors(capsys, argv: list[str], tmp_path) -> None:
+    line = _one_line_error(capsys, ["render", CORNELL, "-o", str(tmp_path / "x.exr"), *argv])
+    assert line.startswith(f"tlight: error: {argv[0]}: expected ")
+
+
+def test_unknown_flag_is_an_argparse_usage_error(tmp_path) -> None:
     with pytest.raises(SystemExit) as code:
-        main(["render", CORNELL, "-o", str(tmp_path / "x.exr"), *argv])
+        main(["render", CORNELL, "-o", str(tmp_path / "x.exr"), "--no-such-flag"])
     assert code.value.code == 2
 
 

@@ -23,12 +23,12 @@ from app.output import write_exr, write_png
 from app.paths import ASSET_DIR
 from app.renderer import Renderer
 from app.scene import Scene
-from app.settings import RenderSettings
-from app.shared import ENCODINGS, PROJECTIONS
+from app.settings import RenderSettings, next_choice, viewer_switches
 from app.viewer.camera import FreeCamera
 from app.viewer.display import VIEWS, Display, View
 from app.viewer.overlay import Overlay
 
+SWITCHES = viewer_switches()  # key -> the RenderSettings field it cycles
 SCREENSHOT_DIR = ASSET_DIR.parent / "screenshots"
 FLY_KEYS = {"W": (1, 0, 0), "S": (-1, 0, 0), "D": (0, 1, 0), "A": (0, -1, 0),
             "E": (0, 0, 1), "Q": (0, 0, -1)}
@@ -138,15 +138,8 @@ class Viewer:
             self.view = view
             if not self.display.available(view, self.renderer):
                 self.message = f"{view.name}: not produced by this configuration"
-        elif name == "T":
-            self._configure(encoding=ENCODINGS[(ENCODINGS.index(s.encoding) + 1) % 3])
-        elif name == "J":
-            index = (PROJECTIONS.index(s.projection) + 1) % len(PROJECTIONS)
-            self._configure(projection=PROJECTIONS[index])
-        elif name == "V":
-            self._configure(variance="t" if s.variance == "moments" else "moments")
-        elif name == "N":
-            self._configure(denoise="none" if s.denoise == "svgf" else "svgf")
+        elif name in SWITCHES:  # a setting's next choice (app/settings.py declares them)
+            self._configure(**{SWITCHES[name]: next_choice(s, SWITCHES[name])})
         elif name == "SPACE":
             self.paused = not self.paused
         elif name == "R":
