@@ -16,7 +16,7 @@ from tqdm import tqdm
 from app.gl.context import ContextError, create_context, describe
 from app.gl.shaders import ShaderError
 from app.output import tonemap, write_exr, write_png
-from app.paths import SCENE_DIR
+from app.paths import SHIPPED_SCENES, shipped_scene
 from app.renderer import Renderer, RenderError
 from app.scene import SceneError, load_scene
 from app.settings import OPTIONS, Option, RenderSettings, add_flags, changes_from_args
@@ -239,15 +239,12 @@ def command_view(args: argparse.Namespace) -> int:
     return 0
 
 
-SHIPPED = ("cornell", "sponza", "normalmap", "animated")
-
-
 def _scene_path(text: Path) -> Path:
-    if text.suffix == "" and (SCENE_DIR / f"{text}.toml").exists():
-        return SCENE_DIR / f"{text}.toml"
+    if text.suffix == "" and str(text) in SHIPPED_SCENES:
+        return shipped_scene(str(text))
     if not text.exists():
         raise UsageError(f"{text}: no such scene file (or shipped scene name: "
-                         f"{', '.join(SHIPPED)})")
+                         f"{', '.join(SHIPPED_SCENES)})")
     return text
 
 
@@ -255,8 +252,8 @@ def command_bench(args: argparse.Namespace, argv: list[str] | None) -> int:
     from app.bench import run_bench
 
     scenes = [_scene_path(p) for p in args.scenes] or (
-        [SCENE_DIR / "cornell.toml"] if args.quick else [SCENE_DIR / f"{n}.toml"
-                                                          for n in SHIPPED])
+        [shipped_scene("cornell")] if args.quick else [shipped_scene(n)
+                                                        for n in SHIPPED_SCENES])
     for path in scenes:
         load_scene(path)  # bad scenes fail before anything renders
     size = (64, 64) if args.quick and "--size" not in (argv or sys.argv) else args.size

@@ -23,12 +23,11 @@ import numpy as np
 
 from app.gl.context import create_context, describe
 from app.metrics import rel_mse
-from app.paths import SCENE_DIR
+from app.paths import SHIPPED_SCENES, shipped_scene
 from app.reference import reproject
 from app.renderer import Renderer
 from app.scene import load_scene
 
-SCENES = ("cornell", "sponza", "normalmap", "animated")
 CONFIGS = (("t", "document"), ("t", "hemisphere"), ("sh", "document"), ("rgb", "document"))
 
 
@@ -58,8 +57,8 @@ def main() -> None:
     ctx = create_context("auto")
     size = {"width": args.size, "height": args.size}
     results: dict[str, dict] = {}
-    for name in SCENES:
-        scene = load_scene(SCENE_DIR / f"{name}.toml")
+    for name in SHIPPED_SCENES:
+        scene = load_scene(shipped_scene(name))
         time = (args.frames - 1) / scene.settings.fps
         truth = layers_after(ctx, scene, args.reference_frames, time, True, encoding="rgb",
                              **size)

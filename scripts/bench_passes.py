@@ -24,11 +24,10 @@ from pathlib import Path
 import numpy as np
 
 from app.gl.context import create_context, describe
-from app.paths import SCENE_DIR
+from app.paths import SHIPPED_SCENES, shipped_scene
 from app.renderer import Renderer
 from app.scene import load_scene
 
-SCENES = ("cornell", "sponza", "normalmap", "animated")
 DENOISER = ("temporal", "variance")
 
 
@@ -102,14 +101,14 @@ def main() -> None:
     device = describe(ctx)
     print(device)
     scenes = {}
-    for name in SCENES:
+    for name in SHIPPED_SCENES:
         start = time.perf_counter()
-        scene = load_scene(SCENE_DIR / f"{name}.toml")
+        scene = load_scene(shipped_scene(name))
         load_s = time.perf_counter() - start
         scenes[name] = measure(ctx, scene, args.frames, width=256, height=256)
         scenes[name]["load_s"] = load_s
         print(name, {k: round(v, 2) for k, v in scenes[name]["passes_ms"].items()})
-    cornell = load_scene(SCENE_DIR / "cornell.toml")
+    cornell = load_scene(shipped_scene("cornell"))
     denoise = {}
     for size in args.sizes:
         for precision in ("fp16", "fp32"):

@@ -16,16 +16,15 @@ import statistics
 import time
 from pathlib import Path
 
-from app.paths import SCENE_DIR
+from app.paths import SHIPPED_SCENES, shipped_scene
 from app.scene import load_scene
 from app.viewer.app import Viewer
 
-SCENES = ("cornell", "sponza", "normalmap", "animated")
 SIZES = ((320, 180), (640, 360))
 
 
 def measure(name: str, size: tuple[int, int], frames: int) -> tuple[float, str]:
-    scene = load_scene(SCENE_DIR / f"{name}.toml")
+    scene = load_scene(shipped_scene(name))
     viewer = Viewer(scene, scene.settings, size)
     try:
         viewer.run_script([{"frames": 2}])
@@ -46,7 +45,7 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=5)
     args = parser.parse_args()
     results, device = {}, ""
-    for name in SCENES:
+    for name in SHIPPED_SCENES:
         for w, h in SIZES:
             fps, device = measure(name, (w, h), args.frames)
             results[f"{name}/{w}x{h}"] = fps
@@ -56,7 +55,7 @@ def main() -> None:
              f"second, median of {args.frames} frames after 2 warm-up frames, SVGF on.", "",
              "| scene | " + " | ".join(f"{w}x{h}" for w, h in SIZES) + " |",
              "|---" * (len(SIZES) + 1) + "|"]
-    for name in SCENES:
+    for name in SHIPPED_SCENES:
         lines.append(f"| {name} | " + " | ".join(f"{results[f'{name}/{w}x{h}']:.2f}"
                                                    for w, h in SIZES) + " |")
     args.out.mkdir(parents=True, exist_ok=True)

@@ -25,7 +25,7 @@ from PIL import Image
 
 from app.gl.context import create_context
 from app.output import tonemap, write_png
-from app.paths import SCENE_DIR
+from app.paths import SHIPPED_SCENES, shipped_scene
 from app.renderer import Renderer
 from app.scene import load_scene
 
@@ -57,18 +57,18 @@ def main() -> None:
     args = parser.parse_args()
     if not args.views_only:
         render_screenshots(args.size, args.frames)
-    view_screenshots(SCENE_DIR / "normalmap.toml", args.size, args.frames)
+    view_screenshots(shipped_scene("normalmap"), args.size, args.frames)
 
 
 def render_screenshots(size_px: int, frames: int) -> None:
     ctx = create_context("auto")
     size = {"width": size_px, "height": size_px}
-    for name in ("cornell", "sponza", "normalmap", "animated"):
-        scene = load_scene(SCENE_DIR / f"{name}.toml")
+    for name in SHIPPED_SCENES:
+        scene = load_scene(shipped_scene(name))
         layers = render(ctx, scene, frames, **size)
         write_png(OUT / f"{name}.png", tonemap(layers["beauty"]))
         print(f"wrote screenshots/{name}.png")
-    scene = load_scene(SCENE_DIR / "normalmap.toml")
+    scene = load_scene(shipped_scene("normalmap"))
     noisy, denoised = [], []
     for encoding in ("t", "sh", "rgb"):
         layers = render(ctx, scene, frames, encoding=encoding, **size)

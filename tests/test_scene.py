@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 from PIL import Image
 
 from app import primitives
-from app.paths import SCENE_DIR
+from app.paths import SCENE_DIR, SHIPPED_SCENES, shipped_scene
 from app.scene import Camera, Keyframe, Scene, SceneError, Transform, load_scene
 from app.settings import RenderSettings, settings_from_table
 
@@ -108,12 +108,15 @@ def write_mesh_scene(directory: Path, mesh_file: str, mesh_text: str | bytes) ->
 
 @pytest.fixture(scope="module")
 def shipped() -> dict[str, Scene]:
-    return {name: load_scene(SCENE_DIR / f"{name}.toml")
-            for name in ["cornell", "sponza", "normalmap", "animated"]}
+    return {name: load_scene(shipped_scene(name)) for name in SHIPPED_SCENES}
 
 
-def test_every_shipped_scene_is_tested(shipped: dict[str, Scene]) -> None:
-    assert {p.stem for p in SCENE_DIR.glob("*.toml")} == set(shipped)
+def test_the_registry_is_the_scene_folder(shipped: dict[str, Scene]) -> None:
+    """SHIPPED_SCENES names every .toml in assets/scenes, and each is tested below."""
+    assert sorted(p.stem for p in SCENE_DIR.glob("*.toml")) == sorted(SHIPPED_SCENES)
+    assert len(set(SHIPPED_SCENES)) == len(SHIPPED_SCENES)
+    with pytest.raises(ValueError, match="not a shipped scene"):
+        shipped_scene("nope")
 
 
 def test_cornell_box(shipped: dict[str, Scene]) -> None:
