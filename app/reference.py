@@ -27,7 +27,7 @@ STREAMS = ("rgb_a", "rgb_b", "t")  # the two halves of the truth, and t for the 
 SEED_BASE = 1001                   # chunk k of stream s uses SEED_BASE + 3k + s
 T_LAYERS = ("T.v_I", "T.CoCg", "normal", "normal_geometric")
 # Modules that cannot change a pixel: editing the report or the CLI keeps the cache.
-NOT_RENDERING = ("bench.py", "cli.py", "viewer")
+NOT_RENDERING = ("bench", "cli.py", "viewer")
 
 
 def renderer_version() -> str:
@@ -49,9 +49,11 @@ def cache_key(scene: Scene, size: tuple[int, int]) -> str:
     return digest.hexdigest()[:16]
 
 
-def reproject(layers: dict[str, np.ndarray], encoding: str, projection: str) -> np.ndarray:
-    """The T signal of rendered layers (T.v_I, T.CoCg, normals) as irradiance with another
-    encoding's projection: t and sh store the same signal, so one accumulation serves both."""
+def irradiance_with_projection(layers: dict[str, np.ndarray], encoding: str,
+                               projection: str) -> np.ndarray:
+    """The T signal of rendered layers (T.v_I, T.CoCg, normals) evaluated as irradiance with
+    another encoding's projection (not motion reprojection): t and sh store the same
+    signal, so one accumulation serves both."""
     signal = tmath.T(layers["T.v_I"].astype(np.float64), layers["T.CoCg"].astype(np.float64))
     return tmath.signal_irradiance(signal, layers["normal"], layers["normal_geometric"],
                                    encoding, projection)
@@ -85,8 +87,10 @@ class Reference:
 
     def converged(self) -> dict[str, np.ndarray]:
         """Each encoding's own converged lighting: "rgb", "sh", "t/<projection>"."""
-        return {"rgb": self.irradiance, "sh": reproject(self.t_layers, "sh", "document"),
-                **{f"t/{p}": reproject(self.t_layers, "t", p) for p in PROJECTIONS}}
+        layers = self.t_layers
+        return {"rgb": self.irradiance,
+                "sh": irradiance_with_projection(layers, "sh", "document"),
+                **{f"t/{p}": irradiance_with_projection(layers, "t", p) for p in PROJECTIONS}}
 
     def save(self) -> None:
         self.path.parent.mkdir(parents=True, exist_ok=True)

@@ -24,7 +24,7 @@ import numpy as np
 from app.gl.context import create_context, describe
 from app.metrics import rel_mse
 from app.paths import SHIPPED_SCENES, shipped_scene
-from app.reference import reproject
+from app.reference import irradiance_with_projection
 from app.renderer import Renderer
 from app.scene import load_scene
 
@@ -44,7 +44,8 @@ def layers_after(ctx, scene, frames: int, time: float | None, accumulate: bool,
 
 def own_references(t_layers: dict, rgb: np.ndarray) -> dict[tuple[str, str], np.ndarray]:
     return {(encoding, projection): rgb if encoding == "rgb"
-            else reproject(t_layers, encoding, projection) for encoding, projection in CONFIGS}
+            else irradiance_with_projection(t_layers, encoding, projection)
+            for encoding, projection in CONFIGS}
 
 
 def main() -> None:

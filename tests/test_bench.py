@@ -9,10 +9,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import trimesh
 
-from app import bench, reference
+from app import reference
+from app.bench import run
+from app.bench.scaling import subdivided
 from app.cli import main
 from app.paths import SCENE_DIR
+from app.scene import load_scene
 
 
 @pytest.fixture(scope="module")
@@ -82,21 +86,21 @@ def test_report_and_readme_agree_with_the_csv(quick) -> None:
     assert float(lighting) == pytest.approx(min(float(r["lighting_rel_mse"]) for r in rows
                                                 if r["method"] != "oidn"), rel=1e-2)
     ratio = min(float(final) / float(noise_final), float(lighting) / float(noise_lighting))
-    assert (verdict == "met") == (ratio >= bench.NOISE_MARGIN)
+    assert (verdict == "met") == (ratio >= run.NOISE_MARGIN)
     assert verdict == "met" or int(spp) == 256, "refined until met or at the --quick cap"
 
 
 def test_ground_truth_cache_follows_scene_and_renderer(quick, tmp_path, monkeypatch) -> None:
     cached = list((quick["out"] / "cache").glob("cornell_64x64_*.npz"))
     assert len(cached) == 1
-    scene = bench.load_scene(SCENE_DIR / "cornell.toml")
+    scene = load_scene(SCENE_DIR / "cornell.toml")
     key = reference.cache_key(scene, (64, 64))
     assert cached[0].stem.endswith(key)
     assert reference.cache_key(scene, (32, 32)) != key
     copy = tmp_path / "cornell.toml"
     copy.write_text((SCENE_DIR / "cornell.toml").read_text().replace(
         "../meshes/", str(SCENE_DIR.parent / "meshes") + "/") + "\n# edited\n")
-    assert reference.cache_key(bench.load_scene(copy), (64, 64)) != key
+    assert reference.cache_key(load_scene(copy), (64, 64)) != key
     monkeypatch.setattr(reference, "__version__", "changed")
     assert reference.cache_key(scene, (64, 64)) != key
 
@@ -110,11 +114,26 @@ def test_subdivided_mesh_keeps_its_shape_with_four_times_the_triangles(tmp_path,
                                                                       monkeypatch) -> None:
     source = (SCENE_DIR / "../meshes/teapot/teapot.obj").resolve()
     monkeypatch.chdir(tmp_path)  # a relative --out, as `tlight bench --out docs/...` gives
-    out = bench._subdivided(source, 1, Path("teapot.ply"))
+    out = subdivided(source, 1, Path("teapot.ply"))
     assert out == tmp_path / "teapot.ply"
-    original = bench.trimesh.load(source, force="mesh", process=False)
-    split = bench.trimesh.load(out, force="mesh", process=False)
+    original = trimesh.load(source, force="mesh", process=False)
+    split = trimesh.load(out, force="mesh", process=False)
     assert len(split.faces) == 4 * len(original.faces)
     np.testing.assert_allclose(split.bounds, original.bounds, atol=1e-6)
     assert split.area == pytest.approx(original.area, rel=1e-6)
     assert [p.name for p in tmp_path.iterdir()] == ["teapot.ply"]  # no temporary left
+
+
+def test_axes_and_defaults_come_from_the_settings_declarations() -> None:
+    from app.bench.configs import AXES, BENCH_FRAMES, DEFAULTS
+    from app.settings import OPTION_OF_FIELD, RenderSettings
+
+    assert DEFAULTS == {**{k: getattr(RenderSettings(), k) for k in DEFAULTS},
+                        "frames": BENCH_FRAMES}
+    for name, values in AXES.items():
+        option = OPTION_OF_FIELD[name]
+        if option.setting.choices:
+            assert values == list(option.setting.choices), name
+        else:
+            assert all(option.setting.bounds.contains(v) for v in values), name
+        assert DEFAULTS[name] in values, name

@@ -20,7 +20,7 @@ import pytest
 
 from app.metrics import rel_mse
 from app.paths import SCENE_DIR
-from app.reference import reproject
+from app.reference import irradiance_with_projection
 from app.scene import load_scene
 from tests.helpers import render_layers
 
@@ -38,7 +38,7 @@ def references(ctx) -> dict[str, dict[str, np.ndarray]]:
                           **SIZE)
         out[name] = {
             "t": t["irradiance"],
-            "sh": reproject(t, "sh", "document"),
+            "sh": irradiance_with_projection(t, "sh", "document"),
             "rgb": render_layers(ctx, scene, accumulate=True, frames=REFERENCE_FRAMES,
                                  encoding="rgb", **SIZE)["irradiance"],
         }

@@ -1,5 +1,5 @@
 """The bench's ground truth (app/reference.py): independent halves, refinement by doubling,
-the cache, and the refinement loop's stopping rule (app/bench.py converge)."""
+the cache, and the refinement loop's stopping rule (app/bench/run.py converge)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tqdm import tqdm
 
-from app import bench, reference
+from app import reference
+from app.bench import run as bench
 from app.paths import SCENE_DIR
 from app.scene import load_scene
 from app.settings import RenderSettings
@@ -89,7 +91,7 @@ def test_renderer_version_ignores_the_report_and_cli_only(monkeypatch) -> None:
             return real(path) + (b"# edited" if path.name == name else b"")
         return read_bytes
 
-    for name, changes in (("bench.py", False), ("cli.py", False), ("renderer.py", True),
+    for name, changes in (("report.py", False), ("cli.py", False), ("renderer.py", True),
                           ("app.py", False), ("lighting.comp", True), ("t_encoding.glsl", True)):
         monkeypatch.setattr(Path, "read_bytes", edited(name))
         assert (reference.renderer_version() != version) == changes, name
@@ -116,7 +118,7 @@ def test_converge_stops_at_the_margin_or_the_cap(monkeypatch) -> None:
 
     monkeypatch.setattr(bench, "refine", fake_refine)
     scene = dataclasses.make_dataclass("S", [("path", Path)])(Path("x.toml"))
-    progress = bench.tqdm(disable=True)
+    progress = tqdm(disable=True)
     error = 0.1 ** 2 / 1.01  # the relMSE of 1.1 against 1.0
     done = bench.converge(None, scene, synthetic_truth(error / 2), rendered, 4096, progress)
     assert refined == [4, 8, 16]  # noise error/2, /4, /8, then /16: the first under /10

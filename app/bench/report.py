@@ -1,0 +1,201 @@
+"""The bench's outputs: results.csv, report.md, one error-vs-time plot per scene, and the
+headline table in a README."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+from app.bench.configs import DEFAULTS
+from app.bench.run import NOISE_MARGIN
+from app.metrics import rel_mse
+from app.reference import Reference
+from app.settings import setting
+
+ENCODINGS = setting("encoding").choices
+
+
+def pareto(rows: list[dict], x: str, y: str) -> list[dict]:
+    """Rows no other row beats on both x and y (lower is better), by x."""
+    front, best = [], float("inf")
+    for row in sorted(rows, key=lambda r: (r[x], r[y])):
+        if row[y] < best:
+            front.append(row)
+            best = row[y]
+    return front
+
+
+def plot(scene: str, rows: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 6))
+    colours = dict(zip(ENCODINGS, ("tab:blue", "tab:orange", "tab:green"), strict=True))
+    for row in rows:
+        colour = "tab:red" if row["method"] == "oidn" else colours[row["encoding"]]
+        marker = "s" if row["method"] != "svgf" else "o"
+        ax.scatter(row["wall_ms"], row["final_rel_mse"], c=colour, marker=marker, s=18)
+        ax.annotate(row["label"], (row["wall_ms"], row["final_rel_mse"]), fontsize=6,
+                    xytext=(3, 2), textcoords="offset points")
+    front = pareto(rows, "wall_ms", "final_rel_mse")
+    ax.plot([r["wall_ms"] for r in front], [r["final_rel_mse"] for r in front], "k--", lw=0.8,
+            label="Pareto front")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("milliseconds per frame (wall, median)")
+    ax.set_ylabel("relMSE of the final image vs ground truth")
+    key = ", ".join(f"{c.removeprefix('tab:')} {e}" for e, c in colours.items())
+    ax.set_title(f"{scene}: error vs time per frame (o SVGF, s no denoiser / OIDN; "
+                 f"{key}, red OIDN)", fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def headline(results: dict[str, list[dict]], threshold: float) -> list[str]:
+    """Per scene and encoding: the best error among configurations whose frame costs at most
+    1.25x the default 1-spp frame, and the time to reach `threshold` (frames x frame time)."""
+    lines = ["| scene | encoding | best relMSE at ~1-spp frame cost | configuration | "
+             f"time to relMSE <= {threshold} | configuration |", "|---|---|---|---|---|---|"]
+    for scene, rows in results.items():
+        default = next(r for r in rows if r["axis"] == "defaults")
+        budget = 1.25 * default["wall_ms"]
+        for encoding in ENCODINGS:
+            mine = [r for r in rows if r["encoding"] == encoding and r["method"] == "svgf"]
+            cheap = [r for r in mine if r["wall_ms"] <= budget] or mine
+            best = min(cheap, key=lambda r: r["final_rel_mse"])
+            reaching = [r for r in mine if r["final_rel_mse"] <= threshold]
+            fastest = min(reaching, key=lambda r: r["frames"] * r["wall_ms"], default=None)
+            reach = (f"{fastest['frames'] * fastest['wall_ms'] / 1e3:.1f} s | "
+                     f"{fastest['label']}" if fastest else "not reached | -")
+            lines.append(f"| {scene} | {encoding} | {best['final_rel_mse']:.4f} | "
+                         f"{best['label']} | {reach} |")
+    return lines
+
+
+def truth_lines(truth: Reference, rows: list[dict]) -> list[str]:
+    """How converged the ground truth is, against the smallest errors it scores."""
+    smallest = {"beauty": min(r["final_rel_mse"] for r in rows),
+                "irradiance": min(r["lighting_rel_mse"] for r in rows
+                                  if np.isfinite(r["lighting_rel_mse"]))}
+    ratios = {k: v / max(truth.noise(k), 1e-30) for k, v in smallest.items()}
+    met = min(ratios.values()) >= NOISE_MARGIN
+    return [f"Ground truth: {truth.spp} samples per pixel in each of two independent rgb "
+            f"halves (and in t's accumulation for the biases). Its own noise (relMSE of the "
+            f"halves' difference / 4): final image {truth.noise('beauty'):.2e}, lighting "
+            f"{truth.noise('irradiance'):.2e}. The smallest errors reported are "
+            f"{smallest['beauty']:.2e} (final, {ratios['beauty']:.0f}x the noise) and "
+            f"{smallest['irradiance']:.2e} (lighting, {ratios['irradiance']:.0f}x). "
+            + (f"Criterion, at least {NOISE_MARGIN:.0f}x on both: met." if met else
+               f"Criterion, at least {NOISE_MARGIN:.0f}x on both: NOT met, the "
+               "--max-reference-spp cap stopped the refinement; rankings below "
+               f"{NOISE_MARGIN:.0f}x the noise are not resolved.")]
+
+
+PASS_COLUMNS = ("gbuffer", "lighting", "temporal", "variance", "atrous", "accumulate",
+                "resolve", "oidn (CPU)")
+
+
+def pass_table(rows: list[dict]) -> list[str]:
+    """GPU ms per pass (timer queries; a-trous summed over its steps) for each encoding at
+    the defaults, plain accumulation and the peer."""
+    lines = ["GPU ms per pass (median over the measured frames; the peer's OIDN is CPU "
+             "time):", "", f"| configuration | {' | '.join(PASS_COLUMNS)} | GPU total | "
+             "wall |", "|---|" + "---|" * (len(PASS_COLUMNS) + 2)]
+    for r in rows:
+        if not (r["axis"] in ("defaults", "encoding", "projection") or r["method"] == "oidn"
+                or (r["method"] == "accumulate" and r["frames"] == DEFAULTS["frames"])):
+            continue
+        passes = json.loads(r["passes_ms"])
+        passes["atrous"] = sum(v for k, v in passes.items() if k.startswith("atrous["))
+        cells = [f"{passes[k]:.1f}" if passes.get(k) else "-" for k in PASS_COLUMNS]
+        lines.append(f"| {r['label']} | {' | '.join(cells)} | {r['gpu_ms']:.1f} | "
+                     f"{r['wall_ms']:.1f} |")
+    return lines
+
+
+def write_report(out: Path, results: dict[str, list[dict]], truths: dict[str, Reference],
+                 scaling_results: dict, size, device: str, command: str,
+                 threshold: float) -> list[str]:
+    rows = [r for scene_rows in results.values() for r in scene_rows]
+    columns = list(dict.fromkeys(k for r in rows for k in r))
+    with (out / "results.csv").open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=["scene", *columns])
+        writer.writeheader()
+        for scene, scene_rows in results.items():
+            for r in scene_rows:
+                writer.writerow({"scene": scene, **r})
+    head = headline(results, threshold)
+    lines = [f"# tlight bench ({device})", "", f"Made by `{command}`, {size[0]}x{size[1]}. "
+             "Errors are against the ground truth (the rgb encoding accumulated; its own noise "
+             "is given per scene); times are medians over the measured frames after warm-up "
+             "frames on the same renderer, wall clock per frame and GL timer queries per "
+             "pass. relMSE and PSNR on covered pixels, SSIM on the tonemapped image, FLIP "
+             "(HDR) on the linear image.", "", "## Headline", "", *head, ""]
+    for scene, scene_rows in results.items():
+        truth = truths[scene]
+        covered = truth.covered
+        biases = ", ".join(f"{k} {rel_mse(v[covered], truth.irradiance[covered]):.4f}"
+                           for k, v in truth.converged().items())
+        lines += [f"## {scene}", "", f"![{scene}]({scene}.png)", "",
+                  *truth_lines(truth, scene_rows), "",
+                  "Converged bias of each encoding/projection (its own accumulation vs the "
+                  f"ground truth, relMSE of the lighting): {biases}", "",
+                  "Final image and demodulated lighting, each: relMSE, PSNR (dB), SSIM, FLIP.",
+                  "",
+                  "| configuration | axis | frames | final relMSE | PSNR | SSIM | FLIP | "
+                  "lighting relMSE | PSNR | SSIM | FLIP | flicker | GPU ms/frame | "
+                  "wall ms/frame |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for r in scene_rows:
+            flicker = f"{r['flicker']:.4f}" if "flicker" in r else "-"
+            lines.append(f"| {r['label']} | {r['axis']} | {r['frames']} | "
+                         f"{r['final_rel_mse']:.4f} | {r['final_psnr']:.2f} | "
+                         f"{r['final_ssim']:.4f} | {r['final_flip']:.4f} | "
+                         + " | ".join("-" if np.isnan(r[f"lighting_{k}"]) else
+                                      f"{r[f'lighting_{k}']:.{digits}f}"
+                                      for k, digits in (("rel_mse", 4), ("psnr", 2),
+                                                        ("ssim", 4), ("flip", 4)))
+                         + f" | {flicker} | {r['gpu_ms']:.1f} | "
+                         f"{r['wall_ms']:.1f} |")
+        lines += ["", *pass_table(scene_rows), ""]
+        plot(scene, scene_rows, out / f"{scene}.png")
+    lines += ["## Scaling", "", "Frame time (GPU ms, default settings) against pixels, "
+              "Cornell box:", "", "| size | frame | lighting | denoiser (temporal + variance "
+              "+ a-trous) |", "|---|---|---|---|"]
+    for side, p in scaling_results["pixels"].items():
+        denoiser = sum(v for k, v in p.items() if k in ("temporal", "variance")
+                       or k.startswith("atrous"))
+        lines.append(f"| {side}x{side} | {p['frame']:.1f} | {p['lighting']:.1f} | "
+                     f"{denoiser:.1f} |")
+    lines += ["", "Lighting pass (GPU ms at 128x128, one bounce, sun + sky) against "
+              "triangles; the bunnies are one shape (bunny_278k is bunny_69k with each "
+              "triangle split in four), the other meshes also differ in what they cover:", "",
+              "| mesh | triangles | lighting ms |", "|---|---|---|"]
+    for name, t in scaling_results["triangles"].items():
+        lines.append(f"| {name} | {t['triangles']} | {t['lighting_ms']:.1f} |")
+    lines += ["", "Memory per pixel (bytes): the signal's textures (noisy, history, "
+              "temporal, a-trous ping-pong) and every texture of the frame:", "",
+              "| encoding/precision | signal | all |", "|---|---|---|"]
+    for key, m in scaling_results["memory_per_pixel"].items():
+        lines.append(f"| {key} | {m['signal_bytes']} | {m['all_bytes']} |")
+    (out / "report.md").write_text("\n".join(lines) + "\n")
+    return head
+
+
+def update_readme(readme: Path, head: list[str], command: str) -> None:
+    """Replace the README's section between the bench markers with the headline table."""
+    begin, end = "<!-- bench:begin -->", "<!-- bench:end -->"
+    text = readme.read_text()
+    if begin not in text or end not in text:
+        raise ValueError(f"{readme}: no {begin} ... {end} section to update")
+    section = "\n".join([begin, f"*Generated by `{command}`; do not edit by hand.*", "",
+                          *head, "", end])
+    readme.write_text(text[:text.index(begin)] + section + text[text.index(end) + len(end):])
