@@ -27,6 +27,7 @@ from app.gl.context import create_context, describe
 from app.paths import SHIPPED_SCENES, shipped_scene
 from app.renderer import Renderer
 from app.scene import load_scene
+from app.shared import ENCODINGS, PRECISIONS
 
 DENOISER = ("temporal", "variance")
 
@@ -76,14 +77,14 @@ def denoiser_table(results: dict) -> list[str]:
 
 def ratios(results: dict, sizes: list[int]) -> list[str]:
     lines = []
-    for precision in ("fp16", "fp32"):
+    for precision in PRECISIONS:
         for size in sizes:
             t, sh, rgb = (denoiser_ms(results[f"{size}/{e}/{precision}"]["passes_ms"])
-                          for e in ("t", "sh", "rgb"))
+                          for e in ENCODINGS)
             lines.append(f"- {size}x{size} {precision}: t/rgb = {t / rgb:.2f}, "
                          f"t/sh = {t / sh:.2f}")
         small, large = sizes[0], sizes[-1]
-        for e in ("t", "sh", "rgb"):
+        for e in ENCODINGS:
             growth = (denoiser_ms(results[f"{large}/{e}/{precision}"]["passes_ms"])
                       / denoiser_ms(results[f"{small}/{e}/{precision}"]["passes_ms"]))
             lines.append(f"- {e} {precision}: {large}^2 / {small}^2 denoiser time = "
@@ -111,8 +112,8 @@ def main() -> None:
     cornell = load_scene(shipped_scene("cornell"))
     denoise = {}
     for size in args.sizes:
-        for precision in ("fp16", "fp32"):
-            for encoding in ("t", "sh", "rgb"):
+        for precision in PRECISIONS:
+            for encoding in ENCODINGS:
                 key = f"{size}/{encoding}/{precision}"
                 denoise[key] = measure(ctx, cornell, args.frames, width=size, height=size,
                                        bounces=0, encoding=encoding, precision=precision)

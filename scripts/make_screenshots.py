@@ -28,6 +28,7 @@ from app.output import tonemap, write_png
 from app.paths import SHIPPED_SCENES, shipped_scene
 from app.renderer import Renderer
 from app.scene import load_scene
+from app.shared import ENCODINGS
 
 OUT = Path(__file__).resolve().parent.parent / "screenshots"
 
@@ -70,7 +71,7 @@ def render_screenshots(size_px: int, frames: int) -> None:
         print(f"wrote screenshots/{name}.png")
     scene = load_scene(shipped_scene("normalmap"))
     noisy, denoised = [], []
-    for encoding in ("t", "sh", "rgb"):
+    for encoding in ENCODINGS:
         layers = render(ctx, scene, frames, encoding=encoding, **size)
         noisy.append(tonemap(noisy_beauty(layers)))
         denoised.append(tonemap(layers["beauty"]))

@@ -17,6 +17,7 @@ from app.bench.scaling import subdivided
 from app.cli import main
 from app.paths import SCENE_DIR
 from app.scene import load_scene
+from app.shared import ENCODINGS
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +56,7 @@ def test_report_and_readme_agree_with_the_csv(quick) -> None:
             in report
     svgf = [r for r in rows if r["method"] == "svgf"]
     default = next(r for r in rows if r["axis"] == "defaults")
-    for encoding in ("t", "sh", "rgb"):
+    for encoding in ENCODINGS:
         mine = [r for r in svgf if r["encoding"] == encoding]
         cheap = [r for r in mine if float(r["wall_ms"]) <= 1.25 * float(default["wall_ms"])]
         best = min(cheap or mine, key=lambda r: float(r["final_rel_mse"]))

@@ -22,6 +22,7 @@ from app.metrics import rel_mse
 from app.paths import SCENE_DIR
 from app.reference import irradiance_with_projection
 from app.scene import load_scene
+from app.shared import ENCODINGS
 from tests.helpers import render_layers
 
 SIZE = {"width": 48, "height": 48}
@@ -53,7 +54,7 @@ def _errors(ctx, references, name: str, encoding: str) -> tuple[float, float]:
     return rel_mse(layers["noisy"][covered], ref), rel_mse(layers["irradiance"][covered], ref)
 
 
-@pytest.mark.parametrize("encoding", ["t", "sh", "rgb"])
+@pytest.mark.parametrize("encoding", ENCODINGS)
 def test_denoised_static_scene_is_closer_to_the_reference(ctx, references, encoding) -> None:
     noisy, denoised = _errors(ctx, references, "cornell", encoding)
     assert denoised < noisy / 4, f"{encoding}: noisy {noisy:.4f}, denoised {denoised:.4f}"
