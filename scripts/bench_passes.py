@@ -24,11 +24,11 @@ from pathlib import Path
 import numpy as np
 
 from app.gl.context import create_context, describe
-from app.paths import SCENE_DIR
+from app.paths import SHIPPED_SCENES, shipped_scene
 from app.renderer import Renderer
 from app.scene import load_scene
+from app.shared import ENCODINGS, PRECISIONS
 
-SCENES = ("cornell", "sponza", "normalmap", "animated")
 DENOISER = ("temporal", "variance")
 
 
@@ -77,14 +77,14 @@ def denoiser_table(results: dict) -> list[str]:
 
 def ratios(results: dict, sizes: list[int]) -> list[str]:
     lines = []
-    for precision in ("fp16", "fp32"):
+    for precision in PRECISIONS:
         for size in sizes:
             t, sh, rgb = (denoiser_ms(results[f"{size}/{e}/{precision}"]["passes_ms"])
-                          for e in ("t", "sh", "rgb"))
+                          for e in ENCODINGS)
             lines.append(f"- {size}x{size} {precision}: t/rgb = {t / rgb:.2f}, "
                          f"t/sh = {t / sh:.2f}")
         small, large = sizes[0], sizes[-1]
-        for e in ("t", "sh", "rgb"):
+        for e in ENCODINGS:
             growth = (denoiser_ms(results[f"{large}/{e}/{precision}"]["passes_ms"])
                       / denoiser_ms(results[f"{small}/{e}/{precision}"]["passes_ms"]))
             lines.append(f"- {e} {precision}: {large}^2 / {small}^2 denoiser time = "
@@ -102,18 +102,18 @@ def main() -> None:
     device = describe(ctx)
     print(device)
     scenes = {}
-    for name in SCENES:
+    for name in SHIPPED_SCENES:
         start = time.perf_counter()
-        scene = load_scene(SCENE_DIR / f"{name}.toml")
+        scene = load_scene(shipped_scene(name))
         load_s = time.perf_counter() - start
         scenes[name] = measure(ctx, scene, args.frames, width=256, height=256)
         scenes[name]["load_s"] = load_s
         print(name, {k: round(v, 2) for k, v in scenes[name]["passes_ms"].items()})
-    cornell = load_scene(SCENE_DIR / "cornell.toml")
+    cornell = load_scene(shipped_scene("cornell"))
     denoise = {}
     for size in args.sizes:
-        for precision in ("fp16", "fp32"):
-            for encoding in ("t", "sh", "rgb"):
+        for precision in PRECISIONS:
+            for encoding in ENCODINGS:
                 key = f"{size}/{encoding}/{precision}"
                 denoise[key] = measure(ctx, cornell, args.frames, width=size, height=size,
                                        bounces=0, encoding=encoding, precision=precision)
