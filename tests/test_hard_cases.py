@@ -19,6 +19,8 @@ from app import tmath
 from app.paths import SCENE_DIR
 from app.renderer import Renderer
 from app.scene import load_scene
+from app.settings import setting
+from app.shared import PRECISIONS
 from tests.helpers import render_layers, write_scene
 from tests.kernels import run_hard_cases
 
@@ -136,13 +138,14 @@ def test_sun_1e5_and_emitter_1e6_in_fp16(ctx, tmp_path) -> None:
     """No inf, no NaN; the fp16 image's energy within 1% of fp32's (clipping bound)."""
     path = write_scene(tmp_path, BRIGHT_SCENE)
     means = {}
-    for precision in ("fp16", "fp32"):
-        for denoise in ("svgf", "none"):
+    denoisers = setting("denoise").choices
+    for precision in PRECISIONS:
+        for denoise in denoisers:
             layers = render_layers(ctx, path, frames=4, precision=precision, denoise=denoise)
             for name, image in layers.items():
                 assert np.isfinite(image).all(), (precision, denoise, name)
             means[precision, denoise] = layers["irradiance"].mean()
-    for denoise in ("svgf", "none"):
+    for denoise in denoisers:
         ratio = means["fp16", denoise] / means["fp32", denoise]
         assert abs(ratio - 1) < 0.01, (denoise, ratio)
 
