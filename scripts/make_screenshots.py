@@ -6,8 +6,10 @@ Writes screenshots/<scene>.png for each shipped scene (SVGF, t encoding, the sce
 settings, the last of --frames frames); screenshots/encodings_normalmap.png: the
 normal-mapped scene's noisy frame, then t, sh and rgb after SVGF, side by side;
 screenshots/encodings_noisy_denoised.png: for each encoding (rows t, sh, rgb) its noisy
-input and its SVGF result; and, through the viewer (hence the X display),
-screenshots/views/normalmap_<view>.png for every view mode plus views_normalmap.png.
+input and its SVGF result; screenshots/projections_cornell.png: the Cornell box at one
+bounce converged (--accumulate), t with the document's projection, t with the default
+projection, and the rgb encoding (the reference), side by side; and, through the viewer
+(hence the X display), screenshots/views/normalmap_<view>.png for every view mode plus views_normalmap.png.
 """
 
 from __future__ import annotations
@@ -28,15 +30,18 @@ from app.output import tonemap, write_png
 from app.paths import SHIPPED_SCENES, shipped_scene
 from app.renderer import Renderer
 from app.scene import load_scene
+from app.settings import default
 from app.shared import ENCODINGS
 
 OUT = Path(__file__).resolve().parent.parent / "screenshots"
 
 
-def render(ctx, scene, frames: int, **changes) -> dict[str, np.ndarray]:
-    renderer = Renderer(ctx, scene, dataclasses.replace(scene.settings, **changes))
+def render(ctx, scene, frames: int, accumulate: bool = False, **changes
+           ) -> dict[str, np.ndarray]:
+    renderer = Renderer(ctx, scene, dataclasses.replace(scene.settings, **changes),
+                        accumulate=accumulate)
     try:
-        renderer.run(frames)
+        renderer.run(frames, time=0.0 if accumulate else None)
         return {name: pixels for name, (pixels, _) in renderer.layers().items()}
     finally:
         renderer.release()
@@ -80,6 +85,20 @@ def render_screenshots(size_px: int, frames: int) -> None:
     rows = [np.concatenate(pair, axis=1) for pair in zip(noisy, denoised, strict=True)]
     write_png(OUT / "encodings_noisy_denoised.png", np.concatenate(rows, axis=0))
     print("wrote screenshots/encodings_noisy_denoised.png (rows t, sh, rgb: noisy | SVGF)")
+    projection_screenshot(ctx, size)
+
+
+def projection_screenshot(ctx, size: dict[str, int]) -> None:
+    """document | default projection | rgb, converged, where the document's is furthest off."""
+    scene = load_scene(shipped_scene("cornell"))
+    converged = {"accumulate": True, "bounces": 1, "spp": 16, "precision": "fp32", **size}
+    tiles = [render(ctx, scene, 64, encoding=encoding, projection=projection, **converged)
+             for encoding, projection in (("t", "document"), ("t", default("projection")),
+                                          ("rgb", default("projection")))]
+    write_png(OUT / "projections_cornell.png",
+              np.concatenate([tonemap(t["beauty"]) for t in tiles], axis=1))
+    print(f"wrote screenshots/projections_cornell.png (document | {default('projection')} | "
+          "rgb, converged)")
 
 
 def _file_name(view_name: str) -> str:
