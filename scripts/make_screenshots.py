@@ -9,7 +9,8 @@ screenshots/encodings_noisy_denoised.png: for each encoding (rows t, sh, rgb) it
 input and its SVGF result; screenshots/projections_cornell.png: the Cornell box at one
 bounce converged (--accumulate), t with the document's projection, t with the default
 projection, and the rgb encoding (the reference), side by side; and, through the viewer
-(hence the X display), screenshots/views/normalmap_<view>.png for every view mode plus views_normalmap.png.
+(hence the X display), screenshots/views/normalmap_<view>.png for every view mode plus
+views_normalmap.png.
 """
 
 from __future__ import annotations
