@@ -25,11 +25,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-MAX_DEPTH = 40  # == BVH_STACK_SIZE in shaders/include/bvh.glsl
+from app.shared import BVH_DET_EPSILON, BVH_MAX_DEPTH
+
+MAX_DEPTH = BVH_MAX_DEPTH  # the GLSL traversal stack's size (app/shared.py)
 SAH_BINS = 16  # a power of two: bins are the top bits of a finer centroid key
 _KEY_BITS = 20  # centroid position quantised to 2**20 steps per node; bin = key >> _BIN_SHIFT
 _BIN_SHIFT = _KEY_BITS - (SAH_BINS.bit_length() - 1)
-DET_EPSILON = 1e-30  # |det| at or below this is a ray parallel to (or a degenerate) triangle
+DET_EPSILON = BVH_DET_EPSILON  # |det| at or below: parallel ray or degenerate triangle
 _BRUTE_CHUNK = 1 << 16  # ray-triangle pairs per step of intersect_brute (cache-sized)
 
 

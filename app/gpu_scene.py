@@ -12,6 +12,7 @@ from PIL import Image
 
 from app.bvh import build_bvh
 from app.scene import Material, Mesh, Scene, SceneError
+from app.shared import srgb_to_linear
 from app.tmath import LUMA
 
 
@@ -50,7 +51,7 @@ def _load_texture(ctx: moderngl.Context, path, mode: str) -> tuple[moderngl.Text
     texture.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
     mean = pixels[..., :3].reshape(-1, 3).mean(axis=0) / 255.0
     if mode == "srgb":
-        mean = np.where(mean <= 0.04045, mean / 12.92, ((mean + 0.055) / 1.055) ** 2.4)
+        mean = srgb_to_linear(mean)
     return texture, mean
 
 

@@ -1,12 +1,18 @@
 """What Python and GLSL share, declared once.
 
 Enumerations are named here, in order; the value of a name is its index. Python code reads
-the tuples (settings choices, `tmath`), and app/gl/shaders.py injects every enumeration into
-every program as `#define <ENUM>_<NAME> <index>`, so shaders compare by name
-(`#if ENCODING == ENCODING_RGB`) and never spell an index.
+the tuples (settings choices, `tmath`) and passes permutation values by name (`enum_define`);
+app/gl/shaders.py injects every enumeration into every program as `#define <ENUM>_<NAME>
+<index>`, so shaders compare by name (`#if ENCODING == ENCODING_RGB`), never spell an index,
+and end each chain of comparisons with `#else #error unknown <ENUM>`.
+
+The constants below are injected the same way (`glsl_defines`), and Python reads them here:
+no number in this file is written again in app/ or shaders/.
 """
 
 from __future__ import annotations
+
+import numpy as np
 
 # enumeration -> its names; the GLSL define of a value is f"{ENUM}_{NAME.upper()}"
 ENUMS: dict[str, tuple[str, ...]] = {
@@ -14,15 +20,92 @@ ENUMS: dict[str, tuple[str, ...]] = {
     "PROJECTION": ("document", "quarter", "hemisphere", "document_scale_free"),
     "VARIANCE_SOURCE": ("moments", "t"),
     "NORMAL_MAP": ("none", "bumps", "texture"),
+    # what the viewer's display.frag draws (app/viewer/display.py VIEWS pick one each)
+    "DISPLAY_MODE": ("final", "signal", "albedo", "normal", "direction", "ambient_fraction",
+                     "variance", "history_length", "motion"),
 }
 
 ENCODINGS = ENUMS["ENCODING"]
 PROJECTIONS = ENUMS["PROJECTION"]
 VARIANCE_SOURCES = ENUMS["VARIANCE_SOURCE"]
 NORMAL_MAP_KINDS = ENUMS["NORMAL_MAP"]
+DISPLAY_MODES = ENUMS["DISPLAY_MODE"]
 PRECISIONS = ("fp16", "fp32")  # T storage; GLSL sees T_PRECISION_FP32 = 0 or 1
+
+# Compute passes run WORKGROUP_SIZE x WORKGROUP_SIZE invocations per group.
+WORKGROUP_SIZE = 8
+# No BVH leaf is deeper than this (the root is depth 0): the GLSL traversal stack's size.
+BVH_MAX_DEPTH = 40
+# |det| at or below this is a ray parallel to (or a degenerate) triangle.
+BVH_DET_EPSILON = 1e-30
+# Largest |component| written to T storage, and the relative rounding of stored values, per
+# precision: fp16 tops out at 65504 (ALGORITHM.md section 3), its ulp is 2^-11; fp32's 2^-24.
+T_STORAGE_MAX = {"fp16": 60000.0, "fp32": 1e30}
+T_STORAGE_ULP = {"fp16": 4.88e-4, "fp32": 5.96e-8}
+# |v| is kept this far (relative) below Y, so that any fp32 evaluation of length(v), which
+# may round differently by an ulp or two, still finds Y - |v| >= 0.
+T_LENGTH_MARGIN = 4.8e-7
+# Temporal accumulation keeps at most this many frames of history per pixel.
+MAX_HISTORY = 64.0
+# The Y of YCoCg: irradiance_to_T's luma weights for (R, G, B).
+LUMA = (0.25, 0.5, 0.25)
+# The sRGB transfer curve (IEC 61966-2-1): linear segment below the thresholds, else a power.
+SRGB_DECODE_THRESHOLD = 0.04045   # encoded value where the curve's power part starts
+SRGB_ENCODE_THRESHOLD = 0.0031308  # the same point in linear values
+SRGB_SLOPE = 12.92
+SRGB_OFFSET = 0.055
+SRGB_SCALE = 1.055  # 1 + SRGB_OFFSET, written out: the curve is specified with it
+SRGB_GAMMA = 2.4
+# Storage buffer bindings of the lighting pass (shaders/include/bvh.glsl, lights.glsl,
+# lighting.comp); app/passes/lighting.py binds the buffers by these.
+SSBO_BINDINGS = {"BVH_NODES": 4, "BVH_TRIANGLES": 5, "MATERIALS": 6, "LIGHTS": 7,
+                 "RAY_COUNTER": 8}
 
 
 def enum_value(enum: str, name: str) -> int:
     """The index GLSL sees for `name` in enumeration `enum`."""
     return ENUMS[enum].index(name)
+
+
+def enum_define(enum: str, name: str) -> dict[str, int]:
+    """A permutation define by name: enum_define("ENCODING", "rgb") -> {"ENCODING": 2}."""
+    return {enum: enum_value(enum, name)}
+
+
+def _vec3(values: tuple[float, ...]) -> str:
+    return f"vec3({', '.join(repr(float(v)) for v in values)})"
+
+
+def glsl_defines() -> dict[str, int | float | str]:
+    """Every shared name as GLSL sees it; emitted first in every composed program."""
+    defines: dict[str, int | float | str] = {
+        f"{enum}_{name.upper()}": index
+        for enum, names in ENUMS.items() for index, name in enumerate(names)}
+    defines.update({
+        "WORKGROUP_SIZE": WORKGROUP_SIZE,
+        "BVH_MAX_DEPTH": BVH_MAX_DEPTH, "BVH_DET_EPSILON": BVH_DET_EPSILON,
+        **{f"T_STORAGE_MAX_{p.upper()}": v for p, v in T_STORAGE_MAX.items()},
+        **{f"T_STORAGE_ULP_{p.upper()}": v for p, v in T_STORAGE_ULP.items()},
+        "T_LENGTH_MARGIN": T_LENGTH_MARGIN, "MAX_HISTORY": MAX_HISTORY,
+        "LUMA_WEIGHTS": _vec3(LUMA),
+        "SRGB_DECODE_THRESHOLD": SRGB_DECODE_THRESHOLD,
+        "SRGB_ENCODE_THRESHOLD": SRGB_ENCODE_THRESHOLD,
+        "SRGB_SLOPE": SRGB_SLOPE, "SRGB_OFFSET": SRGB_OFFSET, "SRGB_SCALE": SRGB_SCALE,
+        "SRGB_GAMMA": SRGB_GAMMA,
+        **{f"{name}_BINDING": binding for name, binding in SSBO_BINDINGS.items()},
+    })
+    return defines
+
+
+def srgb_to_linear(c: np.ndarray) -> np.ndarray:
+    """The sRGB decode, as shaders/include/color.glsl has it."""
+    c = np.asarray(c)
+    return np.where(c <= SRGB_DECODE_THRESHOLD, c / SRGB_SLOPE,
+                    ((c + SRGB_OFFSET) / SRGB_SCALE) ** SRGB_GAMMA)
+
+
+def linear_to_srgb(c: np.ndarray) -> np.ndarray:
+    """The sRGB encode, as shaders/include/tonemap.glsl has it."""
+    c = np.asarray(c)
+    return np.where(c <= SRGB_ENCODE_THRESHOLD, SRGB_SLOPE * c,
+                    SRGB_SCALE * c ** (1 / SRGB_GAMMA) - SRGB_OFFSET)

@@ -11,9 +11,10 @@ from typing import NamedTuple
 
 import numpy as np
 
+from app import shared
 from app.shared import PROJECTIONS
 
-LUMA = np.array([0.25, 0.5, 0.25])  # the Y of YCoCg: irradiance_to_T's luma weights
+LUMA = np.array(shared.LUMA)  # the Y of YCoCg: irradiance_to_T's luma weights
 
 
 class T(NamedTuple):
@@ -151,7 +152,8 @@ def storable_T(t: T, fp32: bool = False, directional: bool = True) -> T:
     bad = ~(np.isfinite(v_I).all(-1) & np.isfinite(CoCg).all(-1))
     v_I[bad], CoCg[bad] = 0.0, 0.0
     peak = np.maximum(np.abs(v_I).max(-1), np.abs(CoCg).max(-1))
-    limit = np.float32(1e30 if fp32 else 60000.0)
+    precision = "fp32" if fp32 else "fp16"
+    limit = np.float32(shared.T_STORAGE_MAX[precision])
     with np.errstate(over="ignore"):  # peaks beyond float32 are scaled to exactly the limit
         scale = np.where(peak > limit, limit / np.maximum(peak, limit), 1).astype(np.float32)
     v_I = storage_rounded(v_I * scale[..., None], fp32)
@@ -159,8 +161,8 @@ def storable_T(t: T, fp32: bool = False, directional: bool = True) -> T:
     if directional:
         empty = ~(v_I[..., 3] > 0)
         v_I[empty], CoCg[empty] = 0.0, 0.0
-        ulp = np.float32(5.96e-8 if fp32 else 4.88e-4)
-        limit = v_I[..., 3] * np.float32(1.0 - 4.8e-7)
+        ulp = np.float32(shared.T_STORAGE_ULP[precision])
+        limit = v_I[..., 3] * np.float32(1.0 - shared.T_LENGTH_MARGIN)
         for i in range(1, 5):
             length = np.sqrt(np.sum(v_I[..., :3] ** 2, axis=-1, dtype=np.float32))
             over = length > limit

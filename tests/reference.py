@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from app import tmath
+from app.shared import MAX_HISTORY
 from app.tmath import LUMA
 
 
@@ -72,7 +73,7 @@ def temporal_accumulate(cur: dict[str, np.ndarray], prev: dict[str, np.ndarray],
                 continue
             def gather(name: str, taps=taps, total=total) -> np.ndarray:
                 return sum(wt * prev[name][q[1], q[0]] for q, wt in taps) / total
-            n = min(float(gather("history_length")[0]) + 1.0, 64.0)
+            n = min(float(gather("history_length")[0]) + 1.0, MAX_HISTORY)
             a, am = max(1.0 / n, alpha), max(1.0 / n, alpha_moments)
             out_v[y, x] = gather("v_I") + (cur["v_I"][y, x] - gather("v_I")) * a
             out_c[y, x] = gather("CoCg") + (cur["CoCg"][y, x] - gather("CoCg")) * a

@@ -26,7 +26,6 @@ import pytest
 from tests.helpers import render_layers, write_scene
 
 SKY_L = 0.5
-LUMA = np.array([0.25, 0.5, 0.25])
 
 SKY_SCENE = f"""
 [render]

@@ -10,7 +10,7 @@ import pytest
 
 from app import bvh as bvh_module
 from app.bvh import MAX_DEPTH, Bvh, build_bvh, bvh_stats, intersect_brute, node_depths
-from app.gl.shaders import ProgramCache
+from app.gl.shaders import ProgramCache, compose
 from app.paths import ASSET_DIR, SHADER_DIR
 
 BUNNY_PATHS = [ASSET_DIR / "meshes/bunny/bunny_16k.ply",
@@ -142,9 +142,12 @@ def _assert_valid_tree(bvh: Bvh, leaf_size: int) -> None:
 
 
 def test_stack_size_is_max_depth() -> None:
+    """The builder's limits are the ones every program is compiled with."""
     glsl = (SHADER_DIR / "include/bvh.glsl").read_text()
-    assert int(re.search(r"#define BVH_STACK_SIZE (\d+)", glsl).group(1)) == MAX_DEPTH
-    det = float(re.search(r"BVH_DET_EPSILON = ([0-9.e+-]+);", glsl).group(1))
+    assert "#define BVH_STACK_SIZE BVH_MAX_DEPTH" in glsl
+    text = compose("tests/bvh_trace.comp").text
+    assert int(re.search(r"#define BVH_MAX_DEPTH (\d+)", text).group(1)) == MAX_DEPTH
+    det = float(re.search(r"#define BVH_DET_EPSILON (\S+)", text).group(1))
     assert det == bvh_module.DET_EPSILON
 
 

@@ -19,6 +19,7 @@ from app import tmath
 from app.paths import SCENE_DIR
 from app.renderer import Renderer
 from app.scene import load_scene
+from app.shared import MAX_HISTORY
 from tests.helpers import render_layers, write_scene
 from tests.kernels import run_hard_cases
 
@@ -459,7 +460,7 @@ def test_ten_thousand_frames_of_fp16_history_do_not_stagnate(ctx) -> None:
             if frame >= 5_000:
                 noisy_sum += renderer.read("T_noisy.v_I")[..., 3]
                 temporal_sum += renderer.read("T_temporal.v_I")[..., 3]
-        assert renderer.read("history_length").min() == 64.0
+        assert renderer.read("history_length").min() == MAX_HISTORY
     finally:
         renderer.release()
     ratio = temporal_sum.sum() / noisy_sum.sum()

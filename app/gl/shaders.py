@@ -4,6 +4,8 @@ Every included file is entered and left with a `#line` directive whose line numb
 file's index (index * LINE_STRIDE + line): Mesa ignores #line's source-string number in its
 diagnostics, so the line number alone must say which file it is. The driver's line is mapped
 back to `shaders/<file>:<line>`.
+Every program starts with what Python and GLSL share (app/shared.py: enumeration names,
+limits, bindings, workgroup size), then the permutation's own defines.
 Set TLIGHT_DUMP_SHADERS=1 to print the composed source with line numbers on a failure.
 """
 
@@ -19,6 +21,7 @@ from pathlib import Path
 import moderngl
 
 from app.paths import SHADER_DIR
+from app.shared import glsl_defines
 
 DefineValue = int | float | bool | str
 Defines = Mapping[str, DefineValue]
@@ -63,6 +66,20 @@ def _format_define(value: DefineValue) -> str:
     return str(value)
 
 
+SHARED_DEFINES: dict[str, DefineValue] = glsl_defines()
+
+
+def _define_lines(defines: Defines | None) -> list[str]:
+    """The shared defines, then the permutation's (sorted); a permutation may not redefine
+    a shared name."""
+    clash = sorted(set(defines or {}) & set(SHARED_DEFINES))
+    if clash:
+        raise ShaderError(f"defines {clash}: these names come from app/shared.py")
+    return [f"#define {k} {_format_define(v)}"
+            for group in (SHARED_DEFINES, dict(sorted((defines or {}).items())))
+            for k, v in group.items()]
+
+
 def compose(name: str, defines: Defines | None = None, root: Path = SHADER_DIR) -> ComposedSource:
     """Resolve includes (each file once) and insert defines right after `#version`."""
     files: list[str] = []
@@ -81,9 +98,7 @@ def compose(name: str, defines: Defines | None = None, root: Path = SHADER_DIR) 
             if _VERSION.match(line):
                 if parent is not None:
                     raise ShaderError(f"shaders/{rel}:{number}: #version in an included file")
-                out[-1:] = [line, *(f"#define {k} {_format_define(v)}"
-                                    for k, v in sorted((defines or {}).items())),
-                            _line_directive(index, number + 1)]
+                out[-1:] = [line, *_define_lines(defines), _line_directive(index, number + 1)]
                 continue
             match = _INCLUDE.match(line)
             if match:
@@ -113,8 +128,21 @@ def _failure(stage_sources: Mapping[str, ComposedSource], exc: Exception) -> Sha
     return ShaderError(message)
 
 
+@dataclass(frozen=True)
+class ProgramInfo:
+    """What a compiled program was made from (kept as its moderngl `extra`)."""
+
+    files: tuple[str, ...]              # its stages' shader files
+    defines: dict[str, DefineValue]     # every define: shared ones and the permutation's
+
+
+def _info(names: tuple[str, ...], defines: Defines | None) -> ProgramInfo:
+    return ProgramInfo(names, {**SHARED_DEFINES, **(defines or {})})
+
+
 class ProgramCache:
-    """Compiles each (shader files, defines) permutation once per context."""
+    """Compiles each (shader files, defines) permutation once per context; a program's
+    `extra` is its ProgramInfo, for checks on what a permutation compiles out."""
 
     def __init__(self, ctx: moderngl.Context, root: Path = SHADER_DIR) -> None:
         self.ctx = ctx
@@ -133,6 +161,7 @@ class ProgramCache:
                 self._programs[key] = self.ctx.compute_shader(source.text)
             except moderngl.Error as exc:
                 raise _failure({"compute": source}, exc) from None
+            self._programs[key].extra = _info((name,), defines)
         return self._programs[key]  # type: ignore[return-value]
 
     def program(self, vertex: str, fragment: str, defines: Defines | None = None
@@ -146,6 +175,7 @@ class ProgramCache:
                     vertex_shader=sources["vertex"].text, fragment_shader=sources["fragment"].text)
             except moderngl.Error as exc:
                 raise _failure(sources, exc) from None
+            self._programs[key].extra = _info((vertex, fragment), defines)
         return self._programs[key]  # type: ignore[return-value]
 
     def release(self) -> None:

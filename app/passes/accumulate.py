@@ -5,8 +5,8 @@ from __future__ import annotations
 import moderngl
 
 from app.gl.shaders import ProgramCache
-from app.passes.base import FrameState, Pass, TexturePool, groups
-from app.passes.signal import signal_defines, signal_inputs, signal_outputs, signal_units
+from app.passes.base import FrameState, Pass, TexturePool, groups, set_uniforms
+from app.passes.signal import signal_defines, signal_inputs, signal_outputs, signal_uniforms
 
 
 class AccumulatePass(Pass):
@@ -14,10 +14,11 @@ class AccumulatePass(Pass):
 
     def __init__(self, ctx: moderngl.Context, programs: ProgramCache, encoding: str,
                  precision: str) -> None:
-        self.encoding = encoding
         self.inputs = signal_inputs("T_noisy", encoding, precision)
+        self.samplers = signal_uniforms("in", "T_noisy", encoding)
         # A mean over thousands of frames needs fp32: fp16's 11-bit mantissa stalls 1/n.
         self.outputs = signal_outputs("T_mean", encoding, "fp32", "running mean, fp32")
+        self.images = signal_uniforms("mean", "T_mean", encoding)
         self.ctx = ctx
         self.shader = programs.compute("accumulate/accumulate.comp",
                                        signal_defines(encoding, precision))
@@ -28,10 +29,7 @@ class AccumulatePass(Pass):
 
     def run(self, pool: TexturePool, frame: FrameState) -> None:
         self.frames += 1
-        self.shader["u_weight"].value = 1.0 / self.frames
-        pool.use_textures(*signal_units("T_noisy", self.encoding))
-        for unit, name in enumerate(signal_units("T_mean", self.encoding)):
-            if name is not None:
-                pool[name].bind_to_image(unit, read=True, write=True)
+        set_uniforms(self.shader, {"u_weight": 1.0 / self.frames})
+        self.bind(pool)
         self.shader.run(*groups(pool.size))
         self.ctx.memory_barrier()

@@ -6,7 +6,7 @@ import moderngl
 
 from app.gl.shaders import ProgramCache
 from app.passes.base import FrameState, Pass, Resource, TexturePool, groups, set_uniforms
-from app.passes.signal import signal_defines, signal_inputs, signal_outputs, signal_units
+from app.passes.signal import signal_defines, signal_inputs, signal_outputs, signal_uniforms
 from app.settings import RenderSettings
 
 
@@ -16,12 +16,12 @@ class AtrousStep(Pass):
                  variance_target: str) -> None:
         enc, prec = settings.encoding, settings.precision
         self.name = f"atrous[{iteration}]"
-        self.encoding = enc
         self.source, self.target = source, target
-        self.variance_source, self.variance_target = variance_source, variance_target
-        self.inputs = {**signal_inputs(source, enc, prec), variance_source: "r32f",
-                       "linear_depth": "rg32f", "normal_geometric": "rgba16f",
-                       "position": "rgba32f"}
+        gbuffer = {"linear_depth": "rg32f", "normal_geometric": "rgba16f", "position": "rgba32f"}
+        self.inputs = {**signal_inputs(source, enc, prec), variance_source: "r32f", **gbuffer}
+        self.samplers = {**signal_uniforms("in", source, enc), "in_variance": variance_source,
+                         **{f"gb_{name}": name for name in gbuffer}}
+        self.images = {**signal_uniforms("out", target, enc), "out_variance": variance_target}
         self.outputs = {**signal_outputs(target, enc, prec, f"after a-trous step {iteration}"),
                         variance_target: Resource("r32f", "variance filtered with the signal")}
         self.ctx = ctx
@@ -32,12 +32,7 @@ class AtrousStep(Pass):
 
     def run(self, pool: TexturePool, frame: FrameState) -> None:
         set_uniforms(self.shader, self._uniforms)
-        pool.use_textures(*signal_units(self.source, self.encoding), self.variance_source,
-                          "linear_depth", "normal_geometric", "position")
-        for unit, name in enumerate([*signal_units(self.target, self.encoding),
-                                     self.variance_target]):
-            if name is not None:
-                pool[name].bind_to_image(unit, read=False, write=True)
+        self.bind(pool)
         self.shader.run(*groups(pool.size))
         self.ctx.memory_barrier()
 

@@ -1,7 +1,10 @@
-"""What every pass shares: declared resources, a texture pool, GPU timers, dispatch sizes."""
+"""What every pass shares: declared resources, a texture pool, binding by name, strict
+uniforms, GPU timers, dispatch sizes."""
 
 from __future__ import annotations
 
+import ast
+import operator
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
@@ -9,13 +12,14 @@ import moderngl
 import numpy as np
 
 from app.camera import CameraState
+from app.shared import WORKGROUP_SIZE
 
 # Texture formats by name: (components, moderngl dtype).
 FORMATS: dict[str, tuple[int, str]] = {
     "rgba32f": (4, "f4"), "rgba16f": (4, "f2"), "rg32f": (2, "f4"), "rg16f": (2, "f2"),
     "r32f": (1, "f4"), "depth": (1, "depth"),
 }
-WORKGROUP = 8  # compute passes run 8x8 invocations per group (local_size in their shaders)
+WORKGROUP = WORKGROUP_SIZE  # compute passes' local_size, square (app/shared.py)
 
 
 @dataclass(frozen=True)
@@ -54,13 +58,6 @@ class TexturePool:
     def __getitem__(self, name: str) -> moderngl.Texture:
         return self.textures[name]
 
-    def use_textures(self, *names: str | None) -> None:
-        """Bind inputs to texture units 0, 1, ... in order (shaders fix units by binding);
-        None leaves a unit the permutation does not read."""
-        for unit, name in enumerate(names):
-            if name is not None:
-                self.textures[name].use(unit)
-
     def swap(self, a: str, b: str) -> None:
         """Ping-pong by swapping references, never by copying."""
         self.textures[a], self.textures[b] = self.textures[b], self.textures[a]
@@ -71,13 +68,42 @@ class TexturePool:
         self.textures.clear()
 
 
+GlProgram = moderngl.ComputeShader | moderngl.Program
+
+
 class Pass:
-    """A render pass. Subclasses set `name`, `inputs` (name -> format) and `outputs`."""
+    """A render pass. Subclasses set `name`, `inputs` (name -> format), `outputs`, and how
+    their program reads and writes them: `samplers` (sampler uniform -> the input or history
+    texture it reads) and `images` (image uniform -> the output it writes). `bind` gives
+    each a unit of its own and sets the uniform by name; the shaders declare no binding.
+    `compiled_out` (uniform -> condition on the program's defines) says which uniforms the
+    pass sets that a permutation may compile out; any other missing uniform is an error."""
 
     name: str = ""
     inputs: Mapping[str, str] = {}
     outputs: Mapping[str, Resource] = {}
     history: Mapping[str, Resource] = {}  # kept between frames, allocated (zeroed) once
+    samplers: Mapping[str, str] = {}
+    images: Mapping[str, str] = {}
+    compiled_out: Mapping[str, str] = {}
+    shader: GlProgram
+
+    def sampled(self) -> list[tuple[GlProgram, set[str]]]:
+        """Each program the pass runs, with the sampler uniforms it declares it reads."""
+        return [(self.shader, set(self.samplers))]
+
+    def declare_reads(self, samplers: Mapping[str, str], inputs: Mapping[str, str]) -> None:
+        """Set `samplers` and `inputs` to what self.shader's permutation reads: a sampler
+        that `compiled_out` says the defines compile out is dropped, and with it the input
+        only it reads."""
+        self.samplers = compiled_in(self.shader, samplers, self.compiled_out)
+        read = set(self.samplers.values())
+        self.inputs = {t: fmt for t, fmt in inputs.items() if t in read}
+
+    def bind(self, pool: TexturePool) -> None:
+        """This pass's declared textures, bound by uniform name to self.shader."""
+        bind_samplers(self.shader, {u: pool[t] for u, t in self.samplers.items()})
+        bind_images(self.shader, {u: pool[t] for u, t in self.images.items()})
 
     def begin_frame(self, pool: TexturePool, reset: bool) -> None:
         """Before any pass runs: turn last frame's outputs into history (swap references)."""
@@ -103,12 +129,93 @@ class FrameState:
     previous_view: CameraState | None  # None on the first frame or after a cut
 
 
-def set_uniforms(program: moderngl.ComputeShader | moderngl.Program,
-                 values: Mapping[str, object]) -> None:
-    """Set the uniforms a permutation uses; ones compiled out are skipped."""
+class UniformError(RuntimeError):
+    """A pass sets a uniform its program does not have (a rename, or a wrong permutation)."""
+
+
+def _program_name(program: GlProgram) -> str:
+    info = program.extra
+    return ", ".join(f"shaders/{f}" for f in info.files) if info is not None else "a program"
+
+
+def uniform(program: GlProgram, name: str) -> moderngl.Uniform:
+    """The uniform `name` of `program`; an error if the program has none of that name."""
+    if name not in program:
+        raise UniformError(f"{_program_name(program)}: no active uniform {name} (renamed in "
+                           "the shader, or unused there?)")
+    return program[name]
+
+
+def set_uniforms(program: GlProgram, values: Mapping[str, object],
+                 compiled_out: Mapping[str, str] | None = None) -> None:
+    """Set uniforms by name (bytes are written as they are: matrices). A name the program
+    lacks is an error unless `compiled_out` says the program's defines compile it out."""
     for name, value in values.items():
-        if name in program:
-            program[name].value = value
+        if name not in program and name in (compiled_out or {}):
+            if condition_holds(compiled_out[name], program.extra.defines):
+                continue
+        target = uniform(program, name)
+        if isinstance(value, bytes):
+            target.write(value)
+        else:
+            target.value = value
+
+
+def compiled_in(program: GlProgram, uniforms: Mapping[str, object],
+                compiled_out: Mapping[str, str]) -> dict[str, object]:
+    """The entries of `uniforms` whose uniform the program's defines do not compile out."""
+    defines = program.extra.defines
+    return {name: value for name, value in uniforms.items()
+            if name not in compiled_out or not condition_holds(compiled_out[name], defines)}
+
+
+def bind_samplers(program: GlProgram, textures: Mapping[str, moderngl.Texture]) -> None:
+    """Texture units 0, 1, ... in the mapping's order, each sampler uniform set to its unit."""
+    for unit, (name, texture) in enumerate(textures.items()):
+        texture.use(unit)
+        uniform(program, name).value = unit
+
+
+def bind_images(program: GlProgram, textures: Mapping[str, moderngl.Texture]) -> None:
+    """Image units 0, 1, ... likewise (bound read-write: the shader's qualifier restricts)."""
+    for unit, (name, texture) in enumerate(textures.items()):
+        texture.bind_to_image(unit, read=True, write=True)
+        uniform(program, name).value = unit
+
+
+_COMPARE = {ast.Eq: operator.eq, ast.NotEq: operator.ne, ast.Lt: operator.lt,
+            ast.LtE: operator.le, ast.Gt: operator.gt, ast.GtE: operator.ge,
+            ast.In: lambda a, b: a in b, ast.NotIn: lambda a, b: a not in b}
+
+
+def condition_holds(condition: str, defines: Mapping[str, object]) -> bool:
+    """Evaluate a condition on defines, written as in GLSL's #if but with Python's
+    `and`/`or`/`not`/`in`: "HAS_SKY == 0", "DISPLAY_MODE not in (DISPLAY_MODE_SIGNAL,)"."""
+
+    def value(node: ast.AST) -> object:
+        if isinstance(node, ast.Constant):
+            return node.value
+        if isinstance(node, ast.Name):
+            if node.id not in defines:
+                raise ValueError(f"condition {condition!r}: {node.id} is not a define")
+            return defines[node.id]
+        if isinstance(node, ast.Tuple):
+            return tuple(value(e) for e in node.elts)
+        if isinstance(node, ast.BoolOp):
+            results = [bool(value(v)) for v in node.values]
+            return all(results) if isinstance(node.op, ast.And) else any(results)
+        if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.Not):
+            return not value(node.operand)
+        if isinstance(node, ast.Compare):
+            left, ok = value(node.left), True
+            for op, right_node in zip(node.ops, node.comparators, strict=True):
+                right = value(right_node)
+                ok = ok and _COMPARE[type(op)](left, right)
+                left = right
+            return ok
+        raise ValueError(f"condition {condition!r}: cannot evaluate {ast.dump(node)}")
+
+    return bool(value(ast.parse(condition, mode="eval").body))
 
 
 def groups(size: tuple[int, int]) -> tuple[int, int]:

@@ -8,8 +8,8 @@ import numpy as np
 from app.camera import gl_matrix
 from app.gl.shaders import ProgramCache
 from app.gpu_scene import GpuMesh, GpuScene
-from app.passes.base import FrameState, Pass, Resource, TexturePool
-from app.shared import NORMAL_MAP_KINDS
+from app.passes.base import FrameState, Pass, Resource, TexturePool, bind_samplers, set_uniforms
+from app.shared import enum_define
 
 
 class GBufferPass(Pass):
@@ -52,7 +52,7 @@ class GBufferPass(Pass):
     def _defines(self, mesh: GpuMesh) -> dict[str, int]:
         normal_map = mesh.material.normal_map
         return {"MOTION_VECTORS": int(self.motion_vectors),
-                "NORMAL_MAP": NORMAL_MAP_KINDS.index(normal_map.kind if normal_map else "none"),
+                **enum_define("NORMAL_MAP", normal_map.kind if normal_map else "none"),
                 "ALBEDO_TEXTURE": int(mesh.albedo_texture is not None)}
 
     def _framebuffer_for(self, pool: TexturePool) -> moderngl.Framebuffer:
@@ -69,46 +69,46 @@ class GBufferPass(Pass):
         fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         self.ctx.enable(moderngl.DEPTH_TEST)
         self.ctx.disable(moderngl.CULL_FACE)
-        view, previous = frame.view, frame.previous_view or frame.view
         for mesh, program, vao in self._vaos:
-            model = mesh.model_at(frame.time)
-            self._set(program, "u_model", gl_matrix(model))
-            self._set(program, "u_normal_matrix", gl_matrix(np.linalg.inv(model[:3, :3]).T))
-            self._set(program, "u_view", gl_matrix(view.view))
-            self._set(program, "u_view_projection", gl_matrix(view.view_projection))
-            if self.motion_vectors:
-                previous_model = mesh.model_at(frame.previous_time)
-                self._set(program, "u_previous_model", gl_matrix(previous_model))
-                self._set(program, "u_previous_view_projection",
-                          gl_matrix(previous.view_projection))
-            program["u_camera_position"].value = tuple(view.position)
-            program["u_albedo"].value = tuple(mesh.material.albedo)
-            program["u_emission"].value = tuple(mesh.material.emission)
-            program["u_one_sided_emitter"].value = mesh.one_sided_emitter
-            program["u_mesh_id"].value = float(mesh.mesh_id)
-            self._set_optional(program, "u_viewport", pool.size)
-            normal_map = mesh.material.normal_map
-            if normal_map is not None:
-                program["u_normal_strength"].value = normal_map.strength
-                self._set_optional(program, "u_bump_frequency", normal_map.frequency)
-            if mesh.albedo_texture is not None:
-                mesh.albedo_texture.use(0)
-                program["u_albedo_texture"].value = 0
-            if mesh.normal_texture is not None:
-                mesh.normal_texture.use(1)
-                program["u_normal_texture"].value = 1
+            set_uniforms(program, self._uniforms(mesh, frame, pool.size), self.compiled_out)
+            bind_samplers(program, self._mesh_textures(mesh))
             vao.render(moderngl.TRIANGLES)
         self.ctx.disable(moderngl.DEPTH_TEST)
 
-    @staticmethod
-    def _set(program: moderngl.Program, name: str, data: bytes) -> None:
-        if name in program:
-            program[name].write(data)
+    # Uniforms set for every mesh that its permutation may not use.
+    compiled_out = {"u_viewport": "MOTION_VECTORS == 0",
+                    "u_bump_frequency": "NORMAL_MAP != NORMAL_MAP_BUMPS"}
+
+    def _uniforms(self, mesh: GpuMesh, frame: FrameState, size: tuple[int, int]
+                  ) -> dict[str, object]:
+        view, previous = frame.view, frame.previous_view or frame.view
+        model = mesh.model_at(frame.time)
+        material = mesh.material
+        values: dict[str, object] = {
+            "u_model": gl_matrix(model),
+            "u_normal_matrix": gl_matrix(np.linalg.inv(model[:3, :3]).T),
+            "u_view": gl_matrix(view.view), "u_view_projection": gl_matrix(view.view_projection),
+            "u_camera_position": tuple(view.position), "u_albedo": tuple(material.albedo),
+            "u_emission": tuple(material.emission),
+            "u_one_sided_emitter": mesh.one_sided_emitter, "u_mesh_id": float(mesh.mesh_id),
+            "u_viewport": size}
+        if self.motion_vectors:
+            values |= {"u_previous_model": gl_matrix(mesh.model_at(frame.previous_time)),
+                       "u_previous_view_projection": gl_matrix(previous.view_projection)}
+        if material.normal_map is not None:
+            values |= {"u_normal_strength": material.normal_map.strength,
+                       "u_bump_frequency": material.normal_map.frequency}
+        return values
 
     @staticmethod
-    def _set_optional(program: moderngl.Program, name: str, value: object) -> None:
-        if name in program:
-            program[name].value = value
+    def _mesh_textures(mesh: GpuMesh) -> dict[str, moderngl.Texture]:
+        """Sampler uniform -> the mesh's own texture (the G-buffer reads no pool texture)."""
+        textures = {"u_albedo_texture": mesh.albedo_texture,
+                    "u_normal_texture": mesh.normal_texture}
+        return {name: texture for name, texture in textures.items() if texture is not None}
+
+    def sampled(self) -> list[tuple[moderngl.Program, set[str]]]:
+        return [(program, set(self._mesh_textures(mesh))) for mesh, program, _ in self._vaos]
 
     def on_resize(self) -> None:
         self._release_framebuffers()

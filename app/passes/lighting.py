@@ -10,9 +10,10 @@ import numpy as np
 from app.gl.shaders import ProgramCache
 from app.gpu_scene import GpuScene
 from app.passes.base import FrameState, Pass, TexturePool, groups, set_uniforms
-from app.passes.signal import signal_outputs, signal_units
+from app.passes.signal import signal_outputs, signal_uniforms
 from app.scene import Scene
 from app.settings import RenderSettings
+from app.shared import SSBO_BINDINGS
 from app.tmath import LUMA
 
 
@@ -38,16 +39,23 @@ def auto_exposure(scene: Scene) -> float:
 
 class LightingPass(Pass):
     name = "lighting"
-    inputs = {"position": "rgba32f", "normal_geometric": "rgba16f", "normal_shading": "rgba16f"}
+    _GBUFFER = {"position": "rgba32f", "normal_geometric": "rgba16f",
+                "normal_shading": "rgba16f"}
+    # Declared for every scene, used only where the permutation needs them.
+    compiled_out = {"u_poison": "POISON == 0",
+                    "u_ray_epsilon": "HEMISPHERE_RAYS == 0 and NUM_AREA_LIGHTS == 0 "
+                                     "and HAS_SUN == 0",
+                    "gb_normal_shading": "ENCODING != ENCODING_RGB"}  # rgb projects on it
 
     def __init__(self, ctx: moderngl.Context, programs: ProgramCache, scene: GpuScene,
                  defines: dict[str, int], settings: RenderSettings, exposure: float) -> None:
-        self.encoding = settings.encoding
         self.outputs = signal_outputs("T_noisy", settings.encoding, settings.precision,
                                       "this frame's noisy lighting")
+        self.images = signal_uniforms("out", "T_noisy", settings.encoding)
         self.ctx = ctx
         self.scene = scene
         self.shader = programs.compute("lighting/lighting.comp", defines)
+        self.declare_reads({f"gb_{name}": name for name in self._GBUFFER}, self._GBUFFER)
         self.counter = ctx.buffer(reserve=4)
         self.rays_total = 0
         sun = scene.scene.sun
@@ -63,17 +71,14 @@ class LightingPass(Pass):
 
     def run(self, pool: TexturePool, frame: FrameState) -> None:
         self.scene.update_bvh(frame.time)
-        set_uniforms(self.shader, {**self._uniforms, "u_frame": frame.index})
-        pool.use_textures("position", "normal_geometric", "normal_shading")
-        for unit, name in enumerate(signal_units("T_noisy", self.encoding)):
-            if name is not None:
-                pool[name].bind_to_image(unit, read=False, write=True)
-        self.scene.bvh_nodes.bind_to_storage_buffer(4)
-        self.scene.bvh_triangles.bind_to_storage_buffer(5)
-        self.scene.materials.bind_to_storage_buffer(6)
-        self.scene.lights.bind_to_storage_buffer(7)
+        set_uniforms(self.shader, {**self._uniforms, "u_frame": frame.index}, self.compiled_out)
+        self.bind(pool)
         self.counter.write(np.zeros(1, np.uint32).tobytes())
-        self.counter.bind_to_storage_buffer(8)
+        buffers = {"BVH_NODES": self.scene.bvh_nodes, "BVH_TRIANGLES": self.scene.bvh_triangles,
+                   "MATERIALS": self.scene.materials, "LIGHTS": self.scene.lights,
+                   "RAY_COUNTER": self.counter}
+        for name, buffer in buffers.items():
+            buffer.bind_to_storage_buffer(SSBO_BINDINGS[name])
         self.shader.run(*groups(pool.size))
         self.ctx.memory_barrier()
 

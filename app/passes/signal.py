@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from app.passes.base import Resource
-from app.shared import ENCODINGS, PROJECTIONS
+from app.shared import enum_define
 
 
 def has_cocg(encoding: str) -> bool:
@@ -28,16 +28,18 @@ def signal_outputs(prefix: str, encoding: str, precision: str, why: str) -> dict
             for part, fmt in signal_formats(encoding, precision).items()}
 
 
-def signal_units(prefix: str, encoding: str) -> tuple[str | None, str | None]:
-    """The two texture units a shader reads a signal from (None: nothing to bind)."""
-    return f"{prefix}.v_I", f"{prefix}.CoCg" if has_cocg(encoding) else None
+def signal_uniforms(uniform: str, prefix: str, encoding: str) -> dict[str, str]:
+    """Shader uniform -> texture for a signal a shader reads or writes: `<uniform>_v_I`
+    and, where the encoding has it, `<uniform>_CoCg` (samplers or images alike)."""
+    parts = ("v_I", "CoCg") if has_cocg(encoding) else ("v_I",)
+    return {f"{uniform}_{part}": f"{prefix}.{part}" for part in parts}
 
 
 def signal_defines(encoding: str, precision: str, projection: str | None = None
                    ) -> dict[str, int]:
     """Defines of a shader that stores the signal; `projection` for ones that project it
     (resolve, and SVGF's luminance guide)."""
-    defines = {"ENCODING": ENCODINGS.index(encoding), "T_PRECISION_FP32": int(precision == "fp32")}
+    defines = {**enum_define("ENCODING", encoding), "T_PRECISION_FP32": int(precision == "fp32")}
     if projection is not None:
-        defines["PROJECTION"] = PROJECTIONS.index(projection)
+        defines |= enum_define("PROJECTION", projection)
     return defines

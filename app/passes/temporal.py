@@ -6,7 +6,7 @@ import moderngl
 
 from app.gl.shaders import ProgramCache
 from app.passes.base import FrameState, Pass, Resource, TexturePool, groups, set_uniforms
-from app.passes.signal import signal_defines, signal_inputs, signal_outputs, signal_units
+from app.passes.signal import signal_defines, signal_inputs, signal_outputs, signal_uniforms
 from app.settings import RenderSettings
 
 # G-buffer targets the reprojection compares with their previous-frame versions.
@@ -21,7 +21,6 @@ class TemporalPass(Pass):
                  feedback: str) -> None:
         """feedback: the signal that becomes next frame's history (T_temporal or T_feedback)."""
         enc, prec = settings.encoding, settings.precision
-        self.encoding = enc
         self.inputs = {**signal_inputs("T_noisy", enc, prec), "motion": "rg16f",
                        **_GBUFFER_HISTORY}
         self.outputs = {
@@ -36,6 +35,14 @@ class TemporalPass(Pass):
             **{f"previous_{name}": Resource(fmt, f"last frame's {name}, for reprojection")
                for name, fmt in _GBUFFER_HISTORY.items()},
         }
+        self.samplers = {**signal_uniforms("current", "T_noisy", enc),
+                         **signal_uniforms("history", "T_history", enc),
+                         "history_moments": "moments_history",
+                         "history_length_in": "history_length_history",
+                         **{f"gb_{name}": name for name in (*_GBUFFER_HISTORY, "motion")},
+                         **{f"previous_{name}": f"previous_{name}" for name in _GBUFFER_HISTORY}}
+        self.images = {**signal_uniforms("out", "T_temporal", enc), "out_moments": "moments",
+                       "out_history_length": "history_length"}
         self.feedback = feedback
         self.ctx = ctx
         self.shader = programs.compute("temporal/temporal_accumulate.comp",
@@ -56,14 +63,6 @@ class TemporalPass(Pass):
 
     def run(self, pool: TexturePool, frame: FrameState) -> None:
         set_uniforms(self.shader, {**self._uniforms, "u_reset": self._reset})
-        pool.use_textures(*signal_units("T_noisy", self.encoding),
-                          *signal_units("T_history", self.encoding),
-                          "moments_history", "history_length_history", "linear_depth",
-                          "normal_geometric", "position", "motion", "previous_linear_depth",
-                          "previous_normal_geometric", "previous_position")
-        images = [*signal_units("T_temporal", self.encoding), "moments", "history_length"]
-        for unit, name in enumerate(images):
-            if name is not None:
-                pool[name].bind_to_image(unit, read=False, write=True)
+        self.bind(pool)
         self.shader.run(*groups(pool.size))
         self.ctx.memory_barrier()

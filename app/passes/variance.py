@@ -7,33 +7,42 @@ import moderngl
 
 from app.gl.shaders import ProgramCache
 from app.passes.base import FrameState, Pass, Resource, TexturePool, groups, set_uniforms
-from app.passes.signal import signal_defines, signal_inputs, signal_units
+from app.passes.signal import signal_defines, signal_inputs
 from app.settings import RenderSettings
-from app.shared import VARIANCE_SOURCES
+from app.shared import enum_define
 
 
 class VariancePass(Pass):
     name = "variance"
     outputs = {"variance": Resource("r32f", "luminance variance, squared units: fp16 "
                                     "overflows for bright light")}
+    # The document's estimate reads only T (its v_I) and the mesh id; the moments' estimate
+    # reads the moments, the history length and, for its spatial fallback with edge-stopping
+    # weights, the G-buffer.
+    compiled_out = {
+        "temporal_v_I": "VARIANCE_SOURCE == VARIANCE_SOURCE_MOMENTS",
+        **dict.fromkeys(("u_sigma_n", "u_sigma_z", "moments_in", "history_length_in",
+                         "gb_linear_depth", "gb_normal_geometric"),
+                        "VARIANCE_SOURCE == VARIANCE_SOURCE_T")}
 
     def __init__(self, ctx: moderngl.Context, programs: ProgramCache,
                  settings: RenderSettings) -> None:
         enc, prec = settings.encoding, settings.precision
-        self.encoding = enc
-        self.inputs = {**signal_inputs("T_temporal", enc, prec), "moments": "rg32f",
-                       "history_length": "r32f", "linear_depth": "rg32f",
-                       "normal_geometric": "rgba16f", "position": "rgba32f"}
+        self.images = {"out_variance": "variance"}
         self.ctx = ctx
         self.shader = programs.compute("variance/variance_estimate.comp", {
             **signal_defines(enc, prec, settings.projection),
-            "VARIANCE_SOURCE": VARIANCE_SOURCES.index(settings.variance)})
+            **enum_define("VARIANCE_SOURCE", settings.variance)})
+        gbuffer = {"linear_depth": "rg32f", "normal_geometric": "rgba16f", "position": "rgba32f"}
+        self.declare_reads(
+            {"temporal_v_I": "T_temporal.v_I", "moments_in": "moments",
+             "history_length_in": "history_length", **{f"gb_{name}": name for name in gbuffer}},
+            {**signal_inputs("T_temporal", enc, prec), "moments": "rg32f",
+             "history_length": "r32f", **gbuffer})
         self._uniforms = {"u_sigma_n": settings.sigma_n, "u_sigma_z": settings.sigma_z}
 
     def run(self, pool: TexturePool, frame: FrameState) -> None:
-        set_uniforms(self.shader, self._uniforms)
-        pool.use_textures(*signal_units("T_temporal", self.encoding), "moments",
-                          "history_length", "linear_depth", "normal_geometric", "position")
-        pool["variance"].bind_to_image(0, read=False, write=True)
+        set_uniforms(self.shader, self._uniforms, self.compiled_out)
+        self.bind(pool)
         self.shader.run(*groups(pool.size))
         self.ctx.memory_barrier()

@@ -7,6 +7,7 @@ import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
 from app.gl.shaders import ProgramCache
+from app.passes.base import bind_samplers
 
 
 class Overlay:
@@ -41,7 +42,7 @@ class Overlay:
                              min(h, window_size[1]))
         self.ctx.enable(moderngl.BLEND)
         self.ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
-        self.texture.use(0)
+        bind_samplers(self.program, {"u_text": self.texture})
         self.vao.render(moderngl.TRIANGLES, vertices=3)
         self.ctx.disable(moderngl.BLEND)
         self.ctx.viewport = (0, 0, *window_size)

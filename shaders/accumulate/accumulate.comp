@@ -1,15 +1,15 @@
 #version 430
 // Running mean of T over frames (--accumulate): the converged reference of the same
 // renderer. Blending stored T linearly is the T operator (ALGORITHM.md section 2).
-layout(local_size_x = 8, local_size_y = 8) in;
+layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 #include "include/t_storage.glsl"
 #include "include/signal_io.glsl"
 
-layout(binding = 0) uniform sampler2D in_v_I;
-layout(binding = 1) uniform sampler2D in_CoCg;
-layout(binding = 0, rgba32f) uniform image2D mean_v_I;
+uniform sampler2D in_v_I;
+uniform sampler2D in_CoCg;
+layout(rgba32f) uniform image2D mean_v_I;
 #if SIGNAL_HAS_COCG
-layout(binding = 1, rg32f) uniform image2D mean_CoCg;
+layout(rg32f) uniform image2D mean_CoCg;
 #endif
 uniform float u_weight;  // 1 / frames so far
 

@@ -2,22 +2,22 @@
 // One a-trous wavelet step of SVGF (section 4.3): 5x5 B3-spline taps at spacing u_step,
 // weighted by edge_stopping_weight with the 3x3-blurred variance at the centre. All signal
 // channels (v_I and CoCg) share the weights: non-negative weights keep |v| <= Y.
-layout(local_size_x = 8, local_size_y = 8) in;
+layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 #include "include/t_storage.glsl"
 #include "include/signal_io.glsl"
 #include "include/edge_stopping.glsl"
 
-layout(binding = 0) uniform sampler2D in_v_I;
-layout(binding = 1) uniform sampler2D in_CoCg;
-layout(binding = 2) uniform sampler2D in_variance;
-layout(binding = 3) uniform sampler2D gb_linear_depth;
-layout(binding = 4) uniform sampler2D gb_normal_geometric;
-layout(binding = 5) uniform sampler2D gb_position;
-layout(binding = 0, T_VI_FORMAT) writeonly uniform image2D out_v_I;
+uniform sampler2D in_v_I;
+uniform sampler2D in_CoCg;
+uniform sampler2D in_variance;
+uniform sampler2D gb_linear_depth;
+uniform sampler2D gb_normal_geometric;
+uniform sampler2D gb_position;
+layout(T_VI_FORMAT) writeonly uniform image2D out_v_I;
 #if SIGNAL_HAS_COCG
-layout(binding = 1, T_COCG_FORMAT) writeonly uniform image2D out_CoCg;
+layout(T_COCG_FORMAT) writeonly uniform image2D out_CoCg;
 #endif
-layout(binding = 2, r32f) writeonly uniform image2D out_variance;
+layout(r32f) writeonly uniform image2D out_variance;
 
 uniform int u_step;
 uniform float u_sigma_z;

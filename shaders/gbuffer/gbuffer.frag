@@ -1,7 +1,7 @@
 #version 430
 // G-buffer raster pass. Geometric normals come from screen-space derivatives of the world
 // position (exact for flat triangles), flipped to face the camera: geometry is two-sided.
-// NORMAL_MAP: 0 none, 1 procedural bumps, 2 tangent-space texture. ALBEDO_TEXTURE: 0/1.
+// NORMAL_MAP: none, procedural bumps or a tangent-space texture. ALBEDO_TEXTURE: 0/1.
 #include "include/color.glsl"
 
 in vec3 v_world;
@@ -23,12 +23,12 @@ uniform vec2 u_viewport;
 #if ALBEDO_TEXTURE
 uniform sampler2D u_albedo_texture;
 #endif
-#if NORMAL_MAP
+#if NORMAL_MAP != NORMAL_MAP_NONE
 uniform float u_normal_strength;
 uniform float u_bump_frequency;
 uniform mat3 u_normal_matrix;  // also in the vertex stage
 #endif
-#if NORMAL_MAP == 2
+#if NORMAL_MAP == NORMAL_MAP_TEXTURE
 uniform sampler2D u_normal_texture;
 #endif
 
@@ -43,12 +43,12 @@ layout(location = 6) out vec2 out_motion;          // pixels from here to the pr
 // Egg-crate height field h = cos(kx) + cos(ky) + cos(kz) in object space, so bumps stick to
 // moving objects; its gradient tilts the normal.
 vec3 bump_normal(vec3 n) {
-#if NORMAL_MAP == 1
+#if NORMAL_MAP == NORMAL_MAP_BUMPS
     float k = 6.28318530718 * u_bump_frequency;
     vec3 gradient = u_normal_matrix * (-sin(k * v_object));
     vec3 tangential = gradient - dot(gradient, n) * n;
     return normalize(n - u_normal_strength * tangential);
-#elif NORMAL_MAP == 2
+#elif NORMAL_MAP == NORMAL_MAP_TEXTURE
     // Cotangent frame from derivatives: no precomputed tangents needed.
     vec3 dp1 = dFdx(v_world), dp2 = dFdy(v_world);
     vec2 duv1 = dFdx(v_uv), duv2 = dFdy(v_uv);
@@ -60,8 +60,10 @@ vec3 bump_normal(vec3 n) {
     m.xy *= u_normal_strength;
     vec3 perturbed = mat3(t * invmax, b * invmax, n) * m;
     return dot(perturbed, perturbed) > 1e-12 ? normalize(perturbed) : n;
-#else
+#elif NORMAL_MAP == NORMAL_MAP_NONE
     return n;
+#else
+#error unknown NORMAL_MAP (app/shared.py ENUMS names the values)
 #endif
 }
 

@@ -7,16 +7,11 @@
 // Triangles, 48 bytes = 3 vec4 per slot: [v0.xyz, material bits] [v1 - v0, 0] [v2 - v0, 0].
 // A slot is the BVH's triangle order; Bvh.order maps it to the original triangle.
 //
-// Bindings are macros with defaults so that an including shader can choose them.
-#ifndef BVH_NODES_BINDING
-#define BVH_NODES_BINDING 4
-#endif
-#ifndef BVH_TRIANGLES_BINDING
-#define BVH_TRIANGLES_BINDING 5
-#endif
-// The builder keeps every leaf within app.bvh.MAX_DEPTH of the root, and a push happens at
+// BVH_NODES_BINDING, BVH_TRIANGLES_BINDING, BVH_MAX_DEPTH and BVH_DET_EPSILON come from
+// app/shared.py (the builder in app/bvh.py reads the same values).
+// The builder keeps every leaf within BVH_MAX_DEPTH of the root, and a push happens at
 // most once per level of the current path, so the stack never holds more.
-#define BVH_STACK_SIZE 40
+#define BVH_STACK_SIZE BVH_MAX_DEPTH
 
 // The buffers are read through dvec4 views (bit patterns only, no double arithmetic):
 // llvmpipe runs every SSBO load with a per-invocation index as a scalar loop over the SIMD
@@ -57,7 +52,6 @@ void bvh_triangle_edges(int slot, out vec3 v0, out vec3 e1, out vec3 e2) {
 struct Hit { float t; int triangle; vec2 barycentric; };  // triangle = BVH slot
 
 const float BVH_MISS = 1e38;           // box entry distance of a box that is missed
-const float BVH_DET_EPSILON = 1e-30;   // == app.bvh.DET_EPSILON
 // Box exits are widened by 2 * gamma(3) (Ize 2013), so float rounding in the slab test
 // never culls a box that a triangle hit lies in.
 const float BVH_EXIT_SCALE = 1.0000004;

@@ -1,9 +1,6 @@
 // Area lights (quads first, then spheres) in one storage buffer, picked by power.
 // Layout per light (4 vec4): quad: (corner, area), (edge_u, 0), (edge_v, 0),
 // (radiance, cdf); sphere: (center, radius), 0, 0, (radiance, cdf).
-#ifndef LIGHTS_BINDING
-#define LIGHTS_BINDING 7
-#endif
 struct AreaLight { vec4 a; vec4 b; vec4 c; vec4 radiance_cdf; };
 layout(std430, binding = LIGHTS_BINDING) readonly buffer AreaLights { AreaLight area_lights[]; };
 

@@ -1,5 +1,6 @@
 // Reading and writing the lighting signal: v_I always, CoCg where the encoding has it.
-// Inputs come through texture units, outputs through image units.
+// Inputs come through texture units, outputs through image units; app/passes/base.py binds
+// both by uniform name (no shader fixes a unit).
 #include "include/signal.glsl"
 
 T fetch_signal(sampler2D v_I, sampler2D CoCg, ivec2 pixel)

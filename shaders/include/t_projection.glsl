@@ -61,12 +61,8 @@ vec3 project_T_irradiance_hemisphere(T L, vec3 N, vec3 Ng)
 #ifndef PROJECTION
 #define PROJECTION PROJECTION_DOCUMENT
 #endif
-#define PROJECTION_DOCUMENT 0
-#define PROJECTION_QUARTER 1
-#define PROJECTION_HEMISPHERE 2
-#define PROJECTION_DOCUMENT_SCALE_FREE 3
 
-// The projection the build selected (#define PROJECTION).
+// The projection the build selected (#define PROJECTION; names from app/shared.py).
 vec3 project_irradiance(T L, vec3 N, vec3 Ng)
 {
 #if PROJECTION == PROJECTION_DOCUMENT
@@ -78,6 +74,6 @@ vec3 project_irradiance(T L, vec3 N, vec3 Ng)
 #elif PROJECTION == PROJECTION_DOCUMENT_SCALE_FREE
     return project_T_irradiance_scale_free(L, N);
 #else
-#error "PROJECTION must be 0 (document), 1 (quarter), 2 (hemisphere) or 3 (document_scale_free)"
+#error unknown PROJECTION (app/shared.py ENUMS names the values)
 #endif
 }

@@ -8,18 +8,17 @@
 #if T_PRECISION_FP32
 #define T_VI_FORMAT rgba32f
 #define T_COCG_FORMAT rg32f
-#define T_STORAGE_MAX 1e30
-#define T_STORAGE_ULP 5.96e-8  // 2^-24, the relative rounding of the stored values
+#define T_STORAGE_MAX T_STORAGE_MAX_FP32
+#define T_STORAGE_ULP T_STORAGE_ULP_FP32
 #else
 #define T_VI_FORMAT rgba16f
 #define T_COCG_FORMAT rg16f
-// Largest |component| written: fp16 tops out at 65504 (ALGORITHM.md section 3).
-#define T_STORAGE_MAX 60000.0
-#define T_STORAGE_ULP 4.88e-4  // 2^-11
+#define T_STORAGE_MAX T_STORAGE_MAX_FP16
+#define T_STORAGE_ULP T_STORAGE_ULP_FP16
 #endif
-// |v| is kept this far (relative) below Y, so that any fp32 evaluation of length(v), which
-// may round differently by an ulp or two, still finds Y - |v| >= 0.
-#define T_LENGTH_MARGIN 4.8e-7
+// T_STORAGE_MAX: the largest |component| written; T_STORAGE_ULP: the relative rounding of
+// stored values; T_LENGTH_MARGIN: how far (relative) |v| is kept below Y. All three come
+// from app/shared.py, which says why.
 
 bool finite_T(T t) {
     return !any(isnan(t.v_I)) && !any(isinf(t.v_I)) && !any(isnan(t.CoCg)) && !any(isinf(t.CoCg));

@@ -6,5 +6,6 @@ vec3 aces_filmic(vec3 x) {
 }
 
 vec3 linear_to_srgb(vec3 c) {
-    return mix(12.92 * c, 1.055 * pow(c, vec3(1.0 / 2.4)) - 0.055, greaterThan(c, vec3(0.0031308)));
+    return mix(SRGB_SLOPE * c, SRGB_SCALE * pow(c, vec3(1.0 / SRGB_GAMMA)) - SRGB_OFFSET,
+               greaterThan(c, vec3(SRGB_ENCODE_THRESHOLD)));
 }

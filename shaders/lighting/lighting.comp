@@ -4,7 +4,7 @@
 // (ALGORITHM.md section 2, step 1). Effects compile in only when the scene has them:
 // NUM_AREA_LIGHTS (NUM_QUAD_LIGHTS of them quads), HAS_SUN, HAS_SKY, BOUNCES,
 // HAS_EMISSIVE_MESHES; HEMISPHERE_RAYS is on when any of the last three needs rays.
-layout(local_size_x = 8, local_size_y = 8) in;
+layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 
 #include "include/t_storage.glsl"
 #include "include/signal.glsl"
@@ -18,17 +18,17 @@ layout(local_size_x = 8, local_size_y = 8) in;
 #include "include/sky.glsl"
 #endif
 
-layout(binding = 0) uniform sampler2D gb_position;   // inputs via texture units
-layout(binding = 1) uniform sampler2D gb_normal_geometric;
-layout(binding = 2) uniform sampler2D gb_normal_shading;  // rgb projects samples on it
-layout(binding = 0, T_VI_FORMAT) writeonly uniform image2D out_v_I;
+uniform sampler2D gb_position;  // units set by name (app/passes/base.py bind)
+uniform sampler2D gb_normal_geometric;
+uniform sampler2D gb_normal_shading;  // rgb projects samples on it
+layout(T_VI_FORMAT) writeonly uniform image2D out_v_I;
 #if SIGNAL_HAS_COCG
-layout(binding = 1, T_COCG_FORMAT) writeonly uniform image2D out_CoCg;
+layout(T_COCG_FORMAT) writeonly uniform image2D out_CoCg;
 #endif
 
 struct Material { vec4 albedo; vec4 emission; };
-layout(std430, binding = 6) readonly buffer Materials { Material materials[]; };
-layout(std430, binding = 8) buffer RayCounter { uint rays_traced; };
+layout(std430, binding = MATERIALS_BINDING) readonly buffer Materials { Material materials[]; };
+layout(std430, binding = RAY_COUNTER_BINDING) buffer RayCounter { uint rays_traced; };
 
 uniform uint u_frame;
 uniform uint u_seed;

@@ -2,7 +2,7 @@
 // Resolve pass: project the lighting signal onto the shading normal (ALGORITHM.md
 // section 2, step 4; signal_irradiance per ENCODING), Lambert:
 // radiance = albedo / pi * irradiance + emission. Sky pixels show the sky.
-layout(local_size_x = 8, local_size_y = 8) in;
+layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 #include "include/t_storage.glsl"
 #include "include/signal_io.glsl"
 #if HAS_SKY
@@ -11,15 +11,15 @@ layout(local_size_x = 8, local_size_y = 8) in;
 
 // Inputs are read through texture units (texelFetch), outputs through image units:
 // GL 4.3 guarantees only 8 image units to a compute shader.
-layout(binding = 0) uniform sampler2D in_v_I;
-layout(binding = 1) uniform sampler2D in_CoCg;
-layout(binding = 2) uniform sampler2D gb_position;
-layout(binding = 3) uniform sampler2D gb_normal_geometric;
-layout(binding = 4) uniform sampler2D gb_normal_shading;
-layout(binding = 5) uniform sampler2D gb_albedo;
-layout(binding = 6) uniform sampler2D gb_emission;
-layout(binding = 0, rgba32f) writeonly uniform image2D out_beauty;
-layout(binding = 1, rgba32f) writeonly uniform image2D out_irradiance;
+uniform sampler2D in_v_I;
+uniform sampler2D in_CoCg;
+uniform sampler2D gb_position;
+uniform sampler2D gb_normal_geometric;
+uniform sampler2D gb_normal_shading;
+uniform sampler2D gb_albedo;
+uniform sampler2D gb_emission;
+layout(rgba32f) writeonly uniform image2D out_beauty;
+layout(rgba32f) writeonly uniform image2D out_irradiance;
 
 uniform float u_inverse_exposure;
 uniform mat4 u_inverse_view_projection;

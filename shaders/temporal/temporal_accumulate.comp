@@ -4,35 +4,34 @@
 // The history is reprojected with motion vectors through the 2x2 bilinear taps that pass
 // the depth / normal / mesh tests (a 3x3 search if none does); alpha = max(1/n, alpha_min).
 // Weights are never negative, so |v| <= Y survives the blend.
-layout(local_size_x = 8, local_size_y = 8) in;
+layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 #include "include/t_storage.glsl"
 #include "include/signal_io.glsl"
 
-layout(binding = 0) uniform sampler2D current_v_I;
-layout(binding = 1) uniform sampler2D current_CoCg;
-layout(binding = 2) uniform sampler2D history_v_I;
-layout(binding = 3) uniform sampler2D history_CoCg;
-layout(binding = 4) uniform sampler2D history_moments;
-layout(binding = 5) uniform sampler2D history_length_in;
-layout(binding = 6) uniform sampler2D gb_linear_depth;
-layout(binding = 7) uniform sampler2D gb_normal_geometric;
-layout(binding = 8) uniform sampler2D gb_position;
-layout(binding = 9) uniform sampler2D gb_motion;
-layout(binding = 10) uniform sampler2D previous_linear_depth;
-layout(binding = 11) uniform sampler2D previous_normal_geometric;
-layout(binding = 12) uniform sampler2D previous_position;
+uniform sampler2D current_v_I;
+uniform sampler2D current_CoCg;
+uniform sampler2D history_v_I;
+uniform sampler2D history_CoCg;
+uniform sampler2D history_moments;
+uniform sampler2D history_length_in;
+uniform sampler2D gb_linear_depth;
+uniform sampler2D gb_normal_geometric;
+uniform sampler2D gb_position;
+uniform sampler2D gb_motion;
+uniform sampler2D previous_linear_depth;
+uniform sampler2D previous_normal_geometric;
+uniform sampler2D previous_position;
 
-layout(binding = 0, T_VI_FORMAT) writeonly uniform image2D out_v_I;
+layout(T_VI_FORMAT) writeonly uniform image2D out_v_I;
 #if SIGNAL_HAS_COCG
-layout(binding = 1, T_COCG_FORMAT) writeonly uniform image2D out_CoCg;
+layout(T_COCG_FORMAT) writeonly uniform image2D out_CoCg;
 #endif
-layout(binding = 2, rg32f) writeonly uniform image2D out_moments;
-layout(binding = 3, r32f) writeonly uniform image2D out_history_length;
+layout(rg32f) writeonly uniform image2D out_moments;
+layout(r32f) writeonly uniform image2D out_history_length;
 
 uniform float u_alpha;
 uniform float u_alpha_moments;
 uniform bool u_reset;          // camera cut or resize: every pixel starts over
-const float MAX_HISTORY = 64.0;
 
 // Can the previous frame's pixel q stand in for this pixel's surface?
 bool history_valid(ivec2 q, float depth, float depth_derivative, vec3 normal, float mesh) {

@@ -4,19 +4,19 @@
 //      edge-aware spatial estimate while the history is shorter than 4 frames.
 //   1: the document's estimate from T alone (ALGORITHM.md section 5), on the averaged T:
 //      D = Y^2 - |v|^2, a lower bound on the trace of the sample covariance.
-layout(local_size_x = 8, local_size_y = 8) in;
+layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 #include "include/t_storage.glsl"
 #include "include/signal_io.glsl"
 #include "include/edge_stopping.glsl"
 
-layout(binding = 0) uniform sampler2D temporal_v_I;
-layout(binding = 1) uniform sampler2D temporal_CoCg;
-layout(binding = 2) uniform sampler2D moments_in;
-layout(binding = 3) uniform sampler2D history_length_in;
-layout(binding = 4) uniform sampler2D gb_linear_depth;
-layout(binding = 5) uniform sampler2D gb_normal_geometric;
-layout(binding = 6) uniform sampler2D gb_position;
-layout(binding = 0, r32f) writeonly uniform image2D out_variance;
+uniform sampler2D temporal_v_I;
+uniform sampler2D temporal_CoCg;
+uniform sampler2D moments_in;
+uniform sampler2D history_length_in;
+uniform sampler2D gb_linear_depth;
+uniform sampler2D gb_normal_geometric;
+uniform sampler2D gb_position;
+layout(r32f) writeonly uniform image2D out_variance;
 
 uniform float u_sigma_n;
 uniform float u_sigma_z;
@@ -57,9 +57,9 @@ void main() {
     if (any(greaterThanEqual(pixel, size))) return;
     float variance = 0.0;
     if (texelFetch(gb_position, pixel, 0).w > 0.0) {
-#if VARIANCE_SOURCE == 1
+#if VARIANCE_SOURCE == VARIANCE_SOURCE_T
         variance = document_variance(fetch_signal(temporal_v_I, temporal_CoCg, pixel));
-#else
+#elif VARIANCE_SOURCE == VARIANCE_SOURCE_MOMENTS
         float history_length = texelFetch(history_length_in, pixel, 0).x;
         if (history_length < 4.0) {
             // Short history: the spatial estimate, boosted as SVGF does.
@@ -68,6 +68,8 @@ void main() {
             vec2 m = texelFetch(moments_in, pixel, 0).xy;
             variance = max(m.y - m.x * m.x, 0.0);
         }
+#else
+#error unknown VARIANCE_SOURCE (app/shared.py ENUMS names the values)
 #endif
     }
     imageStore(out_variance, pixel, vec4(isnan(variance) || isinf(variance) ? 0.0 : variance));

@@ -9,15 +9,20 @@ import pytest
 
 from app.gl import shaders
 from app.gl.shaders import ProgramCache, ShaderError, compose
+from app.shared import BVH_MAX_DEPTH, DISPLAY_MODES, ENUMS, MAX_HISTORY, WORKGROUP_SIZE
 
 DATA = Path(__file__).parent.parent / "data" / "shaders"
 
 
 def test_defines_follow_version_and_includes_are_entered_once() -> None:
+    """The shared table (app/shared.py) first, then the permutation's defines, sorted."""
     source = compose("defines.comp", {"ANSWER": 42, "SCALE": 0.5, "FLAG": True}, root=DATA)
     lines = source.text.splitlines()
     assert lines[0] == "#version 430"
-    assert lines[1:4] == ["#define ANSWER 42", "#define FLAG 1", "#define SCALE 0.5"]
+    n = len(shaders.SHARED_DEFINES)
+    assert lines[1:n + 1] == [f"#define {k} {shaders._format_define(v)}"
+                              for k, v in shaders.SHARED_DEFINES.items()]
+    assert lines[n + 1:n + 4] == ["#define ANSWER 42", "#define FLAG 1", "#define SCALE 0.5"]
     assert source.text.count("float helper_ok()") == 1
     assert source.files == ("defines.comp", "include/helper_ok.glsl")
 
@@ -56,3 +61,57 @@ def test_every_production_shader_composes() -> None:
         if path.suffix in (".comp", ".vert", ".frag"):
             rel = path.relative_to(shaders.SHADER_DIR).as_posix()
             assert compose(rel).text.startswith("#version 430")
+
+
+def test_shared_table_reaches_every_program() -> None:
+    text = compose("lighting/lighting.comp").text
+    for name, value in (("ENCODING_RGB", 2), ("PROJECTION_HEMISPHERE", 2),
+                        ("VARIANCE_SOURCE_T", 1), ("NORMAL_MAP_TEXTURE", 2),
+                        ("DISPLAY_MODE_FINAL", 0), ("WORKGROUP_SIZE", WORKGROUP_SIZE),
+                        ("BVH_MAX_DEPTH", BVH_MAX_DEPTH), ("MAX_HISTORY", MAX_HISTORY)):
+        assert f"#define {name} {shaders._format_define(value)}\n" in text, name
+
+
+def test_a_permutation_cannot_redefine_a_shared_name() -> None:
+    with pytest.raises(ShaderError, match="WORKGROUP_SIZE"):
+        compose("lighting/lighting.comp", {"WORKGROUP_SIZE": 4})
+
+
+# An out-of-range value of each enumeration, in a shader that uses it: (program, defines,
+# the file whose #error fires).
+_SIGNAL = {"T_PRECISION_FP32": 0, "PROJECTION": 0}
+_UNKNOWN_ENUM_VALUES = {
+    "ENCODING": (("resolve/resolve.comp",), {**_SIGNAL, "ENCODING": 3, "STOCHASTIC": 1,
+                                             "HAS_SKY": 0}, "include/encoding_defines.glsl"),
+    "PROJECTION": (("resolve/resolve.comp",), {**_SIGNAL, "ENCODING": 0, "PROJECTION": 4,
+                                               "STOCHASTIC": 1, "HAS_SKY": 0},
+                   "include/t_projection.glsl"),
+    "VARIANCE_SOURCE": (("variance/variance_estimate.comp",),
+                        {**_SIGNAL, "ENCODING": 0, "VARIANCE_SOURCE": 2},
+                        "variance/variance_estimate.comp"),
+    "NORMAL_MAP": (("gbuffer/gbuffer.vert", "gbuffer/gbuffer.frag"),
+                   {"MOTION_VECTORS": 0, "ALBEDO_TEXTURE": 0, "NORMAL_MAP": 3},
+                   "gbuffer/gbuffer.frag"),
+    "DISPLAY_MODE": (("viewer/fullscreen.vert", "viewer/display.frag"),
+                     {**_SIGNAL, "ENCODING": 0, "DISPLAY_MODE": len(DISPLAY_MODES)},
+                     "viewer/display.frag"),
+}
+
+
+def test_every_enumeration_is_checked() -> None:
+    assert set(_UNKNOWN_ENUM_VALUES) == set(ENUMS)
+
+
+@pytest.mark.parametrize("enum", sorted(_UNKNOWN_ENUM_VALUES))
+def test_unknown_enumeration_value_is_a_compile_error(ctx, enum: str) -> None:
+    files, defines, culprit = _UNKNOWN_ENUM_VALUES[enum]
+    assert defines[enum] >= len(ENUMS[enum])
+    cache = ProgramCache(ctx)
+    with pytest.raises(ShaderError) as error:
+        if len(files) == 1:
+            cache.compute(files[0], defines)
+        else:
+            cache.program(*files, defines)
+    message = str(error.value)
+    assert f"shaders/{culprit}:" in message and f"unknown {enum}" in message, message
+    cache.release()

@@ -74,9 +74,9 @@ def test_document_variance_pass_matches_numpy(ctx) -> None:
     s = dataclasses.replace(RenderSettings(), precision="fp32", variance="t")
     variance = VariancePass(ctx, ProgramCache(ctx), s)
     pool = harness.allocate(ctx, SIZE, variance)
-    harness.run(pool, variance, {"T_temporal.v_I": v_I, "T_temporal.CoCg": CoCg,
-                                 "moments": np.zeros((*SIZE[::-1], 2)),
-                                 "history_length": np.ones((*SIZE[::-1], 1)), **gbuffer})
+    # The document's estimate reads only v_I and the mesh id (the pass declares no more).
+    assert set(variance.inputs) == {"T_temporal.v_I", "position"}
+    harness.run(pool, variance, {"T_temporal.v_I": v_I, "position": gbuffer["position"]})
     expected = np.where(gbuffer["position"][..., 3] > 0, tmath.variance_estimate(v_I), 0)
     np.testing.assert_allclose(harness.read(pool, "variance")[..., 0], expected, rtol=1e-5,
                                atol=1e-6)
@@ -92,8 +92,8 @@ def test_moment_variance_uses_temporal_moments_once_history_is_long(ctx) -> None
     s = dataclasses.replace(RenderSettings(), precision="fp32", variance="moments")
     variance = VariancePass(ctx, ProgramCache(ctx), s)
     pool = harness.allocate(ctx, SIZE, variance)
-    harness.run(pool, variance, {"T_temporal.v_I": v_I, "T_temporal.CoCg": CoCg,
-                                 "moments": moments,
+    assert "T_temporal.v_I" not in variance.inputs  # the moments stand for the signal
+    harness.run(pool, variance, {"moments": moments,
                                  "history_length": np.full((*SIZE[::-1], 1), 8.0), **gbuffer})
     expected = np.where(gbuffer["position"][..., 3] > 0, moments[..., 1] - m1 ** 2, 0)
     np.testing.assert_allclose(harness.read(pool, "variance")[..., 0], expected, rtol=1e-4,

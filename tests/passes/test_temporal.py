@@ -10,6 +10,7 @@ import pytest
 from app.gl.shaders import ProgramCache
 from app.passes.temporal import TemporalPass
 from app.settings import RenderSettings
+from app.shared import MAX_HISTORY
 from tests import reference
 from tests.passes import harness
 
@@ -142,7 +143,7 @@ def test_reprojection_follows_a_known_camera_motion(ctx) -> None:
     pool.release()
     kept = length > 1.0
     assert kept.mean() > 0.5
-    coords = out[..., :2] / (1.0 - 1.0 / 64.0)  # alpha = max(1/64, 1e-3)
+    coords = out[..., :2] / (1.0 - 1.0 / MAX_HISTORY)  # alpha = max(1/64, 1e-3)
     expected = np.stack([xs, ys], -1) + current["motion"]
     error = np.abs(coords - expected).max(-1)[kept]
     # Bilinear taps reproduce a linear ramp exactly where all four taps are valid (measured:

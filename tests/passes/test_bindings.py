@@ -1,0 +1,102 @@
+"""Bind by name: for every pass and every permutation the shipped scenes compile, the
+samplers a pass declares are exactly the samplers its program uses (read back from the GL
+program), and each declared input is read through one of them."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+
+import moderngl
+import pytest
+
+from app.paths import SCENE_DIR
+from app.renderer import Renderer, RenderError
+from app.scene import load_scene
+from app.shared import ENCODINGS, PRECISIONS, PROJECTIONS, VARIANCE_SOURCES
+from app.viewer.display import VIEWS, Display
+
+SCENES = sorted(SCENE_DIR.glob("*.toml"))
+SAMPLER_TYPES = {0x8B5E}  # GL_SAMPLER_2D: the only sampler type the shaders declare
+IMAGE_TYPES = {0x904D}    # GL_IMAGE_2D
+
+
+def _active(program: moderngl.ComputeShader | moderngl.Program, types: set[int]) -> set[str]:
+    return {name for name in program
+            if isinstance(program[name], moderngl.Uniform) and program[name].gl_type in types}
+
+
+def _settings(scene):
+    """Every encoding, precision, variance source and projection on a tiny image."""
+    for encoding, precision, variance, projection in itertools.product(
+            ENCODINGS, PRECISIONS, VARIANCE_SOURCES, PROJECTIONS):
+        yield dataclasses.replace(scene.settings, width=8, height=8, encoding=encoding,
+                                  precision=precision, variance=variance,
+                                  projection=projection)
+
+
+def _check_pass(p) -> list[str]:
+    problems = []
+    for program, declared in p.sampled():
+        used = _active(program, SAMPLER_TYPES)
+        if used != declared:
+            problems.append(f"{p.name}: samplers used but not declared {sorted(used - declared)}"
+                            f", declared but not used {sorted(declared - used)}")
+    if hasattr(p, "shader"):
+        images = _active(p.shader, IMAGE_TYPES)
+        if images != set(p.images):
+            problems.append(f"{p.name}: images used {sorted(images)}, declared "
+                            f"{sorted(p.images)}")
+    read = set(p.samplers.values())
+    unread = set(p.inputs) - read
+    if unread:
+        problems.append(f"{p.name}: inputs no sampler reads {sorted(unread)}")
+    undeclared = read - set(p.inputs) - set(p.history)
+    if undeclared:
+        problems.append(f"{p.name}: samplers read textures it does not declare "
+                        f"{sorted(undeclared)}")
+    return problems
+
+
+@pytest.mark.parametrize("path", SCENES, ids=[p.stem for p in SCENES])
+def test_declared_samplers_are_the_used_ones(ctx, path) -> None:
+    scene = load_scene(path)
+    renderer = Renderer(ctx, scene, dataclasses.replace(scene.settings, width=8, height=8))
+    problems: set[str] = set()
+    try:
+        for settings in _settings(scene):
+            try:
+                renderer.configure(settings)
+            except RenderError:
+                continue  # a combination the settings reject (t variance of rgb)
+            where = f"{settings.encoding}/{settings.precision}/{settings.variance}/" \
+                    f"{settings.projection}"
+            problems.update(f"{where}: {problem}" for p in renderer.passes
+                            for problem in _check_pass(p))
+    finally:
+        renderer.release()
+    assert not problems, "\n".join(sorted(problems))
+
+
+def test_display_views_declare_the_samplers_they_use(ctx) -> None:
+    scene = load_scene(SCENE_DIR / "cornell.toml")
+    renderer = Renderer(ctx, scene, dataclasses.replace(scene.settings, width=8, height=8),
+                        interactive=True)
+    display = Display(ctx, renderer.programs)
+    problems = []
+    try:
+        for encoding, projection in itertools.product(ENCODINGS, PROJECTIONS):
+            renderer.configure(dataclasses.replace(renderer.settings, encoding=encoding,
+                                                   projection=projection))
+            for view in VIEWS:
+                if not display.available(view, renderer):
+                    continue
+                declared = set(display.samplers(view, renderer))
+                used = _active(display.program(view, renderer), SAMPLER_TYPES)
+                if used != declared:
+                    problems.append(f"{encoding} {projection} {view.name}: used "
+                                    f"{sorted(used)}, declared {sorted(declared)}")
+    finally:
+        display.release()
+        renderer.release()
+    assert not problems, "\n".join(problems)
