@@ -67,8 +67,9 @@ class Display:
                    "DISPLAY_MODE_MOTION)",
         "u_inverse_exposure": "DISPLAY_MODE != DISPLAY_MODE_SIGNAL",
         # as in resolve.comp: rgb reads no normal, sh and the T projections but one Ng
-        "u_normal_shading": "ENCODING == ENCODING_RGB",
-        "u_normal_geometric": "ENCODING != ENCODING_T or PROJECTION != PROJECTION_HEMISPHERE"}
+        "u_normal_shading": "DISPLAY_MODE != DISPLAY_MODE_SIGNAL or ENCODING == ENCODING_RGB",
+        "u_normal_geometric": "DISPLAY_MODE != DISPLAY_MODE_SIGNAL or ENCODING != ENCODING_T "
+                              "or PROJECTION != PROJECTION_HEMISPHERE"}
 
     def program(self, view: View, renderer: Renderer) -> moderngl.Program:
         """The view's permutation of display.frag (compiled once per settings and mode)."""

@@ -10,6 +10,7 @@ import itertools
 import moderngl
 import pytest
 
+from app.passes.base import condition_holds
 from app.paths import SCENE_DIR
 from app.renderer import Renderer, RenderError
 from app.scene import load_scene
@@ -38,6 +39,12 @@ def _settings(scene):
 def _check_pass(p) -> list[str]:
     problems = []
     for program, declared in p.sampled():
+        # What the pass says a permutation compiles out is what the program lacks.
+        for name, condition in p.compiled_out.items():
+            absent = name not in program
+            if condition_holds(condition, program.extra.defines) != absent:
+                state = "absent" if absent else "present"
+                problems.append(f"{p.name}: {name} is {state}, compiled_out says {condition!r}")
         used = _active(program, SAMPLER_TYPES)
         if used != declared:
             problems.append(f"{p.name}: samplers used but not declared {sorted(used - declared)}"
@@ -79,6 +86,7 @@ def test_declared_samplers_are_the_used_ones(ctx, path) -> None:
 
 
 def test_display_views_declare_the_samplers_they_use(ctx) -> None:
+    """Every view, every encoding and projection; also what each compiles out."""
     scene = load_scene(SCENE_DIR / "cornell.toml")
     renderer = Renderer(ctx, scene, dataclasses.replace(scene.settings, width=8, height=8),
                         interactive=True)
@@ -92,7 +100,12 @@ def test_display_views_declare_the_samplers_they_use(ctx) -> None:
                 if not display.available(view, renderer):
                     continue
                 declared = set(display.samplers(view, renderer))
-                used = _active(display.program(view, renderer), SAMPLER_TYPES)
+                program = display.program(view, renderer)
+                used = _active(program, SAMPLER_TYPES)
+                for name, condition in display.compiled_out.items():
+                    if condition_holds(condition, program.extra.defines) != (
+                            name not in program):
+                        problems.append(f"{view.name}: {name} vs compiled_out {condition!r}")
                 if used != declared:
                     problems.append(f"{encoding} {projection} {view.name}: used "
                                     f"{sorted(used)}, declared {sorted(declared)}")

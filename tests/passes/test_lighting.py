@@ -6,12 +6,14 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import moderngl
 import numpy as np
 import pytest
 
 from app.paths import SCENE_DIR
 from app.renderer import Renderer
 from app.scene import load_scene
+from app.settings import RenderSettings
 from tests.helpers import render_layers, write_scene
 
 CORNELL = SCENE_DIR / "cornell.toml"
@@ -84,15 +86,83 @@ def test_bounces_cost_rays_only_when_asked_for(ctx) -> None:
     assert direct < one < two
 
 
-SETTINGS_THAT_CHANGE_THE_IMAGE = {"spp": 2, "bounces": 0, "seed": 9, "projection": "hemisphere",
-                                  "precision": "fp32", "exposure": 1e-6}
+# Fields that reach no shader as a define or uniform, and where each goes instead.
+NOT_IN_SHADERS = {
+    "width": "the texture sizes (TexturePool), and with them the dispatch sizes",
+    "height": "as width",
+    "frames": "the frame loop: how many frames run (each frame's index is u_frame)",
+    "fps": "animation time = frame / fps, which moves meshes (u_model) from frame 1 on",
+    "denoise": "which passes run (features.plan_frame): temporal, variance, a-trous or none",
+    "atrous_iterations": "how many a-trous passes run (each one's u_step = 2^i)",
+    "feedback": "which texture becomes next frame's history (the temporal pass's swaps)",
+}
+# The other fields, a value different from the scene's, and where it must show: (pass,
+# define or uniform) of every program of that pass (a-trous steps count as one pass).
+_SIGNAL_PASSES = ("lighting", "temporal", "variance", "atrous", "resolve")
+_PROJECTING_PASSES = ("temporal", "variance", "atrous", "resolve")
+REACHES = {
+    "spp": (2, {("lighting", "SPP")}),
+    "bounces": (0, {("lighting", "BOUNCES")}),
+    "seed": (9, {("lighting", "u_seed")}),
+    "exposure": (1e-3, {("lighting", "u_exposure"), ("resolve", "u_inverse_exposure")}),
+    "projection": ("hemisphere", {(p, "PROJECTION") for p in _PROJECTING_PASSES}),
+    "precision": ("fp32", {(p, "T_PRECISION_FP32") for p in _SIGNAL_PASSES}),
+    "encoding": ("sh", {(p, "ENCODING") for p in _SIGNAL_PASSES}),
+    "variance": ("t", {("variance", "VARIANCE_SOURCE")}),
+    "alpha": (0.5, {("temporal", "u_alpha")}),
+    "alpha_moments": (0.5, {("temporal", "u_alpha_moments")}),
+    "sigma_z": (2.0, {("variance", "u_sigma_z"), ("atrous", "u_sigma_z")}),
+    "sigma_n": (64.0, {("variance", "u_sigma_n"), ("atrous", "u_sigma_n")}),
+    "sigma_l": (8.0, {("atrous", "u_sigma_l")}),
+    "poison": (0.5, {("lighting", "POISON"), ("lighting", "u_poison")}),
+}
 
 
-@pytest.mark.parametrize("name", sorted(SETTINGS_THAT_CHANGE_THE_IMAGE))
+def test_every_field_is_accounted_for() -> None:
+    names = [f.name for f in dataclasses.fields(RenderSettings)]
+    assert not set(NOT_IN_SHADERS) & set(REACHES)
+    assert sorted(names) == sorted([*NOT_IN_SHADERS, *REACHES])
+
+
+def _what_the_shaders_see(renderer: Renderer) -> dict[tuple[str, str], tuple]:
+    """(pass, define or uniform) -> its value in each of that pass's programs, the
+    uniforms read back from GL after a frame (samplers left out: units, not settings)."""
+    seen: dict[tuple[str, str], list] = {}
+    for p in renderer.passes:
+        kind = p.name.split("[")[0]
+        for program, _ in p.sampled():
+            values = dict(program.extra.defines)
+            values |= {name: program[name].value for name in program
+                       if isinstance(program[name], moderngl.Uniform)
+                       and program[name].gl_type not in SAMPLER_AND_IMAGE_TYPES}
+            for name, value in values.items():
+                seen.setdefault((kind, name), []).append(value)
+    return {key: tuple(values) for key, values in seen.items()}
+
+
+SAMPLER_AND_IMAGE_TYPES = {0x8B5E, 0x904D}  # GL_SAMPLER_2D, GL_IMAGE_2D
+
+
+@pytest.mark.parametrize("name", sorted(REACHES))
 def test_every_setting_reaches_the_shaders(ctx, name: str) -> None:
-    """No setting is parsed and then ignored (Falcor's unused VarianceEpsilon)."""
+    """No setting is parsed and then ignored (Falcor's unused VarianceEpsilon): changing
+    it changes a define or a uniform value that the programs of each pass it is meant for
+    actually have."""
     scene = load_scene(SCENE_DIR / "normalmap.toml")
-    base = render_layers(ctx, scene, width=24, height=24)
-    changed = render_layers(ctx, scene, width=24, height=24,
-                            **{name: SETTINGS_THAT_CHANGE_THE_IMAGE[name]})
-    assert not np.array_equal(base["beauty"], changed["beauty"]), name
+    value, places = REACHES[name]
+    base = dataclasses.replace(scene.settings, width=8, height=8)
+    assert getattr(base, name) != value
+    seen = []
+    for settings in (base, dataclasses.replace(base, **{name: value})):
+        renderer = Renderer(ctx, scene, settings)
+        try:
+            renderer.run(1)
+            seen.append(_what_the_shaders_see(renderer))
+        finally:
+            renderer.release()
+    before, after = seen
+    # Present in at least one of the two (poison compiles u_poison in).
+    missing = sorted(place for place in places if place not in before and place not in after)
+    assert not missing, f"{name}: no program has {missing}"
+    unchanged = sorted(place for place in places if before.get(place) == after.get(place))
+    assert not unchanged, f"{name}: changing it leaves {unchanged} as they were"
