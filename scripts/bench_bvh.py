@@ -25,6 +25,7 @@ from app.bvh import Bvh, build_bvh, bvh_stats
 from app.gl.context import create_context, describe
 from app.gl.shaders import ProgramCache
 from app.paths import ASSET_DIR
+from app.shared import SSBO_BINDINGS
 
 SPONZA_PATH = ASSET_DIR / "meshes/sponza/sponza.obj"
 BUNNY_PATH = ASSET_DIR / "meshes/bunny/stanford-bunny.obj"
@@ -75,7 +76,8 @@ class Tracer:
         self.programs = ProgramCache(ctx)
         self.buffers = [ctx.buffer(bvh.order.tobytes()), ctx.buffer(bvh.node_buffer()),
                         ctx.buffer(bvh.triangle_buffer(np.zeros(len(bvh.order), np.int32)))]
-        for binding, buffer in zip((2, 4, 5), self.buffers, strict=True):
+        bindings = (2, SSBO_BINDINGS["BVH_NODES"], SSBO_BINDINGS["BVH_TRIANGLES"])
+        for binding, buffer in zip(bindings, self.buffers, strict=True):
             buffer.bind_to_storage_buffer(binding)
 
     def run(self, rays: bytes, closest: bool) -> tuple[dict, np.ndarray]:

@@ -12,6 +12,7 @@ from app import bvh as bvh_module
 from app.bvh import MAX_DEPTH, Bvh, build_bvh, bvh_stats, intersect_brute, node_depths
 from app.gl.shaders import ProgramCache, compose
 from app.paths import ASSET_DIR, SHADER_DIR
+from app.shared import SSBO_BINDINGS
 
 BUNNY_PATHS = [ASSET_DIR / "meshes/bunny/bunny_16k.ply",
                Path("/work/shared/assets/stanford_bunny/bunny_16k.ply")]
@@ -76,7 +77,8 @@ def _trace_gpu(ctx, programs: ProgramCache, bvh: Bvh, materials: np.ndarray,
     buffers = [ctx.buffer(rays.tobytes()), ctx.buffer(reserve=n * RESULT_DTYPE.itemsize),
                ctx.buffer(bvh.order.tobytes()), ctx.buffer(bvh.node_buffer()),
                ctx.buffer(bvh.triangle_buffer(materials))]
-    for binding, buffer in zip((0, 1, 2, 4, 5), buffers, strict=True):
+    bindings = (0, 1, 2, SSBO_BINDINGS["BVH_NODES"], SSBO_BINDINGS["BVH_TRIANGLES"])
+    for binding, buffer in zip(bindings, buffers, strict=True):
         buffer.bind_to_storage_buffer(binding)
     shader = programs.compute("tests/bvh_trace.comp", defines)
     shader["count"] = n

@@ -139,7 +139,7 @@ class Viewer:
             if not self.display.available(view, self.renderer):
                 self.message = f"{view.name}: not produced by this configuration"
         elif name == "T":
-            self._configure(encoding=ENCODINGS[(ENCODINGS.index(s.encoding) + 1) % 3])
+            self._configure(encoding=ENCODINGS[(ENCODINGS.index(s.encoding) + 1) % len(ENCODINGS)])
         elif name == "J":
             index = (PROJECTIONS.index(s.projection) + 1) % len(PROJECTIONS)
             self._configure(projection=PROJECTIONS[index])
