@@ -427,8 +427,9 @@ def test_variance_pass_scales_with_lambda_squared_and_is_never_negative(
             RenderSettings(), variance="t", precision=precision))
         pool = harness.allocate(ctx, size, pass_)
         v_I = np.concatenate([v, Y[..., None]], -1) * lam
-        harness.run(pool, pass_, {"T_temporal.v_I": v_I,
-                                  "T_temporal.CoCg": np.zeros((*Y.shape, 2)), **gbuffer})
+        images = {"T_temporal.v_I": v_I, **gbuffer}
+        # The document's estimate reads v_I and the mesh id only: fill what the pass declares.
+        harness.run(pool, pass_, {k: img for k, img in images.items() if k in pass_.inputs})
         results[lam] = harness.read(pool, "variance")[..., 0]
         pool.release()
     for variance in results.values():

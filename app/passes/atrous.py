@@ -17,6 +17,7 @@ class AtrousStep(Pass):
         enc, prec = settings.encoding, settings.precision
         self.name = f"atrous[{iteration}]"
         self.source, self.target = source, target
+        self.variance_source, self.variance_target = variance_source, variance_target
         gbuffer = {"linear_depth": "rg32f", "normal_geometric": "rgba16f", "position": "rgba32f"}
         self.inputs = {**signal_inputs(source, enc, prec), variance_source: "r32f", **gbuffer}
         self.samplers = {**signal_uniforms("in", source, enc), "in_variance": variance_source,
