@@ -11,7 +11,7 @@ import numpy as np
 import OpenEXR
 from PIL import Image
 
-from app.shared import linear_to_srgb
+from app.shared import aces_filmic, linear_to_srgb
 
 # Channel names per layer, by component count.
 _CHANNELS = {1: ("Z",), 2: ("X", "Y"), 3: ("R", "G", "B"), 4: ("R", "G", "B", "A")}
@@ -61,8 +61,7 @@ def tonemap(radiance: np.ndarray, exposure: float = 1.0) -> np.ndarray:
     """ACES filmic (Narkowicz 2015 fit) then the sRGB transfer curve, as 8-bit."""
     x = np.nan_to_num(radiance[..., :3] * exposure, nan=0.0, posinf=1e4, neginf=0.0)
     x = np.clip(x, 0.0, None)
-    mapped = np.clip((x * (2.51 * x + 0.03)) / (x * (2.43 * x + 0.59) + 0.14), 0.0, 1.0)
-    srgb = linear_to_srgb(mapped)
+    srgb = linear_to_srgb(aces_filmic(x))
     return (srgb * 255.0 + 0.5).astype(np.uint8)
 
 

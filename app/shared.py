@@ -56,6 +56,9 @@ SRGB_SLOPE = 12.92
 SRGB_OFFSET = 0.055
 SRGB_SCALE = 1.055  # 1 + SRGB_OFFSET, written out: the curve is specified with it
 SRGB_GAMMA = 2.4
+# The display transform's ACES filmic fit (Narkowicz 2015):
+# x (A x + B) / (x (C x + D) + E), clamped to [0, 1].
+ACES_FIT = {"A": 2.51, "B": 0.03, "C": 2.43, "D": 0.59, "E": 0.14}
 # Storage buffer bindings of the lighting pass (shaders/include/bvh.glsl, lights.glsl,
 # lighting.comp); app/passes/lighting.py binds the buffers by these.
 SSBO_BINDINGS = {"BVH_NODES": 4, "BVH_TRIANGLES": 5, "MATERIALS": 6, "LIGHTS": 7,
@@ -92,6 +95,7 @@ def glsl_defines() -> dict[str, int | float | str]:
         "SRGB_ENCODE_THRESHOLD": SRGB_ENCODE_THRESHOLD,
         "SRGB_SLOPE": SRGB_SLOPE, "SRGB_OFFSET": SRGB_OFFSET, "SRGB_SCALE": SRGB_SCALE,
         "SRGB_GAMMA": SRGB_GAMMA,
+        **{f"ACES_{k}": v for k, v in ACES_FIT.items()},
         **{f"{name}_BINDING": binding for name, binding in SSBO_BINDINGS.items()},
     })
     return defines
@@ -109,3 +113,9 @@ def linear_to_srgb(c: np.ndarray) -> np.ndarray:
     c = np.asarray(c)
     return np.where(c <= SRGB_ENCODE_THRESHOLD, SRGB_SLOPE * c,
                     SRGB_SCALE * c ** (1 / SRGB_GAMMA) - SRGB_OFFSET)
+
+
+def aces_filmic(x: np.ndarray) -> np.ndarray:
+    """The ACES fit, as shaders/include/tonemap.glsl has it (x >= 0)."""
+    a, b, c, d, e = (ACES_FIT[k] for k in "ABCDE")
+    return np.clip((x * (a * x + b)) / (x * (c * x + d) + e), 0.0, 1.0)
