@@ -8,9 +8,8 @@ from app.gl.shaders import ProgramCache
 from app.gpu_scene import GpuScene
 from app.paths import SCENE_DIR
 from app.scene import load_scene
+from app.shared import SSBO_BINDINGS
 from tests.helpers import write_scene
-
-LIGHTS_BINDING = 7  # shaders/include/lights.glsl
 
 
 def test_material_rows_follow_material_indices(ctx) -> None:
@@ -76,7 +75,7 @@ def test_light_sampling_picks_lights_by_power(ctx, tmp_path) -> None:
         "NUM_AREA_LIGHTS": 3, "NUM_QUAD_LIGHTS": 2})
     source, result = ctx.buffer(randoms.tobytes()), ctx.buffer(reserve=n * 8)
     try:
-        gpu.lights.bind_to_storage_buffer(LIGHTS_BINDING)
+        gpu.lights.bind_to_storage_buffer(SSBO_BINDINGS["LIGHTS"])
         source.bind_to_storage_buffer(0)
         result.bind_to_storage_buffer(1)
         program["count"] = n

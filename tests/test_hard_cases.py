@@ -20,7 +20,7 @@ from app.paths import SCENE_DIR
 from app.renderer import Renderer
 from app.scene import load_scene
 from app.settings import setting
-from app.shared import PRECISIONS
+from app.shared import MAX_HISTORY, PRECISIONS
 from tests.helpers import render_layers, write_scene
 from tests.kernels import run_hard_cases
 
@@ -420,7 +420,7 @@ def test_ten_thousand_frames_of_fp16_history_do_not_stagnate(ctx) -> None:
             if frame >= 5_000:
                 noisy_sum += renderer.read("T_noisy.v_I")[..., 3]
                 temporal_sum += renderer.read("T_temporal.v_I")[..., 3]
-        assert renderer.read("history_length").min() == 64.0
+        assert renderer.read("history_length").min() == MAX_HISTORY
     finally:
         renderer.release()
     ratio = temporal_sum.sum() / noisy_sum.sum()
@@ -619,8 +619,9 @@ def test_variance_pass_scales_with_lambda_squared_and_is_never_negative(
             RenderSettings(), variance="t", precision=precision))
         pool = harness.allocate(ctx, size, pass_)
         v_I = np.concatenate([v, Y[..., None]], -1) * lam
-        harness.run(pool, pass_, {"T_temporal.v_I": v_I,
-                                  "T_temporal.CoCg": np.zeros((*Y.shape, 2)), **gbuffer})
+        images = {"T_temporal.v_I": v_I, **gbuffer}
+        # The document's estimate reads v_I and the mesh id only: fill what the pass declares.
+        harness.run(pool, pass_, {k: img for k, img in images.items() if k in pass_.inputs})
         results[lam] = harness.read(pool, "variance")[..., 0]
         pool.release()
     for variance in results.values():

@@ -5,8 +5,8 @@ from __future__ import annotations
 import moderngl
 
 from app.gl.shaders import ProgramCache
-from app.passes.base import FrameState, Pass, TexturePool, groups
-from app.passes.signal import signal_defines, signal_inputs, signal_outputs, signal_units
+from app.passes.base import FrameState, Pass, TexturePool, groups, set_uniforms
+from app.passes.signal import signal_defines, signal_inputs, signal_outputs, signal_uniforms
 
 
 class AccumulatePass(Pass):
@@ -14,11 +14,12 @@ class AccumulatePass(Pass):
 
     def __init__(self, ctx: moderngl.Context, programs: ProgramCache, encoding: str,
                  precision: str, source: str = "T_noisy", target: str = "T_mean") -> None:
-        self.encoding = encoding
         self.source, self.target = source, target
         self.inputs = signal_inputs(source, encoding, precision)
+        self.samplers = signal_uniforms("in", source, encoding)
         # A mean over thousands of frames needs fp32: fp16's 11-bit mantissa stalls 1/n.
         self.outputs = signal_outputs(target, encoding, "fp32", "running mean, fp32")
+        self.images = signal_uniforms("mean", target, encoding)
         self.ctx = ctx
         self.shader = programs.compute("accumulate/accumulate.comp",
                                        signal_defines(encoding, precision))
@@ -29,10 +30,7 @@ class AccumulatePass(Pass):
 
     def run(self, pool: TexturePool, frame: FrameState) -> None:
         self.frames += 1
-        self.shader["u_weight"].value = 1.0 / self.frames
-        pool.use_textures(*signal_units(self.source, self.encoding))
-        for unit, name in enumerate(signal_units(self.target, self.encoding)):
-            if name is not None:
-                pool[name].bind_to_image(unit, read=True, write=True)
+        set_uniforms(self.shader, {"u_weight": 1.0 / self.frames})
+        self.bind(pool)
         self.shader.run(*groups(pool.size))
         self.ctx.memory_barrier()

@@ -6,7 +6,7 @@ import moderngl
 
 from app.gl.shaders import ProgramCache
 from app.passes.base import FrameState, Pass, Resource, TexturePool, groups, set_uniforms
-from app.passes.signal import signal_defines, signal_inputs, signal_outputs, signal_units
+from app.passes.signal import signal_defines, signal_inputs, signal_outputs, signal_uniforms
 from app.settings import RenderSettings
 
 # G-buffer targets the reprojection compares with their previous-frame versions.
@@ -22,7 +22,6 @@ class TemporalPass(Pass):
         """feedback: the signal that becomes next frame's history (the plan's history_source:
         T_temporal or T_feedback); source: this frame's signal; target: the blend."""
         enc, prec = settings.encoding, settings.precision
-        self.encoding = enc
         self.source, self.target = source, target
         self.inputs = {**signal_inputs(source, enc, prec), "motion": "rg16f",
                        **_GBUFFER_HISTORY}
@@ -38,6 +37,14 @@ class TemporalPass(Pass):
             **{f"previous_{name}": Resource(fmt, f"last frame's {name}, for reprojection")
                for name, fmt in _GBUFFER_HISTORY.items()},
         }
+        self.samplers = {**signal_uniforms("current", source, enc),
+                         **signal_uniforms("history", "T_history", enc),
+                         "history_moments": "moments_history",
+                         "history_length_in": "history_length_history",
+                         **{f"gb_{name}": name for name in (*_GBUFFER_HISTORY, "motion")},
+                         **{f"previous_{name}": f"previous_{name}" for name in _GBUFFER_HISTORY}}
+        self.images = {**signal_uniforms("out", target, enc), "out_moments": "moments",
+                       "out_history_length": "history_length"}
         self.feedback = feedback
         self.ctx = ctx
         self.shader = programs.compute("temporal/temporal_accumulate.comp",
@@ -58,14 +65,6 @@ class TemporalPass(Pass):
 
     def run(self, pool: TexturePool, frame: FrameState) -> None:
         set_uniforms(self.shader, {**self._uniforms, "u_reset": self._reset})
-        pool.use_textures(*signal_units(self.source, self.encoding),
-                          *signal_units("T_history", self.encoding),
-                          "moments_history", "history_length_history", "linear_depth",
-                          "normal_geometric", "position", "motion", "previous_linear_depth",
-                          "previous_normal_geometric", "previous_position")
-        images = [*signal_units(self.target, self.encoding), "moments", "history_length"]
-        for unit, name in enumerate(images):
-            if name is not None:
-                pool[name].bind_to_image(unit, read=False, write=True)
+        self.bind(pool)
         self.shader.run(*groups(pool.size))
         self.ctx.memory_barrier()

@@ -3,14 +3,14 @@
 // signal (T_noisy, T_temporal, the denoised signal) as irradiance on the shading normal,
 // by the same signal_irradiance the resolve applies (include/signal.glsl, per ENCODING
 // and PROJECTION). The EXR's per-stage layers come from here.
-layout(local_size_x = 8, local_size_y = 8) in;
+layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 #include "include/signal_io.glsl"
 
-layout(binding = 0) uniform sampler2D in_v_I;
-layout(binding = 1) uniform sampler2D in_CoCg;
-layout(binding = 2) uniform sampler2D gb_normal_geometric;
-layout(binding = 3) uniform sampler2D gb_normal_shading;
-layout(binding = 0, rgba32f) writeonly uniform image2D out_irradiance;
+uniform sampler2D in_v_I;
+uniform sampler2D in_CoCg;
+uniform sampler2D gb_normal_geometric;
+uniform sampler2D gb_normal_shading;
+layout(rgba32f) writeonly uniform image2D out_irradiance;
 
 uniform float u_inverse_exposure;
 
