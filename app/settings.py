@@ -66,7 +66,8 @@ class RenderSettings:
                           bounds=POSITIVE)
     exposure: float | None = _setting(None, "pre-exposure", bounds=POSITIVE,
                                       unset="automatic")
-    projection: str = _setting("document", "how T is projected onto the normal",
+    projection: str = _setting("hemisphere_ring", "how T is projected onto the normal "
+                               "(ALGORITHM.md section 4; document is the document's own)",
                                choices=PROJECTIONS, viewer_key="J")
     precision: str = _setting("fp16", "T storage precision; fp16 is the document's "
                               "mediump layout", choices=PRECISIONS)

@@ -10,8 +10,11 @@ from __future__ import annotations
 import numpy as np
 
 from app import tmath
+from app.settings import default
 from app.shared import MAX_HISTORY
 from app.tmath import LUMA
+
+DEFAULT_PROJECTION = default("projection")  # the passes under test use the default
 
 
 def signal_luma(v_I: np.ndarray, CoCg: np.ndarray, ng: np.ndarray, encoding: str,
@@ -35,7 +38,7 @@ def _valid(q: tuple[int, int], size: tuple[int, int], depth: float, derivative: 
 
 def temporal_accumulate(cur: dict[str, np.ndarray], prev: dict[str, np.ndarray],
                         alpha: float, alpha_moments: float, encoding: str = "t",
-                        projection: str = "document", reset: bool = False
+                        projection: str = DEFAULT_PROJECTION, reset: bool = False
                         ) -> dict[str, np.ndarray]:
     """cur: T_noisy v_I/CoCg, linear_depth, normal_geometric, position, motion;
     prev: T_history v_I/CoCg, moments, history_length and the previous G-buffer."""
@@ -87,7 +90,7 @@ B3 = np.array([1 / 16, 1 / 4, 3 / 8, 1 / 4, 1 / 16])
 
 def atrous_step(v_I: np.ndarray, CoCg: np.ndarray, variance: np.ndarray,
                 gbuffer: dict[str, np.ndarray], step: int, sigma_z: float, sigma_n: float,
-                sigma_l: float, encoding: str = "t", projection: str = "document",
+                sigma_l: float, encoding: str = "t", projection: str = DEFAULT_PROJECTION,
                 only: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """only: a (H, W) mask of the pixels to compute (others keep their input)."""
     h, w = v_I.shape[:2]

@@ -103,8 +103,8 @@ def test_sphere_light_irradiance(ctx, tmp_path, projection: str) -> None:
     points = layers["position"][on_plane]
     expected = _sphere_irradiance(points)
     if projection == "document":
-        # Its +1e-3 acts on the pre-exposed luma Y (exposure = 1 / (pi * L) here).
-        Y = layers["T.v_I"][on_plane][:, 3] / (math.pi * SPHERE["radiance"])
+        # Its +1e-3 acts on the luma Y in physical units (the EXR's T layers are).
+        Y = layers["T.v_I"][on_plane][:, 3]
         expected = expected * Y / (Y + 1e-3)
     ratio = measured.sum() / expected.sum()
     assert abs(ratio - 1.0) < 0.01, f"{projection}: measured/expected = {ratio:.4f}"

@@ -12,6 +12,7 @@ import pytest
 import trimesh
 
 from app import reference
+from app.bench import configs as bench_configs
 from app.bench import run
 from app.bench.scaling import subdivided
 from app.cli import main
@@ -35,7 +36,9 @@ def quick(tmp_path_factory) -> dict:
 def test_every_configuration_was_measured(quick) -> None:
     rows = quick["rows"]
     labels = {r["label"] for r in rows}
-    assert {"t/document 16f a5", "sh 16f a5", "rgb 16f a5", "rgb 4f accumulate"} <= labels
+    default = f"t/{bench_configs.DEFAULTS['projection']} 16f a5"
+    assert {default, "t/document 16f a5", "sh 16f a5", "rgb 16f a5",
+            "rgb 4f accumulate"} <= labels
     for r in rows:
         for key in ("final_rel_mse", "final_psnr", "final_ssim", "final_flip", "gpu_ms",
                     "wall_ms"):

@@ -91,9 +91,11 @@ radiance = [{S}, {S}, {S}]
 """
 
 
-@pytest.mark.parametrize("projection", ["document", "document_scale_free", "hemisphere"])
+@pytest.mark.parametrize("projection", ["document_scale_free", "hemisphere", "hemisphere_ring"])
 def test_lights_times_1000_give_the_same_image_after_exposure(ctx, tmp_path,
                                                               projection: str) -> None:
+    """Not the document's projection: its +1e-3 acts on physical light (the resolve divides
+    the pre-exposure out first), so it darkens the dim scene more, as written."""
     images = []
     for k, scale in enumerate((1.0, 1000.0)):
         path = write_scene(tmp_path, SCALED_SCENE.format(L=30.0 * scale, S=0.05 * scale),

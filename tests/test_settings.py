@@ -159,7 +159,9 @@ def test_viewer_switches_cycle_through_every_choice() -> None:
         for _ in OPTION_OF_FIELD[name].setting.choices:
             seen.append(getattr(settings, name))
             settings = dataclasses.replace(settings, **{name: next_choice(settings, name)})
-        assert seen == list(OPTION_OF_FIELD[name].setting.choices)
+        choices = list(OPTION_OF_FIELD[name].setting.choices)
+        start = choices.index(getattr(RenderSettings(), name))  # from the default, in order
+        assert seen == choices[start:] + choices[:start]
         assert getattr(settings, name) == getattr(RenderSettings(), name)
 
 

@@ -21,7 +21,8 @@ AXES = {
     "precision": list(setting("precision").choices),
     "variance": list(setting("variance").choices),
 }
-QUICK_AXES = {"encoding": AXES["encoding"], "frames": [1, 4]}
+# the document's projection beside the default, so the quick run still compares them
+QUICK_AXES = {"encoding": AXES["encoding"], "projection": ["document"], "frames": [1, 4]}
 
 
 @dataclass(frozen=True)
@@ -75,8 +76,8 @@ def configurations(quick: bool, oidn: bool) -> list[Config]:
         for option in options:
             add(axis, **{axis: option})
     if not quick:
-        for encoding, projection in (("t", "hemisphere"), ("t", "document"), ("sh", "document"),
-                                     ("rgb", "document")):
+        for encoding, projection in (("t", DEFAULTS["projection"]), ("t", "hemisphere"),
+                                     ("t", "document"), ("sh", "document"), ("rgb", "document")):
             for frames in (4, 16):
                 for iterations in (2, 5):
                     add("combined", encoding=encoding, projection=projection, frames=frames,

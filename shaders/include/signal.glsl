@@ -29,6 +29,7 @@ T encode_sample(vec3 value, vec3 dir, vec3 ns)
 #endif
 }
 
+#ifdef PROJECTION  // programs that project the signal (not the lighting pass)
 // Irradiance on a surface with shading normal ns and geometric normal ng.
 vec3 signal_irradiance(T s, vec3 ns, vec3 ng)
 {
@@ -48,3 +49,4 @@ float signal_luma(T s, vec3 ng)
 {
     return luma(signal_irradiance(s, ng, ng));
 }
+#endif

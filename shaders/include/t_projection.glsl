@@ -93,9 +93,9 @@ vec3 project_T_irradiance_hemisphere_ring(T L, vec3 N, vec3 Ng)
     return max(T_chroma(L) * luma, vec3(0.0));
 }
 
-#ifndef PROJECTION
-#define PROJECTION PROJECTION_DOCUMENT
-#endif
+// Only where the build chose one (the passes pass the setting as a define; the default
+// lives in app/settings.py alone): an undefined PROJECTION would read as 0 in #if.
+#ifdef PROJECTION
 
 // The projection the build selected (#define PROJECTION; names from app/shared.py).
 vec3 project_irradiance(T L, vec3 N, vec3 Ng)
@@ -114,3 +114,4 @@ vec3 project_irradiance(T L, vec3 N, vec3 Ng)
 #error unknown PROJECTION (app/shared.py ENUMS names the values)
 #endif
 }
+#endif

@@ -17,11 +17,10 @@ uniform float u_inverse_exposure;
 void main() {
     ivec2 pixel = ivec2(gl_GlobalInvocationID.xy);
     if (any(greaterThanEqual(pixel, imageSize(out_irradiance)))) return;
-    // The stage layers are irradiance in physical units, projected after the pre-exposure
-    // is divided out (the resolve projects first and divides after: the two differ only
-    // for the document projection, whose +1e-3 is not scale-free).
-    T signal = scaleT(fetch_signal(in_v_I, in_CoCg, pixel), u_inverse_exposure);
+    // Projected as the resolve does: in physical units (physical_irradiance).
+    T signal = fetch_signal(in_v_I, in_CoCg, pixel);
     vec3 ns = texelFetch(gb_normal_shading, pixel, 0).xyz;
     vec3 ng = texelFetch(gb_normal_geometric, pixel, 0).xyz;
-    imageStore(out_irradiance, pixel, vec4(signal_irradiance(signal, ns, ng), 1.0));
+    vec3 irradiance = physical_irradiance(signal, u_inverse_exposure, ns, ng);
+    imageStore(out_irradiance, pixel, vec4(irradiance, 1.0));
 }

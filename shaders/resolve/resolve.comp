@@ -37,7 +37,7 @@ void main() {
         T lighting = fetch_signal(in_v_I, in_CoCg, pixel);
         vec3 ns = texelFetch(gb_normal_shading, pixel, 0).xyz;
         vec3 ng = texelFetch(gb_normal_geometric, pixel, 0).xyz;
-        irradiance = signal_irradiance(lighting, ns, ng) * u_inverse_exposure;
+        irradiance = physical_irradiance(lighting, u_inverse_exposure, ns, ng);
 #endif
         beauty = texelFetch(gb_albedo, pixel, 0).rgb * INV_PI * irradiance
                + texelFetch(gb_emission, pixel, 0).rgb;

@@ -30,7 +30,7 @@ void main() {
     T s = fetch_signal(u_source, u_source_CoCg, pixel);
     vec3 ns = texelFetch(u_normal_shading, pixel, 0).xyz;
     vec3 ng = texelFetch(u_normal_geometric, pixel, 0).xyz;
-    colour = linear_to_srgb(aces_filmic(signal_irradiance(s, ns, ng) * u_inverse_exposure
+    colour = linear_to_srgb(aces_filmic(physical_irradiance(s, u_inverse_exposure, ns, ng)
                                         * u_scale));
 #elif DISPLAY_MODE == DISPLAY_MODE_ALBEDO
     colour = linear_to_srgb(clamp(texel.rgb, 0.0, 1.0));

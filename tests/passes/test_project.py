@@ -57,12 +57,30 @@ def test_stage_layers_agree_with_the_numpy_mirror(ctx, encoding: str, projection
             assert mirror.max() > 0.0, layer
             np.testing.assert_allclose(layers[layer], mirror, rtol=1e-6,
                                        atol=1e-6 * mirror.max(), err_msg=layer)
-        if projection != "document":
-            # Scale-free projections: the denoised layer is the resolve's irradiance (the
-            # document's +1e-3 makes it depend on where the pre-exposure is divided out).
-            covered = layers["mesh_id"][..., 0] >= 0
-            np.testing.assert_allclose(layers["denoised"][covered],
-                                       layers["irradiance"][covered], rtol=1e-5,
-                                       atol=1e-6 * layers["irradiance"].max())
+        # The resolve projects in physical units too: the denoised layer is its irradiance.
+        covered = layers["mesh_id"][..., 0] >= 0
+        np.testing.assert_allclose(layers["denoised"][covered], layers["irradiance"][covered],
+                                   rtol=1e-5, atol=1e-6 * layers["irradiance"].max())
     finally:
         renderer.release()
+
+
+@pytest.mark.parametrize("projection", ["document", "hemisphere_ring"])
+def test_the_image_does_not_depend_on_the_pre_exposure(ctx, projection: str) -> None:
+    """The pre-exposure only keeps fp16 in range: the resolve divides it out before it
+    projects, so even the document's +1e-3 acts on physical light (fp32 storage, so that
+    only float rounding differs)."""
+    scene = load_scene(SCENE)
+    images = []
+    for exposure in (None, 1.0, 1e-3):
+        settings = dataclasses.replace(scene.settings, width=32, height=32, frames=1,
+                                       denoise="none", precision="fp32",
+                                       projection=projection, exposure=exposure)
+        renderer = Renderer(ctx, scene, settings)
+        try:
+            renderer.run(1)
+            images.append(renderer.read("irradiance")[..., :3])
+        finally:
+            renderer.release()
+    for image in images[1:]:
+        np.testing.assert_allclose(image, images[0], rtol=1e-4, atol=1e-6 * images[0].max())

@@ -15,6 +15,7 @@ import pytest
 from PIL import Image
 
 from app.paths import SCENE_DIR
+from app.settings import RenderSettings, next_choice
 
 CLI = [sys.executable, "-m", "app.cli"]
 
@@ -70,7 +71,7 @@ def test_keys_and_mouse_change_view_camera_and_encoding(viewer_env, tmp_path) ->
     assert s[3]["target"] != s[2]["target"], "middle drag pans"
     assert s[4]["following"] and s[4]["eye"] == s[0]["eye"], "R resets to the scene camera"
     assert (s[4]["projection"], s[4]["variance"], s[4]["denoise"]) == (
-        "quarter", "t", "none")
+        next_choice(RenderSettings(), "projection"), "t", "none")
     assert s[5]["paused"] and s[5]["animation_frame"] == s[4]["animation_frame"]
     assert s[6]["eye"] != s[5]["eye"] and not s[6]["following"], "W flies"
 
