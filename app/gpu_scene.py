@@ -12,7 +12,7 @@ from PIL import Image
 
 from app.bvh import build_bvh
 from app.scene import Material, Mesh, Scene, SceneError
-from app.shared import srgb_to_linear
+from app.shared import enum_value, srgb_to_linear
 from app.tmath import LUMA
 
 if TYPE_CHECKING:
@@ -93,6 +93,7 @@ class GpuScene:
         self.bounce_albedo = [self._bounce_albedo(i) for i in range(len(scene.materials))]
         for index, mesh in enumerate(scene.meshes):
             self.meshes.append(self._upload_mesh(index, mesh))
+        self._light_geometry = _light_meshes(scene)
         self._add_light_geometry()
         self.materials = ctx.buffer(self._material_block())
         self.lights = ctx.buffer(self._light_block())
@@ -138,7 +139,7 @@ class GpuScene:
         return material.albedo * mean
 
     def _add_light_geometry(self) -> None:
-        for positions, normals, indices, one_sided, radiance in _light_meshes(self.scene):
+        for positions, normals, indices, one_sided, radiance in self._light_geometry:
             material = Material(name="light", albedo=np.zeros(3, np.float32),
                                 emission=np.asarray(radiance, np.float32), albedo_texture=None,
                                 normal_map=None)
@@ -155,10 +156,20 @@ class GpuScene:
 
     # --- ray tracing ---------------------------------------------------------------------
     def _material_block(self) -> bytes:
-        """Per material index: (bounce albedo, 0), (emission, 0)."""
-        rows = [np.concatenate([[*albedo, 0.0], [*m.emission, 0.0]])
+        """Per material index: (bounce albedo, MATERIAL_KIND_SURFACE), (emission, 0); then one
+        row per area light, in the light buffer's order: (0, MATERIAL_KIND_LIGHT),
+        (radiance, 0). A ray that hits a light stops there (lighting.comp)."""
+        surface = float(enum_value("MATERIAL_KIND", "surface"))
+        light = float(enum_value("MATERIAL_KIND", "light"))
+        rows = [np.concatenate([[*albedo, surface], [*m.emission, 0.0]])
                 for albedo, m in zip(self.bounce_albedo, self.scene.materials, strict=True)]
+        rows += [np.concatenate([[0.0, 0.0, 0.0, light], [*radiance, 0.0]])
+                 for *_, radiance in self._light_geometry]
         return np.asarray(rows or [np.zeros(8)], np.float32).tobytes()
+
+    def light_material(self, light: int) -> int:
+        """The material row of area light `light` (quads first, then spheres)."""
+        return len(self.scene.materials) + light
 
     def area_light_power(self) -> np.ndarray:
         quads = [_luma(q.radiance) * np.linalg.norm(np.cross(q.edge_u, q.edge_v))
@@ -191,12 +202,18 @@ class GpuScene:
         return float(max(np.linalg.norm(cloud.max(axis=1) - cloud.min(axis=1)), 1e-6))
 
     def world_triangles(self, time: float) -> tuple[np.ndarray, np.ndarray]:
+        """Every triangle rays can hit, world space, and its material row: the meshes', then
+        the area lights' (the quads, and each sphere as the icosphere the G-buffer draws),
+        so that lights occlude like any geometry."""
         tris, materials = [], []
         for mesh in self.scene.meshes:
             m = mesh.transform.matrix_at(time)
             world = mesh.positions.astype(np.float64) @ m[:3, :3].T + m[:3, 3]
             tris.append(world[mesh.indices])
             materials.append(np.full(len(mesh.indices), mesh.material, np.int32))
+        for light, (positions, _, indices, _, _) in enumerate(self._light_geometry):
+            tris.append(positions.astype(np.float64)[indices])
+            materials.append(np.full(len(indices), self.light_material(light), np.int32))
         if not tris:
             return np.zeros((0, 3, 3), np.float32), np.zeros(0, np.int32)
         return np.concatenate(tris).astype(np.float32), np.concatenate(materials)

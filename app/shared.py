@@ -21,6 +21,8 @@ ENUMS: dict[str, tuple[str, ...]] = {
                    "hemisphere_ring"),
     "VARIANCE_SOURCE": ("moments", "t"),
     "NORMAL_MAP": ("none", "bumps", "texture"),
+    # what a row of the lighting pass's material buffer is (app/gpu_scene.py _material_block)
+    "MATERIAL_KIND": ("surface", "light"),
     # what the viewer's display.frag draws (app/viewer/display.py VIEWS pick one each)
     "DISPLAY_MODE": ("final", "signal", "albedo", "normal", "direction", "ambient_fraction",
                      "variance", "history_length", "motion"),

@@ -13,7 +13,7 @@ from tests.helpers import write_scene
 
 
 def test_material_rows_follow_material_indices(ctx) -> None:
-    """Row i is material i (bounce albedo, emission), whatever order the meshes use them in:
+    """Row i is material i (albedo, emission), whatever order the meshes use them in:
     the Cornell box's seven meshes use its three materials out of order."""
     scene = load_scene(SCENE_DIR / "cornell.toml")
     gpu = GpuScene(ctx, scene)
@@ -21,8 +21,9 @@ def test_material_rows_follow_material_indices(ctx) -> None:
         rows = np.frombuffer(gpu.materials.read(), np.float32).reshape(-1, 8)
     finally:
         gpu.release()
-    assert len(rows) == len(scene.materials)
-    for row, material in zip(rows, scene.materials, strict=True):
+    n_lights = len(scene.quad_lights) + len(scene.sphere_lights)
+    assert len(rows) == len(scene.materials) + n_lights  # then one row per light
+    for row, material in zip(rows, scene.materials, strict=False):
         np.testing.assert_allclose(row[:3], material.albedo, rtol=1e-6)
         np.testing.assert_allclose(row[4:7], material.emission, rtol=1e-6)
 

@@ -26,7 +26,9 @@ layout(T_VI_FORMAT) writeonly uniform image2D out_v_I;
 layout(T_COCG_FORMAT) writeonly uniform image2D out_CoCg;
 #endif
 
+// albedo.w: MATERIAL_KIND (app/shared.py); area lights have rows of their own, kind light.
 struct Material { vec4 albedo; vec4 emission; };
+bool is_light(Material material) { return int(material.albedo.w) == MATERIAL_KIND_LIGHT; }
 layout(std430, binding = MATERIALS_BINDING) readonly buffer Materials { Material materials[]; };
 layout(std430, binding = RAY_COUNTER_BINDING) buffer RayCounter { uint rays_traced; };
 
@@ -50,6 +52,9 @@ bool occluded(vec3 origin, vec3 dir, float dist) {
 
 // Next-event estimation: one sample per light kind, each with its direction and L / pdf.
 #if NUM_AREA_LIGHTS > 0
+// The shadow ray stops just short of the sampled point, so the light's own triangles do not
+// shadow it; other lights do. A sphere is sampled on its analytic surface, and its icosphere
+// in the BVH lies inside that surface, so it is entered no nearer than the sampled point.
 bool area_light_sample(vec3 origin, vec3 ng, inout Rng rng, out vec3 dir, out vec3 value) {
     vec3 u = vec3(rng_next(rng), rng_next(rng), rng_next(rng));
     float dist;
@@ -81,8 +86,11 @@ vec3 direct_irradiance(vec3 origin, vec3 n, inout Rng rng) {
 }
 
 // Radiance arriving along a ray: sky on a miss, mesh emission on a hit, and up to BOUNCES
-// diffuse bounces with next-event estimation at each. Area lights are not in the BVH:
-// they are reached only by next-event estimation, so nothing is counted twice.
+// diffuse bounces with next-event estimation at each.
+// Area lights are geometry in the BVH (GpuScene.world_triangles): a ray that hits one stops
+// there, and adds nothing. Their emission is counted by next-event estimation alone, at the
+// vertex the ray left from (the pixel, or the previous bounce); adding it here too would
+// count it twice. So the path ends there, and the light's body shadows what lies behind it.
 vec3 incident_radiance(vec3 origin, vec3 dir, inout Rng rng) {
     vec3 radiance = vec3(0.0);
     vec3 throughput = vec3(1.0);
@@ -96,6 +104,7 @@ vec3 incident_radiance(vec3 origin, vec3 dir, inout Rng rng) {
             break;
         }
         Material material = materials[triangle_material(hit.triangle)];
+        if (is_light(material)) break;  // counted by next-event estimation: see above
 #if HAS_EMISSIVE_MESHES
         radiance += throughput * material.emission.rgb;
 #endif
