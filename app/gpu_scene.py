@@ -12,7 +12,7 @@ from PIL import Image
 
 from app.bvh import build_bvh
 from app.scene import Material, Mesh, Scene, SceneError
-from app.shared import enum_value, srgb_to_linear
+from app.shared import MATERIAL_KINDS, srgb_to_linear
 from app.tmath import LUMA
 
 if TYPE_CHECKING:
@@ -159,8 +159,8 @@ class GpuScene:
         """Per material index: (bounce albedo, MATERIAL_KIND_SURFACE), (emission, 0); then one
         row per area light, in the light buffer's order: (0, MATERIAL_KIND_LIGHT),
         (radiance, 0). A ray that hits a light stops there (lighting.comp)."""
-        surface = float(enum_value("MATERIAL_KIND", "surface"))
-        light = float(enum_value("MATERIAL_KIND", "light"))
+        surface = float(MATERIAL_KINDS.index("surface"))
+        light = float(MATERIAL_KINDS.index("light"))
         rows = [np.concatenate([[*albedo, surface], [*m.emission, 0.0]])
                 for albedo, m in zip(self.bounce_albedo, self.scene.materials, strict=True)]
         rows += [np.concatenate([[0.0, 0.0, 0.0, light], [*radiance, 0.0]])

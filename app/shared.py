@@ -21,8 +21,6 @@ ENUMS: dict[str, tuple[str, ...]] = {
                    "hemisphere_ring"),
     "VARIANCE_SOURCE": ("moments", "t"),
     "NORMAL_MAP": ("none", "bumps", "texture"),
-    # what a row of the lighting pass's material buffer is (app/gpu_scene.py _material_block)
-    "MATERIAL_KIND": ("surface", "light"),
     # what the viewer's display.frag draws (app/viewer/display.py VIEWS pick one each)
     "DISPLAY_MODE": ("final", "signal", "albedo", "normal", "direction", "ambient_fraction",
                      "variance", "history_length", "motion"),
@@ -62,6 +60,9 @@ SRGB_GAMMA = 2.4
 # The display transform's ACES filmic fit (Narkowicz 2015):
 # x (A x + B) / (x (C x + D) + E), clamped to [0, 1].
 ACES_FIT = {"A": 2.51, "B": 0.03, "C": 2.43, "D": 0.59, "E": 0.14}
+# What a row of the lighting pass's material buffer is (app/gpu_scene.py _material_block):
+# data, not a permutation, so not in ENUMS; GLSL sees MATERIAL_KIND_<NAME> = index.
+MATERIAL_KINDS = ("surface", "light")
 # Storage buffer bindings of the lighting pass (shaders/include/bvh.glsl, lights.glsl,
 # lighting.comp); app/passes/lighting.py binds the buffers by these.
 SSBO_BINDINGS = {"BVH_NODES": 4, "BVH_TRIANGLES": 5, "MATERIALS": 6, "LIGHTS": 7,
@@ -88,6 +89,7 @@ def glsl_defines() -> dict[str, int | float | str]:
         f"{enum}_{name.upper()}": index
         for enum, names in ENUMS.items() for index, name in enumerate(names)}
     defines.update({
+        **{f"MATERIAL_KIND_{name.upper()}": i for i, name in enumerate(MATERIAL_KINDS)},
         "WORKGROUP_SIZE": WORKGROUP_SIZE,
         "BVH_MAX_DEPTH": BVH_MAX_DEPTH, "BVH_DET_EPSILON": BVH_DET_EPSILON,
         **{f"T_STORAGE_MAX_{p.upper()}": v for p, v in T_STORAGE_MAX.items()},

@@ -8,7 +8,7 @@ import numpy as np
 from app.bvh import build_bvh
 from app.gpu_scene import GpuScene
 from app.scene import load_scene
-from app.shared import enum_value
+from app.shared import MATERIAL_KINDS
 from tests.helpers import render_layers, write_scene
 from tests.test_bvh import _trace_gpu
 from tests.test_gpu_scene import THREE_LIGHTS
@@ -38,8 +38,8 @@ def test_a_ray_toward_a_light_hits_it(ctx, programs, tmp_path) -> None:
     np.testing.assert_allclose(result["t"][:2], targets[:2, 1] - origins[:2, 1], rtol=1e-6)
     assert 0.7 * (1 - 1e-6) < result["t"][2] < 0.7 + 0.001
     np.testing.assert_allclose(result["t"][3], 1.5, rtol=1e-6)
-    light = float(enum_value("MATERIAL_KIND", "light"))
-    surface = float(enum_value("MATERIAL_KIND", "surface"))
+    light = float(MATERIAL_KINDS.index("light"))
+    surface = float(MATERIAL_KINDS.index("surface"))
     assert (rows[light_rows, 3] == light).all() and rows[0, 3] == surface
     np.testing.assert_allclose(rows[light_rows, 4:7], [[1.0] * 3, [4.0] * 3, [1.0] * 3])
 
