@@ -109,6 +109,7 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
     hemisphere = sky or emissive or bounces > 0
     # Indirect light needs something to bounce.
     direct_sources = n_quads + n_spheres > 0 or sun or sky or emissive
+    bounce_textures = scene.has_albedo_textures and bounces > 0 and direct_sources
     effects = (
         Effect("area lights", n_quads + n_spheres > 0,
                f"{_count(n_quads, 'quad light')}, {_count(n_spheres, 'sphere light')}: "
@@ -123,6 +124,11 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
         Effect("indirect bounces", bounces > 0 and direct_sources,
                f"bounces = {bounces}: closest hit + next-event estimation at each hit"
                if bounces > 0 else "bounces = 0: no indirect tracing"),
+        Effect("bounce textures", bounce_textures,
+               "a material has an albedo texture: bounce hits read it at their UV "
+               "(normal maps are not applied there)"
+               if bounce_textures else "no albedo texture" if not scene.has_albedo_textures
+               else "no bounce hits to read albedo textures at"),
         Effect("normal maps", scene.has_normal_maps, "a material has a normal map: detail "
                "normals in the G-buffer" if scene.has_normal_maps else "no normal maps"),
         Effect("motion vectors", scene.animated or interactive,
@@ -138,6 +144,7 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
         "HAS_SKY": int(sky),
         "HAS_EMISSIVE_MESHES": int(emissive),
         "BOUNCES": bounces if direct_sources else 0,
+        "BOUNCE_TEXTURES": int(bounce_textures),
         "HEMISPHERE_RAYS": int(hemisphere and direct_sources),
         "SPP": settings.spp,
         **signal_defines(settings.encoding, settings.precision),

@@ -12,7 +12,7 @@ from PIL import Image
 
 from app.bvh import build_bvh
 from app.scene import Material, Mesh, Scene, SceneError
-from app.shared import MATERIAL_KINDS, srgb_to_linear
+from app.shared import BOUNCE_TEXTURE_MAX_SIZE, MATERIAL_KINDS
 from app.tmath import LUMA
 
 if TYPE_CHECKING:
@@ -42,20 +42,25 @@ def _luma(rgb: np.ndarray) -> float:
     return float(np.dot(LUMA, rgb))
 
 
-def _load_texture(ctx: moderngl.Context, path, mode: str) -> tuple[moderngl.Texture, np.ndarray]:
-    """A mipmapped RGBA8 texture (rows flipped for GL) and the image's mean colour (0..1)."""
+def _read_image(path) -> Image.Image:
     try:
-        image = Image.open(path).convert("RGBA")
+        return Image.open(path).convert("RGBA")
     except OSError as exc:
         raise SceneError(f"{path}: cannot read image ({exc})") from None
-    pixels = np.asarray(image.transpose(Image.Transpose.FLIP_TOP_BOTTOM))
-    texture = ctx.texture(image.size, 4, pixels.tobytes())
+
+
+def _gl_rows(image: Image.Image) -> np.ndarray:
+    """RGBA8 pixels with the rows flipped for GL (v = 0 at the bottom)."""
+    return np.asarray(image.transpose(Image.Transpose.FLIP_TOP_BOTTOM))
+
+
+def _load_texture(ctx: moderngl.Context, path) -> moderngl.Texture:
+    """A mipmapped RGBA8 texture (rows flipped for GL)."""
+    image = _read_image(path)
+    texture = ctx.texture(image.size, 4, _gl_rows(image).tobytes())
     texture.build_mipmaps()
     texture.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
-    mean = pixels[..., :3].reshape(-1, 3).mean(axis=0) / 255.0
-    if mode == "srgb":
-        mean = srgb_to_linear(mean)
-    return texture, mean
+    return texture
 
 
 def _icosphere(radius: float) -> trimesh.Trimesh:
@@ -83,14 +88,27 @@ def _light_meshes(scene: Scene) -> list[tuple[np.ndarray, np.ndarray, np.ndarray
     return out
 
 
+def _slot_uvs(uvs: np.ndarray, order: np.ndarray) -> bytes:
+    """Per BVH slot two vec4: (uv0, uv1), (uv2, 0, 0) of triangle order[slot]
+    (lighting.comp triangle_uv)."""
+    packed = np.zeros((len(order), 8), np.float32)
+    packed[:, :6] = uvs[order].reshape(-1, 6)
+    return packed.tobytes()
+
+
 class GpuScene:
     def __init__(self, ctx: moderngl.Context, scene: Scene) -> None:
         self.ctx = ctx
         self.scene = scene
         self.meshes: list[GpuMesh] = []
-        # Per material: its textures, loaded once, and the albedo bounce rays see.
+        # Per material: its textures, loaded once.
         self._textures: dict[tuple[int, str], moderngl.Texture] = {}
-        self.bounce_albedo = [self._bounce_albedo(i) for i in range(len(scene.materials))]
+        for i in range(len(scene.materials)):
+            self._load_material_textures(i)
+        # Material index -> its layer in albedo_layers (materials with an albedo texture).
+        self.albedo_layer = {i: layer for layer, i in enumerate(
+            i for i, m in enumerate(scene.materials) if m.albedo_texture is not None)}
+        self._albedo_layers: moderngl.TextureArray | None = None
         for index, mesh in enumerate(scene.meshes):
             self.meshes.append(self._upload_mesh(index, mesh))
         self._light_geometry = _light_meshes(scene)
@@ -100,6 +118,7 @@ class GpuScene:
         self.extent = self._scene_extent()
         self.bvh_nodes: moderngl.Buffer | None = None
         self.bvh_triangles: moderngl.Buffer | None = None
+        self.bvh_uvs: moderngl.Buffer | None = None  # only where albedo_layer is not empty
         self._bvh_time: float | None = None
         self.animated_geometry = any(m.transform.animated for m in scene.meshes)
         self.triangle_count = 0
@@ -125,18 +144,32 @@ class GpuScene:
         gpu.normal_texture = self._textures.get((mesh.material, "normal"))
         return gpu
 
-    def _bounce_albedo(self, index: int) -> np.ndarray:
-        """Load the material's textures; bounce rays see its albedo times the albedo
-        texture's mean colour (they carry no UVs)."""
+    def _load_material_textures(self, index: int) -> None:
         material = self.scene.materials[index]
-        mean = np.ones(3)
         if material.albedo_texture is not None:
-            self._textures[index, "albedo"], mean = _load_texture(
-                self.ctx, material.albedo_texture, "srgb")
+            self._textures[index, "albedo"] = _load_texture(self.ctx, material.albedo_texture)
         if material.normal_map is not None and material.normal_map.kind == "texture":
-            self._textures[index, "normal"], _ = _load_texture(
-                self.ctx, material.normal_map.texture, "linear")
-        return material.albedo * mean
+            self._textures[index, "normal"] = _load_texture(self.ctx, material.normal_map.texture)
+
+    def albedo_layers(self) -> moderngl.TextureArray:
+        """Every albedo texture, resized to one size, as one sRGB-encoded RGBA8 texture
+        array (layer = albedo_layer[material]), for bounce hits (lighting.comp). An array
+        rather than an atlas: each layer wraps (REPEAT) on its own, with no bleeding between
+        neighbours; and its layer is a coordinate, which GLSL 4.3 lets vary per invocation,
+        where an array of samplers would need a uniform index. No mipmaps: a bounce ray
+        reads level 0 at one point of its hit, which averages to the texture over the
+        pixel's many rays. Built on first use."""
+        if self._albedo_layers is None:
+            images = [_read_image(self.scene.materials[i].albedo_texture)
+                      for i in self.albedo_layer]
+            size = tuple(min(max(image.size[k] for image in images), BOUNCE_TEXTURE_MAX_SIZE)
+                         for k in (0, 1))
+            pixels = np.stack([_gl_rows(image.resize(size, Image.Resampling.BILINEAR))
+                               if image.size != size else _gl_rows(image) for image in images])
+            self._albedo_layers = self.ctx.texture_array((*size, len(images)), 4,
+                                                         pixels.tobytes())
+            self._albedo_layers.filter = (moderngl.LINEAR, moderngl.LINEAR)
+        return self._albedo_layers
 
     def _add_light_geometry(self) -> None:
         for positions, normals, indices, one_sided, radiance in self._light_geometry:
@@ -156,14 +189,16 @@ class GpuScene:
 
     # --- ray tracing ---------------------------------------------------------------------
     def _material_block(self) -> bytes:
-        """Per material index: (bounce albedo, MATERIAL_KIND_SURFACE), (emission, 0); then one
-        row per area light, in the light buffer's order: (0, MATERIAL_KIND_LIGHT),
-        (radiance, 0). A ray that hits a light stops there (lighting.comp)."""
+        """Per material index: (albedo, MATERIAL_KIND_SURFACE), (emission, albedo texture's
+        layer in albedo_layers or -1); then one row per area light, in the light buffer's
+        order: (0, MATERIAL_KIND_LIGHT), (radiance, -1). A ray that hits a light stops
+        there (lighting.comp)."""
         surface = float(MATERIAL_KINDS.index("surface"))
         light = float(MATERIAL_KINDS.index("light"))
-        rows = [np.concatenate([[*albedo, surface], [*m.emission, 0.0]])
-                for albedo, m in zip(self.bounce_albedo, self.scene.materials, strict=True)]
-        rows += [np.concatenate([[0.0, 0.0, 0.0, light], [*radiance, 0.0]])
+        rows = [np.concatenate([[*m.albedo, surface],
+                                [*m.emission, float(self.albedo_layer.get(i, -1))]])
+                for i, m in enumerate(self.scene.materials)]
+        rows += [np.concatenate([[0.0, 0.0, 0.0, light], [*radiance, -1.0]])
                  for *_, radiance in self._light_geometry]
         return np.asarray(rows or [np.zeros(8)], np.float32).tobytes()
 
@@ -218,13 +253,22 @@ class GpuScene:
             return np.zeros((0, 3, 3), np.float32), np.zeros(0, np.int32)
         return np.concatenate(tris).astype(np.float32), np.concatenate(materials)
 
+    def triangle_uvs(self) -> np.ndarray:
+        """(F, 3, 2) UVs of world_triangles' triangles, in the same order (0 where a mesh
+        has none, and for lights)."""
+        uvs = [np.zeros((len(mesh.indices), 3, 2), np.float32) if mesh.uvs is None
+               else mesh.uvs[mesh.indices] for mesh in self.scene.meshes]
+        uvs += [np.zeros((len(indices), 3, 2), np.float32)
+                for _, _, indices, _, _ in self._light_geometry]
+        return np.concatenate(uvs).astype(np.float32) if uvs else np.zeros((0, 3, 2), np.float32)
+
     def update_bvh(self, time: float) -> None:
         """Build the BVH once, or again each frame when geometry is animated."""
         if self._bvh_time is not None and (not self.animated_geometry or self._bvh_time == time):
             return
         triangles, materials = self.world_triangles(time)
         self.triangle_count = len(triangles)
-        for buffer in (self.bvh_nodes, self.bvh_triangles):
+        for buffer in (self.bvh_nodes, self.bvh_triangles, self.bvh_uvs):
             if buffer is not None:
                 buffer.release()
         if len(triangles) == 0:  # nothing to hit: a zero-area triangle is never hit
@@ -232,6 +276,8 @@ class GpuScene:
         bvh = build_bvh(triangles)
         self.bvh_nodes = self.ctx.buffer(bvh.node_buffer())
         self.bvh_triangles = self.ctx.buffer(bvh.triangle_buffer(materials))
+        if self.albedo_layer:
+            self.bvh_uvs = self.ctx.buffer(_slot_uvs(self.triangle_uvs(), bvh.order))
         self._bvh_time = time
 
     def release(self) -> None:
@@ -239,6 +285,6 @@ class GpuScene:
             for buffer in (mesh.positions, mesh.normals, mesh.uvs, mesh.indices):
                 buffer.release()
         for obj in [*self._textures.values(), self.materials, self.lights, self.bvh_nodes,
-                    self.bvh_triangles]:
+                    self.bvh_triangles, self.bvh_uvs, self._albedo_layers]:
             if obj is not None:
                 obj.release()

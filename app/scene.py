@@ -223,6 +223,10 @@ class Scene:
         return any(bool(m.emission.any()) for m in self._mesh_materials())
 
     @property
+    def has_albedo_textures(self) -> bool:
+        return any(m.albedo_texture is not None for m in self._mesh_materials())
+
+    @property
     def has_normal_maps(self) -> bool:
         return any(m.normal_map is not None for m in self._mesh_materials())
 

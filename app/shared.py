@@ -65,8 +65,12 @@ ACES_FIT = {"A": 2.51, "B": 0.03, "C": 2.43, "D": 0.59, "E": 0.14}
 MATERIAL_KINDS = ("surface", "light")
 # Storage buffer bindings of the lighting pass (shaders/include/bvh.glsl, lights.glsl,
 # lighting.comp); app/passes/lighting.py binds the buffers by these.
+# TRIANGLE_UVS: per BVH slot, its three UVs, for bounce rays that read albedo textures.
 SSBO_BINDINGS = {"BVH_NODES": 4, "BVH_TRIANGLES": 5, "MATERIALS": 6, "LIGHTS": 7,
-                 "RAY_COUNTER": 8}
+                 "RAY_COUNTER": 8, "TRIANGLE_UVS": 9}
+# The albedo textures bounce rays read are resized to one size to make one texture array:
+# the largest width and height among them, each at most this.
+BOUNCE_TEXTURE_MAX_SIZE = 2048
 
 
 def enum_value(enum: str, name: str) -> int:

@@ -28,7 +28,7 @@ EXPECTED = {
 SVGF_FRAME = ("gbuffer", "lighting", "temporal", "variance",
               *(f"atrous[{i}]" for i in range(5)), "resolve")
 ALL_EFFECTS = {"area lights", "sun", "sky", "emissive meshes", "indirect bounces",
-               "normal maps", "motion vectors"}
+               "bounce textures", "normal maps", "motion vectors"}
 
 
 @pytest.mark.parametrize("name", sorted(EXPECTED))

@@ -9,7 +9,15 @@ import numpy as np
 
 from app.gl.shaders import ProgramCache
 from app.gpu_scene import GpuScene
-from app.passes.base import FrameState, Pass, TexturePool, groups, set_uniforms
+from app.passes.base import (
+    FrameState,
+    Pass,
+    TexturePool,
+    bind_images,
+    bind_samplers,
+    groups,
+    set_uniforms,
+)
 from app.passes.signal import signal_outputs, signal_uniforms
 from app.scene import Scene
 from app.settings import RenderSettings
@@ -70,6 +78,17 @@ class LightingPass(Pass):
                                   u_sun_irradiance=tuple(sun.irradiance),
                                   u_sun_cos_radius=math.cos(math.radians(sun.angular_radius_deg)))
         self._uniforms.update(scene.sky_uniforms())
+        # Not a pool texture: the scene's albedo textures, for bounce hits.
+        self._scene_textures = ({"u_albedo_layers": scene.albedo_layers()}
+                                if defines.get("BOUNCE_TEXTURES") else {})
+
+    def sampled(self) -> list[tuple[moderngl.ComputeShader, set[str]]]:
+        return [(self.shader, set(self.samplers) | set(self._scene_textures))]
+
+    def bind(self, pool: TexturePool) -> None:
+        bind_samplers(self.shader, {**{u: pool[t] for u, t in self.samplers.items()},
+                                    **self._scene_textures})
+        bind_images(self.shader, {u: pool[t] for u, t in self.images.items()})
 
     def run(self, pool: TexturePool, frame: FrameState) -> None:
         self.scene.update_bvh(frame.time)
@@ -79,6 +98,8 @@ class LightingPass(Pass):
         buffers = {"BVH_NODES": self.scene.bvh_nodes, "BVH_TRIANGLES": self.scene.bvh_triangles,
                    "MATERIALS": self.scene.materials, "LIGHTS": self.scene.lights,
                    "RAY_COUNTER": self.counter}
+        if self._scene_textures:
+            buffers["TRIANGLE_UVS"] = self.scene.bvh_uvs
         for name, buffer in buffers.items():
             buffer.bind_to_storage_buffer(SSBO_BINDINGS[name])
         self.shader.run(*groups(pool.size))

@@ -3,7 +3,8 @@
 // sample with encode_sample (irradiance_to_T(L / pdf, dir) for T), summed with accumulate_T
 // (ALGORITHM.md section 2, step 1). Effects compile in only when the scene has them:
 // NUM_AREA_LIGHTS (NUM_QUAD_LIGHTS of them quads), HAS_SUN, HAS_SKY, BOUNCES,
-// HAS_EMISSIVE_MESHES; HEMISPHERE_RAYS is on when any of the last three needs rays.
+// HAS_EMISSIVE_MESHES; HEMISPHERE_RAYS is on when any of the last three needs rays;
+// BOUNCE_TEXTURES where bounce hits read albedo textures.
 layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 
 #include "include/t_storage.glsl"
@@ -27,8 +28,40 @@ layout(T_COCG_FORMAT) writeonly uniform image2D out_CoCg;
 #endif
 
 // albedo.w: MATERIAL_KIND (app/shared.py); area lights have rows of their own, kind light.
+// emission.w: the layer of the material's albedo texture in u_albedo_layers, or -1.
 struct Material { vec4 albedo; vec4 emission; };
 bool is_light(Material material) { return int(material.albedo.w) == MATERIAL_KIND_LIGHT; }
+
+#if BOUNCE_TEXTURES
+#include "include/color.glsl"
+// Every albedo texture at one size (app/gpu_scene.py albedo_layers), and per BVH slot its
+// triangle's UVs: (uv0, uv1), (uv2, 0, 0).
+uniform sampler2DArray u_albedo_layers;
+layout(std430, binding = TRIANGLE_UVS_BINDING) readonly buffer TriangleUvs {
+    vec4 triangle_uvs[];
+};
+
+vec2 triangle_uv(Hit hit) {
+    vec4 a = triangle_uvs[2 * hit.triangle], b = triangle_uvs[2 * hit.triangle + 1];
+    vec2 w = hit.barycentric;  // weights of v1 and v2 (Möller–Trumbore's u, v)
+    return a.xy * (1.0 - w.x - w.y) + a.zw * w.x + b.xy * w.y;
+}
+#endif
+
+// The albedo a bounce hit reflects with: the material's, times its albedo texture at the
+// hit's UV, decoded from sRGB as the G-buffer does. Level 0 at one point: the pixel's many
+// bounce rays average it. Normal maps are not applied at bounce vertices (the geometric
+// normal shades them).
+vec3 hit_albedo(Material material, Hit hit) {
+#if BOUNCE_TEXTURES
+    if (material.emission.w >= 0.0) {
+        vec3 texel = textureLod(u_albedo_layers, vec3(triangle_uv(hit), material.emission.w),
+                                0.0).rgb;
+        return material.albedo.rgb * srgb_to_linear(texel);
+    }
+#endif
+    return material.albedo.rgb;
+}
 layout(std430, binding = MATERIALS_BINDING) readonly buffer Materials { Material materials[]; };
 layout(std430, binding = RAY_COUNTER_BINDING) buffer RayCounter { uint rays_traced; };
 
@@ -112,7 +145,7 @@ vec3 incident_radiance(vec3 origin, vec3 dir, inout Rng rng) {
         vec3 n = triangle_normal(hit.triangle);
         n = dot(n, dir) < 0.0 ? n : -n;
         origin = origin + hit.t * dir + n * u_ray_epsilon;
-        throughput *= material.albedo.rgb;  // Lambert with cosine sampling: f cos / pdf = albedo
+        throughput *= hit_albedo(material, hit);  // Lambert, cosine-sampled: f cos / pdf = albedo
         radiance += throughput * direct_irradiance(origin, n, rng) * (1.0 / PI);
         dir = sample_cosine(n, vec2(rng_next(rng), rng_next(rng)));
     }

@@ -9,6 +9,7 @@ import itertools
 
 import moderngl
 import pytest
+from PIL import Image
 
 from app.passes.base import condition_holds
 from app.passes.project import ProjectPass
@@ -19,7 +20,9 @@ from app.shared import ENCODINGS, PRECISIONS, PROJECTIONS, VARIANCE_SOURCES
 from app.viewer.display import VIEWS, Display
 
 SCENES = sorted(SCENE_DIR.glob("*.toml"))
-SAMPLER_TYPES = {0x8B5E}  # GL_SAMPLER_2D: the only sampler type the shaders declare
+# GL_SAMPLER_2D, and GL_SAMPLER_2D_ARRAY (the lighting pass's albedo textures for bounces):
+# the sampler types the shaders declare
+SAMPLER_TYPES = {0x8B5E, 0x8DC1}
 IMAGE_TYPES = {0x904D}    # GL_IMAGE_2D
 
 
@@ -121,3 +124,23 @@ def test_display_views_declare_the_samplers_they_use(ctx) -> None:
         display.release()
         renderer.release()
     assert not problems, "\n".join(problems)
+
+
+def test_lighting_declares_the_bounce_textures_it_reads(ctx, tmp_path) -> None:
+    """A scene with an albedo texture at one bounce compiles BOUNCE_TEXTURES in, with its
+    texture array; at zero bounces it is compiled out, and not declared."""
+    from tests.helpers import write_scene
+    from tests.passes.test_textures import BOUNCE_SCENE
+
+    Image.new("RGB", (4, 4)).save(tmp_path / "halves.png")
+    scene = load_scene(write_scene(tmp_path, BOUNCE_SCENE))
+    for bounces, compiled in ((1, True), (0, False)):
+        renderer = Renderer(ctx, scene, dataclasses.replace(scene.settings, width=8, height=8,
+                                                            bounces=bounces))
+        try:
+            lighting = renderer.lighting
+            assert lighting.shader.extra.defines["BOUNCE_TEXTURES"] == int(compiled)
+            assert ("u_albedo_layers" in lighting.sampled()[0][1]) == compiled
+            assert not _check_pass(lighting)
+        finally:
+            renderer.release()
