@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from app.bvh import build_bvh
+from app.gl.shaders import ProgramCache
 from app.gpu_scene import GpuScene
 from app.scene import load_scene
 from app.shared import MATERIAL_KINDS
@@ -14,10 +15,12 @@ from tests.test_bvh import _trace_gpu
 from tests.test_gpu_scene import THREE_LIGHTS
 
 
-def test_a_ray_toward_a_light_hits_it(ctx, programs, tmp_path) -> None:
+def test_a_ray_toward_a_light_hits_it(ctx, tmp_path) -> None:
     """Through the BVH test kernel, on the triangles GpuScene traces: rays from below at
     each light's centre hit that light's triangles, at its distance, with the light's
-    material row (kind light, its radiance); a ray past the lights hits the floor."""
+    material row (kind light, its radiance); a ray past the lights hits the floor.
+    (A cache of its own, not the session's `programs`: in the whole suite, a program that
+    test_bvh compiled there was no longer valid here, GL_INVALID_VALUE on its uniform.)"""
     scene = load_scene(write_scene(tmp_path, THREE_LIGHTS))
     gpu = GpuScene(ctx, scene)
     try:
@@ -31,8 +34,12 @@ def test_a_ray_toward_a_light_hits_it(ctx, programs, tmp_path) -> None:
     origins = np.array([[-0.75, 0.5, -0.75], [0.75, 0.5, 0.75], [0.0, 0.2, 0.0],
                         [1.5, 1.5, -1.5]], np.float32)
     dirs = np.array([[0, 1, 0], [0, 1, 0], [0, 1, 0], [0, -1, 0]], np.float32)
-    result = _trace_gpu(ctx, programs, build_bvh(triangles), materials, origins, dirs,
-                        np.full(4, np.inf, np.float32))
+    programs = ProgramCache(ctx)
+    try:
+        result = _trace_gpu(ctx, programs, build_bvh(triangles), materials, origins, dirs,
+                            np.full(4, np.inf, np.float32))
+    finally:
+        programs.release()
     np.testing.assert_array_equal(result["material"], [*light_rows, 0])
     # Quads exactly; the sphere's icosphere lies inside its radius 0.1 (by < 1%).
     np.testing.assert_allclose(result["t"][:2], targets[:2, 1] - origins[:2, 1], rtol=1e-6)
