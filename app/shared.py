@@ -60,10 +60,17 @@ SRGB_GAMMA = 2.4
 # The display transform's ACES filmic fit (Narkowicz 2015):
 # x (A x + B) / (x (C x + D) + E), clamped to [0, 1].
 ACES_FIT = {"A": 2.51, "B": 0.03, "C": 2.43, "D": 0.59, "E": 0.14}
+# What a row of the lighting pass's material buffer is (app/gpu_scene.py _material_block):
+# data, not a permutation, so not in ENUMS; GLSL sees MATERIAL_KIND_<NAME> = index.
+MATERIAL_KINDS = ("surface", "light")
 # Storage buffer bindings of the lighting pass (shaders/include/bvh.glsl, lights.glsl,
 # lighting.comp); app/passes/lighting.py binds the buffers by these.
+# TRIANGLE_UVS: per BVH slot, its three UVs, for bounce rays that read albedo textures.
 SSBO_BINDINGS = {"BVH_NODES": 4, "BVH_TRIANGLES": 5, "MATERIALS": 6, "LIGHTS": 7,
-                 "RAY_COUNTER": 8}
+                 "RAY_COUNTER": 8, "TRIANGLE_UVS": 9}
+# The albedo textures bounce rays read are resized to one size to make one texture array:
+# the largest width and height among them, each at most this.
+BOUNCE_TEXTURE_MAX_SIZE = 2048
 
 
 def enum_value(enum: str, name: str) -> int:
@@ -86,6 +93,7 @@ def glsl_defines() -> dict[str, int | float | str]:
         f"{enum}_{name.upper()}": index
         for enum, names in ENUMS.items() for index, name in enumerate(names)}
     defines.update({
+        **{f"MATERIAL_KIND_{name.upper()}": i for i, name in enumerate(MATERIAL_KINDS)},
         "WORKGROUP_SIZE": WORKGROUP_SIZE,
         "BVH_MAX_DEPTH": BVH_MAX_DEPTH, "BVH_DET_EPSILON": BVH_DET_EPSILON,
         **{f"T_STORAGE_MAX_{p.upper()}": v for p, v in T_STORAGE_MAX.items()},
