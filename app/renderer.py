@@ -18,7 +18,7 @@ from app.passes.accumulate import AccumulatePass
 from app.passes.atrous import AtrousStep
 from app.passes.base import FrameState, GpuTimers, Pass, TexturePool
 from app.passes.gbuffer import GBufferPass
-from app.passes.lighting import LightingPass, auto_exposure
+from app.passes.lighting import LightingPass, SampleBudgetError, auto_exposure
 from app.passes.project import ProjectPass
 from app.passes.resolve import ResolvePass
 from app.passes.temporal import TemporalPass
@@ -163,9 +163,12 @@ class Renderer:
         frame = FrameState(self.frame_index, time, previous_time, view, previous_view)
         for p in self.passes:
             p.begin_frame(self.pool, reset=previous_view is None)
-        for p in self.passes:
-            with self.timers.measure(p.name):
-                p.run(self.pool, frame)
+        try:
+            for p in self.passes:
+                with self.timers.measure(p.name):
+                    p.run(self.pool, frame)
+        except SampleBudgetError as exc:
+            raise RenderError(str(exc)) from None
         self.ctx.finish()
         self.timers.collect()
         if self.lighting is not None:

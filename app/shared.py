@@ -63,7 +63,7 @@ ACES_FIT = {"A": 2.51, "B": 0.03, "C": 2.43, "D": 0.59, "E": 0.14}
 # Storage buffer bindings of the lighting pass (shaders/include/bvh.glsl, lights.glsl,
 # lighting.comp); app/passes/lighting.py binds the buffers by these.
 SSBO_BINDINGS = {"BVH_NODES": 4, "BVH_TRIANGLES": 5, "MATERIALS": 6, "LIGHTS": 7,
-                 "RAY_COUNTER": 8}
+                 "RAY_COUNTER": 8, "TRUNCATED": 9}
 
 
 def enum_value(enum: str, name: str) -> int:

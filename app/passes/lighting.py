@@ -10,7 +10,7 @@ import numpy as np
 from app.gl.shaders import ProgramCache
 from app.gpu_scene import GpuScene
 from app.passes.base import FrameState, Pass, TexturePool, groups, set_uniforms
-from app.passes.signal import signal_outputs, signal_uniforms
+from app.passes.signal import signal_formats, signal_outputs, signal_uniforms
 from app.scene import Scene
 from app.settings import RenderSettings
 from app.shared import SSBO_BINDINGS
@@ -37,6 +37,11 @@ def auto_exposure(scene: Scene) -> float:
     return 1.0 / peak if peak > 0.0 else 1.0
 
 
+class SampleBudgetError(RuntimeError):
+    """Even one sample per dispatch ends early: the GL implementation's loop budget per
+    invocation is too small for a sample of this scene (one line naming the setting)."""
+
+
 class LightingPass(Pass):
     name = "lighting"
     _GBUFFER = {"position": "rgba32f", "normal_geometric": "rgba16f",
@@ -45,7 +50,11 @@ class LightingPass(Pass):
     compiled_out = {"u_poison": "POISON == 0",
                     "u_ray_epsilon": "HEMISPHERE_RAYS == 0 and NUM_AREA_LIGHTS == 0 "
                                      "and HAS_SUN == 0",
-                    "gb_normal_shading": "ENCODING != ENCODING_RGB"}  # rgb projects on it
+                    "gb_normal_shading": "ENCODING != ENCODING_RGB",  # rgb projects on it
+                    "u_last_chunk": "CHUNKED == 0"}
+    # Partial sums between the dispatches of one frame's samples (only when there are
+    # several): fp32, since a sum of many samples in fp16 would lose the later ones.
+    PARTIAL = "lighting_partial"
 
     def __init__(self, ctx: moderngl.Context, programs: ProgramCache, scene: GpuScene,
                  defines: dict[str, int], settings: RenderSettings, exposure: float,
@@ -53,12 +62,18 @@ class LightingPass(Pass):
         self.target = target
         self.outputs = signal_outputs(target, settings.encoding, settings.precision,
                                       "this frame's noisy lighting")
-        self.images = signal_uniforms("out", target, settings.encoding)
         self.ctx = ctx
         self.scene = scene
-        self.shader = programs.compute("lighting/lighting.comp", defines)
+        self.spp, self.bounces, self.encoding = settings.spp, settings.bounces, settings.encoding
+        self._programs, self._defines = programs, defines
+        # The most samples one dispatch takes: all of them until an invocation's loops are
+        # seen to end early (llvmpipe's budget), then halved until they are not. A GPU
+        # driver has no such budget and keeps one dispatch per frame.
+        self.chunk_samples = settings.spp
+        self._use_program(chunked=False)
         self.declare_reads({f"gb_{name}": name for name in self._GBUFFER}, self._GBUFFER)
         self.counter = ctx.buffer(reserve=4)
+        self.truncated = ctx.buffer(reserve=4)
         self.rays_total = 0
         sun = scene.scene.sun
         self._uniforms: dict[str, object] = {
@@ -71,18 +86,56 @@ class LightingPass(Pass):
                                   u_sun_cos_radius=math.cos(math.radians(sun.angular_radius_deg)))
         self._uniforms.update(scene.sky_uniforms())
 
+    def _use_program(self, chunked: bool) -> None:
+        """The program for one dispatch per frame, or for several that sum in fp32."""
+        self.shader = self._programs.compute("lighting/lighting.comp",
+                                             {**self._defines, "CHUNKED": int(chunked)})
+        self.images = signal_uniforms("out", self.target, self.encoding)
+        if chunked:
+            self.images |= signal_uniforms("partial", self.PARTIAL, self.encoding)
+
+    @property
+    def chunks(self) -> int:
+        """Dispatches per frame."""
+        return -(-self.spp // self.chunk_samples)
+
     def run(self, pool: TexturePool, frame: FrameState) -> None:
         self.scene.update_bvh(frame.time)
+        while (truncated := self._dispatch(pool, frame)) > 0:
+            if self.chunk_samples == 1:
+                raise SampleBudgetError(
+                    f"--bounces {self.bounces}: one lighting sample needs more loop "
+                    "iterations than this GL implementation allows one shader invocation "
+                    f"({truncated} pixels ended early); lower --bounces")
+            self.chunk_samples = max(1, self.chunk_samples // 2)  # and the frame again
+
+    def _dispatch(self, pool: TexturePool, frame: FrameState) -> int:
+        """The frame's samples in self.chunks dispatches; how many invocations ended their
+        sample loop early (then the result is wrong and the frame must be lit again)."""
+        chunks = self.chunks
+        self._use_program(chunked=chunks > 1)
+        if chunks > 1:
+            for part, fmt in signal_formats(self.encoding, "fp32").items():
+                pool.allocate(f"{self.PARTIAL}.{part}", fmt)  # once per pool (size)
         set_uniforms(self.shader, {**self._uniforms, "u_frame": frame.index}, self.compiled_out)
         self.bind(pool)
         self.counter.write(np.zeros(1, np.uint32).tobytes())
+        self.truncated.write(np.zeros(1, np.uint32).tobytes())
         buffers = {"BVH_NODES": self.scene.bvh_nodes, "BVH_TRIANGLES": self.scene.bvh_triangles,
                    "MATERIALS": self.scene.materials, "LIGHTS": self.scene.lights,
-                   "RAY_COUNTER": self.counter}
+                   "RAY_COUNTER": self.counter, "TRUNCATED": self.truncated}
         for name, buffer in buffers.items():
             buffer.bind_to_storage_buffer(SSBO_BINDINGS[name])
-        self.shader.run(*groups(pool.size))
-        self.ctx.memory_barrier()
+        for chunk in range(chunks):
+            begin = chunk * self.chunk_samples
+            set_uniforms(self.shader, {
+                "u_sample_begin": begin, "u_sample_count": min(self.chunk_samples,
+                                                               self.spp - begin),
+                "u_last_chunk": chunk == chunks - 1}, self.compiled_out)
+            self.shader.run(*groups(pool.size))
+            self.ctx.memory_barrier()  # the next chunk reads the partial sums
+        # A read back of 4 bytes: it waits for the dispatches, as the frame's end does.
+        return int(np.frombuffer(self.truncated.read(), np.uint32)[0])
 
     def collect_rays(self) -> int:
         """Rays traced in the last frame (read after the GPU finished it)."""
@@ -92,3 +145,4 @@ class LightingPass(Pass):
 
     def release(self) -> None:
         self.counter.release()
+        self.truncated.release()

@@ -29,8 +29,23 @@ layout(T_COCG_FORMAT) writeonly uniform image2D out_CoCg;
 struct Material { vec4 albedo; vec4 emission; };
 layout(std430, binding = MATERIALS_BINDING) readonly buffer Materials { Material materials[]; };
 layout(std430, binding = RAY_COUNTER_BINDING) buffer RayCounter { uint rays_traced; };
+// Invocations whose sample loop ended before its count (app/passes/lighting.py reads it).
+layout(std430, binding = TRUNCATED_BINDING) buffer Truncated { uint truncated_invocations; };
 
 uniform uint u_frame;
+// This dispatch's samples of the pixel's SPP: [u_sample_begin, u_sample_begin + count).
+// The pass splits SPP over dispatches where one invocation cannot take them all (llvmpipe
+// ends every loop of an invocation once their iterations together reach about 65535).
+uniform uint u_sample_begin;
+uniform int u_sample_count;
+#if CHUNKED
+// Partial sums of the chunks so far, fp32; the last chunk stores the signal.
+layout(rgba32f) uniform image2D partial_v_I;
+#if SIGNAL_HAS_COCG
+layout(rg32f) uniform image2D partial_CoCg;
+#endif
+uniform bool u_last_chunk;
+#endif
 uniform uint u_seed;
 uniform float u_exposure;       // pre-exposure: keeps stored fp16 values near 1
 uniform float u_ray_epsilon;    // origin offset along the geometric normal, scene-scaled
@@ -136,17 +151,54 @@ void add_sample(inout T accum, vec3 value, vec3 dir) {
     if (finite_T(encoded)) accumulate_T(accum, encoded, 1.0 / float(SPP));
 }
 
+// The pixel's random stream for this dispatch: the first one's is the stream of a single
+// dispatch (so splitting SPP does not change images whose SPP fits one), later ones mix in
+// their first sample's index.
+Rng chunk_rng(ivec2 pixel) {
+    Rng rng = rng_init(uvec2(pixel), u_frame, u_seed);
+    if (u_sample_begin > 0u) rng.state = pcg_hash(rng.state ^ pcg_hash(u_sample_begin));
+    return rng;
+}
+
+#if CHUNKED
+T load_partial(ivec2 pixel) {
+#if SIGNAL_HAS_COCG
+    return T(imageLoad(partial_v_I, pixel), imageLoad(partial_CoCg, pixel).xy);
+#else
+    return T(imageLoad(partial_v_I, pixel), vec2(0.0));
+#endif
+}
+
+void store_partial(ivec2 pixel, T accum) {
+    imageStore(partial_v_I, pixel, accum.v_I);
+#if SIGNAL_HAS_COCG
+    imageStore(partial_CoCg, pixel, vec4(accum.CoCg, 0.0, 0.0));
+#endif
+}
+#endif
+
 void main() {
     ivec2 pixel = ivec2(gl_GlobalInvocationID.xy);
     if (any(greaterThanEqual(pixel, imageSize(out_v_I)))) return;
     vec4 position = texelFetch(gb_position, pixel, 0);
     T accum = init_T();
+#if CHUNKED
+    if (u_sample_begin > 0u) accum = load_partial(pixel);
+#endif
+    bool completed = true;
     if (position.w > 0.0) {
         vec3 ng = texelFetch(gb_normal_geometric, pixel, 0).xyz;
         shading_normal = texelFetch(gb_normal_shading, pixel, 0).xyz;
         vec3 origin = position.xyz + ng * u_ray_epsilon;
-        Rng rng = rng_init(uvec2(pixel), u_frame, u_seed);
-        for (int s = 0; s < SPP; ++s) {
+        Rng rng = chunk_rng(pixel);
+        // One iteration more than the samples, which only notes that the loop got there:
+        // a loop budget spent during any sample's tracing ends this loop before it.
+        completed = false;
+        for (int s = 0; s <= u_sample_count; ++s) {
+            if (s == u_sample_count) {
+                completed = true;
+                break;
+            }
             vec3 dir, value;
 #if NUM_AREA_LIGHTS > 0
             if (area_light_sample(origin, ng, rng, dir, value)) add_sample(accum, value, dir);
@@ -163,10 +215,17 @@ void main() {
 #endif
         }
     }
+    if (ray_count > 0u) atomicAdd(rays_traced, ray_count);
+    if (!completed) atomicAdd(truncated_invocations, 1u);
+#if CHUNKED
+    if (!u_last_chunk) {
+        store_partial(pixel, accum);
+        return;
+    }
+#endif
     T stored = storable_T(accum);
     imageStore(out_v_I, pixel, stored.v_I);
 #if SIGNAL_HAS_COCG
     imageStore(out_CoCg, pixel, vec4(stored.CoCg, 0.0, 0.0));
 #endif
-    if (ray_count > 0u) atomicAdd(rays_traced, ray_count);
 }
