@@ -86,8 +86,10 @@ class Plan:
 
     @property
     def signal_source(self) -> str | None:
-        """The signal the resolve projects (None: no stochastic light)."""
-        return next(p.source for p in self.passes if p.kind == "resolve")
+        """The signal the EXR's T layers hold (None: no stochastic light): the running mean
+        where frames are averaged, else the one the resolve projects."""
+        accumulated = next((p.target for p in self.passes if p.kind == "accumulate"), None)
+        return accumulated or next(p.source for p in self.passes if p.kind == "resolve")
 
     @property
     def history_source(self) -> str | None:
@@ -100,7 +102,9 @@ def _count(n: int, what: str) -> str:
 
 
 def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
-               interactive: bool = False) -> Plan:
+               interactive: bool = False, jitter: bool | None = None) -> Plan:
+    """jitter: the G-buffer moves within the pixel per frame (by default where frames are
+    averaged); the resolve then averages each frame's own projection."""
     n_quads, n_spheres = len(scene.quad_lights), len(scene.sphere_lights)
     emissive = scene.has_emissive_meshes
     sky = scene.sky is not None
@@ -147,11 +151,12 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
         raise PlanError("--variance t: needs --encoding t or sh (rgb has no direction)")
     return Plan(effects, lighting_defines, scene.animated or interactive, stochastic,
                 _passes(settings, stochastic, accumulate, scene.animated or interactive,
-                        lighting_defines))
+                        accumulate if jitter is None else jitter, lighting_defines))
 
 
 def _passes(settings: RenderSettings, stochastic: bool, accumulate: bool,
-            motion_vectors: bool, lighting_defines: dict[str, int]) -> tuple[PassSpec, ...]:
+            motion_vectors: bool, jitter: bool, lighting_defines: dict[str, int]
+            ) -> tuple[PassSpec, ...]:
     """The frame in order, each pass with the signal it reads and writes."""
     passes = [PassSpec("gbuffer", "gbuffer", params={"motion_vectors": motion_vectors})]
     signal, precision = None, settings.precision
@@ -161,14 +166,32 @@ def _passes(settings: RenderSettings, stochastic: bool, accumulate: bool,
         signal = "T_noisy"
         if accumulate:
             # A mean over thousands of frames needs fp32: fp16's 11-bit mantissa stalls 1/n.
+            # It is what the EXR's T layers keep. With a jittered G-buffer the resolve
+            # averages its results over frames (the mean T projected on one frame's normal
+            # and albedo would be wrong where they change within the pixel, silhouettes):
+            # of each frame's own T where the projection is linear in T, else of the final
+            # mean T on every frame's G-buffer again (Renderer.layers replays them).
             passes.append(PassSpec("accumulate", "accumulate", source=signal, target="T_mean"))
-            signal, precision = "T_mean", "fp32"
+            if not (jitter and per_frame_resolve(settings.encoding)):
+                signal, precision = "T_mean", "fp32"
         elif settings.denoise == "svgf":
             passes += _svgf(settings)
             signal = passes[-1].target if passes[-1].kind == "atrous" else "T_temporal"
+    # replay: the resolve of the final mean T on every frame's G-buffer again.
     passes.append(PassSpec("resolve", "resolve", source=signal,
-                           params={"source_precision": precision}))
+                           params={"source_precision": precision,
+                                   "running_mean": accumulate and jitter,
+                                   "replay": accumulate and jitter and signal == "T_mean"}))
     return tuple(passes)
+
+
+def per_frame_resolve(encoding: str) -> bool:
+    """Whether averaging each frame's projected signal gives the projection of the mean:
+    only where the projection is linear in the signal (rgb holds irradiance already). The
+    t and sh projections are not (a mean of few-sample projections is not the projection
+    of the converged T: under a uniform sky the document's is 0.84 pi L at 8 samples a
+    frame against 2 pi L converged)."""
+    return encoding == "rgb"
 
 
 def _svgf(settings: RenderSettings) -> list[PassSpec]:

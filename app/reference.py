@@ -108,7 +108,9 @@ def _accumulated(ctx, scene: Scene, size, spp: int, time: float, seed: int,
     settings = dataclasses.replace(scene.settings, width=size[0], height=size[1],
                                    encoding=encoding, seed=seed, precision="fp32",
                                    spp=SPP_PER_FRAME)
-    renderer = Renderer(ctx, scene, settings, accumulate=True)
+    # Pixel centres, unjittered: the truth of the real-time path, which samples them (and
+    # the mean of T, projected once, is then each t projection's converged image).
+    renderer = Renderer(ctx, scene, settings, accumulate=True, jitter=False)
     try:
         renderer.run(max(spp // SPP_PER_FRAME, 1), time=time)
         return {k: v for k, (v, _) in renderer.layers().items()}

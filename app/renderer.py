@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import moderngl
 import numpy as np
 
-from app.camera import CameraState, camera_state
+from app.camera import CameraState, camera_state, jittered, pixel_jitter
 from app.features import PassSpec, PlanError, plan_frame
 from app.gl.shaders import ProgramCache
 from app.gpu_scene import GpuScene
@@ -39,12 +39,16 @@ class FrameStats:
 
 class Renderer:
     def __init__(self, ctx: moderngl.Context, scene: Scene, settings: RenderSettings,
-                 accumulate: bool = False, interactive: bool = False) -> None:
+                 accumulate: bool = False, interactive: bool = False,
+                 jitter: bool | None = None) -> None:
         """interactive: the camera may move at any time (the viewer), so motion vectors
-        are always computed."""
+        are always computed. jitter: each frame samples its own point of every pixel (a box
+        filter over frames), by default where frames are averaged (accumulate); the
+        denoised path samples pixel centres."""
         self.ctx = ctx
         self.scene = scene
         self.accumulate = accumulate
+        self.jitter = accumulate if jitter is None else jitter
         self.interactive = interactive
         self.programs = ProgramCache(ctx)
         self.gpu_scene = GpuScene(ctx, scene)
@@ -61,7 +65,8 @@ class Renderer:
         size = (settings.width, settings.height)
         _check_size(self.ctx, size)
         try:
-            plan = plan_frame(self.scene, settings, self.accumulate, self.interactive)
+            plan = plan_frame(self.scene, settings, self.accumulate, self.interactive,
+                              self.jitter)
         except PlanError as exc:
             raise RenderError(str(exc)) from None
         self._release_frame()
@@ -72,6 +77,8 @@ class Renderer:
         self._allocate_and_check()
         self.timers = GpuTimers(self.ctx)
         self._previous: tuple[float, CameraState] | None = None
+        self._replay: list[FrameState] = []  # the frames the final mean T is resolved on
+        self._replayed = 0
 
     def _release_frame(self) -> None:
         for p in [*self.passes, *self._projections.values()]:
@@ -108,12 +115,13 @@ class Renderer:
             "atrous": lambda p: AtrousStep(ctx, programs, s, p.params["iteration"], p.source,
                                            p.target, p.variance_source, p.variance_target),
             "resolve": lambda p: ResolvePass(ctx, programs, p.source,
-                                             p.params["source_precision"], s, scene, exposure),
+                                             p.params["source_precision"], s, scene, exposure,
+                                             p.params["running_mean"]),
         }
 
     @property
     def t_source(self) -> str | None:
-        """The signal the resolve projects (None: no stochastic light)."""
+        """The signal the EXR's T layers hold (None: no stochastic light)."""
         return self.plan.signal_source
 
     def _allocate_and_check(self) -> None:
@@ -143,6 +151,7 @@ class Renderer:
         self.pool = TexturePool(self.ctx, self.size)
         self._allocate_and_check()
         self.reset_history()
+        self._replay, self._replayed = [], 0  # the means start over
 
     def reset_history(self) -> None:
         """A camera cut: the next frame starts every pixel's history over."""
@@ -161,6 +170,12 @@ class Renderer:
         view = view or self.camera_at(time)
         previous_time, previous_view = self._previous or (time, None)
         frame = FrameState(self.frame_index, time, previous_time, view, previous_view)
+        if self.jitter:
+            # Both views move by this frame's offset: motion vectors stay the scene's.
+            offset = pixel_jitter(self.frame_index, self.settings.seed)
+            frame.view = jittered(view, offset, self.size)
+            if previous_view is not None:
+                frame.previous_view = jittered(previous_view, offset, self.size)
         for p in self.passes:
             p.begin_frame(self.pool, reset=previous_view is None)
         try:
@@ -176,6 +191,23 @@ class Renderer:
         self.stats.wall_ms.append((wallclock.perf_counter() - start) * 1e3)
         self._previous = (time, view)
         self.frame_index += 1
+        if self.plan.passes[-1].params["replay"]:
+            self._replay.append(frame)
+
+    def _resolve_on_every_frame(self) -> None:
+        """--accumulate of t or sh: the final mean T resolved on each frame's (jittered)
+        G-buffer again, and averaged (the box filter, where the projection is not linear
+        in T so that each frame's own could not be averaged: features.per_frame_resolve).
+        Rasterizing and resolving only; once per frame count."""
+        if self._replayed == len(self._replay):
+            return
+        gbuffer, resolve = self.passes[0], self.passes[-1]
+        resolve.frames = 0
+        for frame in self._replay:
+            gbuffer.run(self.pool, frame)
+            resolve.run(self.pool, frame)
+        self.ctx.finish()
+        self._replayed = len(self._replay)
 
     def run(self, frames: int, time: float | None = None,
             on_frame: Callable[[int], object] | None = None) -> None:
@@ -207,6 +239,7 @@ class Renderer:
 
     def layers(self) -> dict[str, tuple[np.ndarray, tuple[str, ...] | None]]:
         """Every layer the EXR holds, float32 (H, W, C), top row first."""
+        self._resolve_on_every_frame()
         read = self.read
         v_I, CoCg = self._signal(self.t_source)
         position = read("position")

@@ -31,17 +31,18 @@ REFERENCE_FRAMES = 256
 
 @pytest.fixture(scope="module")
 def references(ctx) -> dict[str, dict[str, np.ndarray]]:
-    """scene -> encoding -> converged irradiance."""
+    """scene -> encoding -> converged irradiance, at pixel centres (jitter off) as the
+    denoised frames sample them."""
     out = {}
     for name in ("cornell", "normalmap"):
         scene = load_scene(SCENE_DIR / f"{name}.toml")
         t = render_layers(ctx, scene, accumulate=True, frames=REFERENCE_FRAMES, encoding="t",
-                          **SIZE)
+                          jitter=False, **SIZE)
         out[name] = {
             "t": t["irradiance"],
             "sh": irradiance_with_projection(t, "sh", "document"),
             "rgb": render_layers(ctx, scene, accumulate=True, frames=REFERENCE_FRAMES,
-                                 encoding="rgb", **SIZE)["irradiance"],
+                                 encoding="rgb", jitter=False, **SIZE)["irradiance"],
         }
     return out
 

@@ -65,7 +65,8 @@ def run_config(ctx, scene: Scene, size, config: Config, flicker_reference: list[
     accumulate = config.method == "accumulate"
     settings = dataclasses.replace(scene.settings, width=size[0], height=size[1],
                                    **config.settings_changes())
-    renderer = Renderer(ctx, scene, settings, accumulate=accumulate)
+    # Pixel centres, as the truth (app/reference.py) samples them.
+    renderer = Renderer(ctx, scene, settings, accumulate=accumulate, jitter=False)
     fps = scene.settings.fps
     kept: list[np.ndarray] = []
     try:

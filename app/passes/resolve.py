@@ -21,7 +21,8 @@ from app.settings import RenderSettings
 class ResolvePass(Pass):
     name = "resolve"
     outputs = {
-        "beauty": Resource("rgba32f", "final linear radiance, written to the EXR as is"),
+        "beauty": Resource("rgba32f", "final linear radiance, written to the EXR as is; "
+                           "fp32 also for the running mean over frames (--accumulate)"),
         "irradiance": Resource("rgba32f", "demodulated lighting, for error metrics"),
     }
     images = {f"out_{name}": name for name in outputs}
@@ -30,6 +31,7 @@ class ResolvePass(Pass):
     # projections that use them (rgb uses none, sh and the T projections but one Ng).
     compiled_out = {
         "u_inverse_view_projection": "HAS_SKY == 0",
+        "u_weight": "RUNNING_MEAN == 0",
         "u_inverse_exposure": "STOCHASTIC == 0",
         "gb_albedo": "STOCHASTIC == 0",
         "gb_normal_shading": f"STOCHASTIC == 0 or {NO_SHADING_NORMAL}",
@@ -37,12 +39,17 @@ class ResolvePass(Pass):
 
     def __init__(self, ctx: moderngl.Context, programs: ProgramCache, t_source: str | None,
                  source_precision: str, settings: RenderSettings, scene: GpuScene,
-                 exposure: float) -> None:
-        """t_source: the signal to project ("T_noisy", "T_mean", ...), None if no light."""
+                 exposure: float, running_mean: bool = False) -> None:
+        """t_source: the signal to project ("T_noisy", ...), None if no light.
+        running_mean: beauty and irradiance are the mean of every frame's (--accumulate),
+        each frame's projected on its own G-buffer."""
         self.ctx = ctx
         self.shader = programs.compute("resolve/resolve.comp", {
             **signal_defines(settings.encoding, source_precision, settings.projection),
-            "STOCHASTIC": int(t_source is not None), "HAS_SKY": int(scene.scene.sky is not None)})
+            "STOCHASTIC": int(t_source is not None), "HAS_SKY": int(scene.scene.sky is not None),
+            "RUNNING_MEAN": int(running_mean)})
+        self.running_mean = running_mean
+        self.frames = 0
         inputs = {"position": "rgba32f", "normal_geometric": "rgba16f",
                   "normal_shading": "rgba16f", "albedo": "rgba16f", "emission": "rgba16f"}
         samplers = {f"gb_{name}": name for name in inputs}
@@ -52,9 +59,13 @@ class ResolvePass(Pass):
         self.declare_reads(samplers, inputs)
         self._uniforms = {"u_inverse_exposure": 1.0 / exposure, **scene.sky_uniforms()}
 
+    def on_resize(self) -> None:
+        self.frames = 0  # the running mean starts over in the new textures
+
     def run(self, pool: TexturePool, frame: FrameState) -> None:
+        self.frames += 1
         set_uniforms(self.shader, {
-            **self._uniforms,
+            **self._uniforms, "u_weight": 1.0 / self.frames,
             "u_inverse_view_projection": gl_matrix(frame.view.inverse_view_projection)},
             self.compiled_out)
         self.bind(pool)

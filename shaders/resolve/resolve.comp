@@ -2,6 +2,9 @@
 // Resolve pass: project the lighting signal onto the shading normal (ALGORITHM.md
 // section 2, step 4; signal_irradiance per ENCODING), Lambert:
 // radiance = albedo / pi * irradiance + emission. Sky pixels show the sky.
+// RUNNING_MEAN (--accumulate): the outputs hold the mean of every frame's result so far,
+// each frame projected on its own (jittered) G-buffer, so that the mean is each pixel's
+// box-filtered average.
 layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 #include "include/t_storage.glsl"
 #include "include/signal_io.glsl"
@@ -18,8 +21,14 @@ uniform sampler2D gb_normal_geometric;
 uniform sampler2D gb_normal_shading;
 uniform sampler2D gb_albedo;
 uniform sampler2D gb_emission;
+#if RUNNING_MEAN
+layout(rgba32f) uniform image2D out_beauty;
+layout(rgba32f) uniform image2D out_irradiance;
+uniform float u_weight;  // 1 / frames so far
+#else
 layout(rgba32f) writeonly uniform image2D out_beauty;
 layout(rgba32f) writeonly uniform image2D out_irradiance;
+#endif
 
 uniform float u_inverse_exposure;
 uniform mat4 u_inverse_view_projection;
@@ -49,6 +58,12 @@ void main() {
         beauty = sky_radiance(normalize(far_point.xyz / far_point.w - near_point.xyz / near_point.w));
 #endif
     }
+#if RUNNING_MEAN
+    if (u_weight < 1.0) {  // the first frame replaces whatever the textures held
+        beauty = mix(imageLoad(out_beauty, pixel).rgb, beauty, u_weight);
+        irradiance = mix(imageLoad(out_irradiance, pixel).rgb, irradiance, u_weight);
+    }
+#endif
     imageStore(out_beauty, pixel, vec4(beauty, 1.0));
     imageStore(out_irradiance, pixel, vec4(irradiance, 1.0));
 }
