@@ -67,7 +67,7 @@ MATERIAL_KINDS = ("surface", "light")
 # lighting.comp); app/passes/lighting.py binds the buffers by these.
 # TRIANGLE_UVS: per BVH slot, its three UVs, for bounce rays that read albedo textures.
 SSBO_BINDINGS = {"BVH_NODES": 4, "BVH_TRIANGLES": 5, "MATERIALS": 6, "LIGHTS": 7,
-                 "RAY_COUNTER": 8, "TRIANGLE_UVS": 9}
+                 "RAY_COUNTER": 8, "TRIANGLE_UVS": 9, "TRUNCATED": 10}
 # The albedo textures bounce rays read are resized to one size to make one texture array:
 # the largest width and height among them, each at most this.
 BOUNCE_TEXTURE_MAX_SIZE = 2048

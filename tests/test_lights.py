@@ -157,8 +157,9 @@ def test_a_light_shadows_another_light(ctx, tmp_path) -> None:
     neither light; points outside its shadow square (beyond 1.2) get the sphere's exact
     irradiance pi L (r/D)^2 cos: the sphere's own icosphere does not shadow the points
     sampled on it."""
+    # Pixel centres (no jitter): a grazing floor pixel's area spans the shadow's edge.
     layers = render_layers(ctx, write_scene(tmp_path, LIGHT_SHADOWS_LIGHT),
-                           accumulate=True, frames=64, spp=4)
+                           accumulate=True, jitter=False, frames=64, spp=4)
     position, irradiance = layers["position"], layers["irradiance"][..., 1]
     floor = layers["mesh_id"][..., 0] == 0
     radial = np.hypot(position[..., 0], position[..., 2])
