@@ -103,8 +103,8 @@ def _count(n: int, what: str) -> str:
 
 def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
                interactive: bool = False, jitter: bool | None = None) -> Plan:
-    """jitter: the G-buffer moves within the pixel per frame (by default where frames are
-    averaged); the resolve then averages each frame's own projection."""
+    """jitter: the G-buffer moves within the pixel per frame (default: default_jitter); the
+    resolve then averages each frame's own projection."""
     n_quads, n_spheres = len(scene.quad_lights), len(scene.sphere_lights)
     emissive = scene.has_emissive_meshes
     sky = scene.sky is not None
@@ -158,7 +158,8 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
         raise PlanError("--variance t: needs --encoding t or sh (rgb has no direction)")
     return Plan(effects, lighting_defines, scene.animated or interactive, stochastic,
                 _passes(settings, stochastic, accumulate, scene.animated or interactive,
-                        accumulate if jitter is None else jitter, lighting_defines))
+                        default_jitter(settings, accumulate) if jitter is None else jitter,
+                        lighting_defines))
 
 
 def _passes(settings: RenderSettings, stochastic: bool, accumulate: bool,
@@ -190,6 +191,15 @@ def _passes(settings: RenderSettings, stochastic: bool, accumulate: bool,
                                    "running_mean": accumulate and jitter,
                                    "replay": accumulate and jitter and signal == "T_mean"}))
     return tuple(passes)
+
+
+def default_jitter(settings: RenderSettings, accumulate: bool) -> bool:
+    """Pixel-area sampling (a jittered G-buffer) by default only in --accumulate of rgb,
+    whose box-filtered mean is exact. T holds one surface's light: where a pixel's area
+    covers two surfaces (silhouettes), a mean T mixes light from two hemispheres, which no
+    projection undoes (the Cornell box's small box came out 14% dark, all at its edges), so
+    t and sh keep pixel centres, where their converged image is exact."""
+    return accumulate and per_frame_resolve(settings.encoding)
 
 
 def per_frame_resolve(encoding: str) -> bool:

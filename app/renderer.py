@@ -11,7 +11,7 @@ import moderngl
 import numpy as np
 
 from app.camera import CameraState, camera_state, jittered, pixel_jitter
-from app.features import PassSpec, PlanError, plan_frame
+from app.features import PassSpec, PlanError, default_jitter, plan_frame
 from app.gl.shaders import ProgramCache
 from app.gpu_scene import GpuScene
 from app.passes.accumulate import AccumulatePass
@@ -43,12 +43,12 @@ class Renderer:
                  jitter: bool | None = None) -> None:
         """interactive: the camera may move at any time (the viewer), so motion vectors
         are always computed. jitter: each frame samples its own point of every pixel (a box
-        filter over frames), by default where frames are averaged (accumulate); the
-        denoised path samples pixel centres."""
+        filter over frames); by default only where frames are averaged and the encoding is
+        rgb (features.default_jitter); the denoised path samples pixel centres."""
         self.ctx = ctx
         self.scene = scene
         self.accumulate = accumulate
-        self.jitter = accumulate if jitter is None else jitter
+        self._jitter_asked = jitter
         self.interactive = interactive
         self.programs = ProgramCache(ctx)
         self.gpu_scene = GpuScene(ctx, scene)
@@ -65,12 +65,13 @@ class Renderer:
         size = (settings.width, settings.height)
         _check_size(self.ctx, size)
         try:
-            plan = plan_frame(self.scene, settings, self.accumulate, self.interactive,
-                              self.jitter)
+            jitter = (default_jitter(settings, self.accumulate) if self._jitter_asked is None
+                      else self._jitter_asked)
+            plan = plan_frame(self.scene, settings, self.accumulate, self.interactive, jitter)
         except PlanError as exc:
             raise RenderError(str(exc)) from None
         self._release_frame()
-        self.settings, self.size, self.plan = settings, size, plan
+        self.settings, self.size, self.plan, self.jitter = settings, size, plan, jitter
         self.exposure = settings.exposure or auto_exposure(self.scene)
         self.pool = TexturePool(self.ctx, self.size)
         self.passes = self._build_passes()

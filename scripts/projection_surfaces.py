@@ -33,8 +33,10 @@ MESHES = ("floor", "ceiling", "back wall", "green wall", "red wall", "small box"
 
 
 def _converged(ctx, scene, frames: int, **changes) -> dict[str, np.ndarray]:
+    # Pixel centres for both (rgb would box-filter by default): projections, not filters,
+    # are compared.
     renderer = Renderer(ctx, scene, dataclasses.replace(scene.settings, **changes),
-                        accumulate=True)
+                        accumulate=True, jitter=False)
     try:
         renderer.run(frames, time=0.0)
         layers = renderer.layers()
