@@ -425,6 +425,19 @@ def extra(ctx, size: int, truth_frames: int, truth_spp: int) -> dict:
             d[f"{label}: shadow pixels with variance 0"] = float((var[sh] <= 0).mean())
             d[f"{label}: lit pixels with variance 0"] = float((var[masks['lit']] <= 0).mean())
         if name == "animated":
+            # where in the shadow the temporal stage's error sits: within 2 px of a lit
+            # pixel (the edge band, what bilinear bleed reaches) or deeper inside
+            lit_near = box(masks["lit"].astype(np.float32), 2) > 0
+            band = masks["shadow"] & lit_near
+            inner = masks["shadow"] & ~lit_near
+            d["shadow pixels within 2 px of a lit pixel (fraction)"] = float(
+                band.sum() / masks["shadow"].sum())
+            for label, (fr, _) in frames_by_label.items():
+                e = relerr_map(fr.stage["T_temporal"], t_rgb, tr["covered"])
+                d[f"{label}: temporal, share of the shadow's error in that band"] = float(
+                    np.nansum(e[band]) / np.nansum(e[masks["shadow"]]))
+                d[f"{label}: temporal relMSE, band / inner shadow"] = [
+                    float(np.nanmean(e[band])), float(np.nanmean(e[inner]))]
             # the moving run filtered with the static run's variance (same camera at this
             # time, no reprojected moments): is the reprojected variance the culprit?
             moving, _ = frames_by_label["moving, feedback temporal"]
