@@ -2,28 +2,95 @@
 
 from __future__ import annotations
 
-import argparse
-import dataclasses
-import json
-import os
+import signal
 import sys
-import time as wallclock
-from pathlib import Path
 
-import numpy as np
-from tqdm import tqdm
+# A SIGINT or SIGTERM before main() runs (the imports below take a few tenths of a second)
+# is recorded here and acted on by main(), never lost and never a traceback. Installed only
+# when this process is the command (python -m app.cli, the tlight script), not on import.
+_EARLY_SIGNALS: list[int] = []
 
-from app.gl.context import ContextError, create_context, describe
-from app.gl.shaders import ShaderError
-from app.output import tonemap, write_exr, write_png
-from app.paths import SHIPPED_SCENES, shipped_scene
-from app.renderer import Renderer, RenderError
-from app.scene import SceneError, load_scene
-from app.settings import OPTIONS, Option, RenderSettings, add_flags, changes_from_args
+
+def _record_early(signum: int, frame: object) -> None:
+    _EARLY_SIGNALS.append(signum)
+
+
+if __name__ == "__main__" or sys.argv[0].rsplit("/", 1)[-1] == "tlight":
+    for _signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(_signum, _record_early)
+
+import argparse  # noqa: E402
+import contextlib  # noqa: E402
+import dataclasses  # noqa: E402
+import json  # noqa: E402
+import math  # noqa: E402
+import os  # noqa: E402
+import time as wallclock  # noqa: E402
+from collections.abc import Iterator  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import TYPE_CHECKING  # noqa: E402
+
+# Only light modules here: main() installs its signal handlers before the heavy imports
+# (numpy, moderngl, OpenEXR, trimesh: a Ctrl-C during them must end the run, and trimesh
+# swallows exceptions raised while it imports its optional parts).
+from app import __version__  # noqa: E402
+from app.settings import (  # noqa: E402
+    OPTIONS,
+    Option,
+    RenderSettings,
+    add_flags,
+    changes_from_args,
+)
+
+if TYPE_CHECKING:
+    from app.renderer import Renderer
+    from app.scene import Scene
 
 
 class UsageError(RuntimeError):
     pass
+
+
+class Interrupted(BaseException):
+    """SIGINT or SIGTERM arrived (a BaseException: no library's `except Exception` keeps it)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+class _Run:
+    """What the signal handlers and the closing line need: the signal received (kept even
+    where a library swallowed the exception: checked again between steps), the frames
+    rendered, whether the outputs were written, and whether to defer (the renames)."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self.frames = 0
+        self.written = ""
+        self._deferring = False
+
+    def handle(self, signum: int, frame: object) -> None:
+        self.signum = signum
+        if not self._deferring:
+            raise Interrupted(signum)
+
+    def check(self) -> None:
+        if self.signum is not None:
+            raise Interrupted(self.signum)
+
+    @contextlib.contextmanager
+    def deferred(self) -> Iterator[None]:
+        """Signals wait until the block ends (the two renames of a result happen together)."""
+        self._deferring = True
+        try:
+            yield
+        finally:
+            self._deferring = False
+
+
+_run = _Run()
+_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -57,6 +124,7 @@ _positive = _integer(1)
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="tlight", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"tlight {__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
     render = commands.add_parser("render", help="render a scene to EXR + PNG")
     render.add_argument("scene", type=Path, help="scene TOML file")
@@ -64,11 +132,15 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--accumulate", action="store_true",
                         help="average all frames in T space at one animation time: the "
                              "converged reference of this renderer")
-    render.add_argument("--time", type=float, default=0.0,
-                        help="animation time in seconds for --accumulate (default 0)")
+    render.add_argument("--time", type=float,
+                        help="animation time in seconds, with --accumulate only (default 0)")
     render.add_argument("--sequence", type=Path, metavar="DIR",
                         help="also write every frame as DIR/frame_NNNN.exr and .png")
-    render.add_argument("--backend", choices=("egl", "osmesa", "auto"), default="auto")
+    render.add_argument("--backend", choices=("egl", "osmesa", "auto"), default="auto",
+                        help="headless GL: EGL, OSMesa, or auto (EGL, else OSMesa; default)")
+    render.add_argument("--max-memory", metavar="SIZE",
+                        help="the most the frame's textures may take, in MiB or GiB "
+                             "(512MiB, 8GiB; a plain number is MiB; default 4GiB)")
     render.add_argument("--explain", action="store_true",
                         help="print each effect (on/off and why) and the passes, then exit")
     render.add_argument("--quiet", action="store_true", help="no progress bar or summary")
@@ -91,7 +163,8 @@ def build_parser() -> argparse.ArgumentParser:
                             "below the smallest error (default 4096; 256 with --quick)")
     bench.add_argument("--readme", type=Path,
                        help="also rewrite this README's bench section with the headline table")
-    bench.add_argument("--backend", choices=("egl", "osmesa", "auto"), default="auto")
+    bench.add_argument("--backend", choices=("egl", "osmesa", "auto"), default="auto",
+                       help="headless GL: EGL, OSMesa, or auto (EGL, else OSMesa; default)")
 
     view = commands.add_parser("view", help="the same pipeline in a window (glfw)")
     view.add_argument("scene", type=Path, help="scene TOML file")
@@ -112,6 +185,8 @@ def settings_from_args(base: RenderSettings, args: argparse.Namespace,
                        options: tuple[Option, ...] = OPTIONS) -> RenderSettings:
     """`base` (the scene's settings) with the setting flags given; a value out of its
     bounds is a one-line UsageError naming the flag, as the [render] table's reader says."""
+    from app.scene import SceneError
+
     try:
         return dataclasses.replace(base, **changes_from_args(args, options))
     except SceneError as exc:
@@ -122,9 +197,9 @@ def _summary(renderer: Renderer, seconds: float) -> str:
     frames = renderer.frame_index
     w, h = renderer.size
     gpu = renderer.timers.median_ms()
-    wall = renderer.stats.wall_ms[1:] or renderer.stats.wall_ms
+    wall = renderer.stats.wall_ms.median(skip_first=True)
     lines = [f"{frames} frame{'s' if frames != 1 else ''} at {w}x{h} in {seconds:.2f} s; "
-             f"median {np.median(wall):.1f} ms/frame wall"
+             f"median {wall:.1f} ms/frame wall"
              + (" (first frame, with shader JIT, left out)" if frames > 1 else ""),
              "GPU ms/frame per pass (timer queries, median): "
              + ", ".join(f"{k} {v:.2f}" for k, v in gpu.items())]
@@ -136,29 +211,93 @@ def _summary(renderer: Renderer, seconds: float) -> str:
     return "\n".join(lines)
 
 
-def _write_outputs(renderer: Renderer, exr: Path) -> Path:
-    """The frame's EXR with every layer and its tonemapped PNG; returns the PNG's path."""
+def _write_outputs(renderer: Renderer, exr: Path, render_id: str) -> Path:
+    """The frame's EXR with every layer and its tonemapped PNG, one result (app/output.py
+    write_result: temporaries, then the PNG renamed, then the EXR); returns the PNG."""
+    from app.output import tonemap, write_result
+
     layers = renderer.layers()
-    write_exr(exr, layers)
-    png = exr.with_suffix(".png")
-    write_png(png, tonemap(layers["beauty"][0]))
-    return png
+    return write_result(exr, layers, tonemap(layers["beauty"][0]), render_id,
+                        critical=_run.deferred)
 
 
-def _check_writable(path: Path) -> None:
-    """Fail before rendering, not after, when the output cannot be written."""
+def _scene_inputs(scene: Scene) -> set[Path]:
+    """The files a scene reads that an output must not replace."""
+    paths = {scene.path}
+    for material in scene.materials:
+        paths.add(material.albedo_texture)
+        if material.normal_map is not None:
+            paths.add(getattr(material.normal_map, "texture", None))
+    return {p.resolve() for p in paths if p is not None}
+
+
+def _check_output(flag: str, exr: Path, inputs: set[Path]) -> None:
+    """Before the first frame: the EXR and the PNG beside it can be created there, neither
+    is a folder nor a file the scene reads. One line naming the path given."""
+    for path in (exr, exr.with_suffix(".png")):
+        if path.is_dir():
+            raise UsageError(f"{flag} {exr}: {path} is a folder")
+        if path.exists() and not path.is_file():
+            raise UsageError(f"{flag} {exr}: {path} is not a regular file")
+        if path.resolve() in inputs:
+            raise UsageError(f"{flag} {exr}: {path} is a file the scene reads")
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
+        exr.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise UsageError(f"-o {path}: cannot create its folder ({exc.strerror})") from None
-    if not os.access(path.parent, os.W_OK):
-        raise UsageError(f"-o {path}: its folder is not writable")
+        raise UsageError(f"{flag} {exr}: cannot create its folder "
+                         f"({exc.strerror or exc})") from None
+    try:  # the real test: create (and remove) a file where the temporaries will be
+        probe = exr.parent / f".{exr.name}.{os.getpid()}.probe"
+        probe.open("xb").close()
+        probe.unlink()
+    except OSError as exc:
+        raise UsageError(f"{flag} {exr}: cannot write in {exr.parent} "
+                         f"({exc.strerror or exc})") from None
+
+
+_UNITS = {"mib": 2**20, "m": 2**20, "mb": 2**20, "gib": 2**30, "g": 2**30, "gb": 2**30}
+
+
+def parse_memory(text: str) -> int:
+    """'512MiB', '8GiB', '8G', '512' (MiB) -> bytes; UsageError naming --max-memory."""
+    lowered = text.strip().lower()
+    digits = lowered.rstrip("abcdefghijklmnopqrstuvwxyz")
+    unit = lowered[len(digits):].strip() or "mib"
+    try:
+        value = float(digits)
+    except ValueError:
+        value = float("nan")
+    if unit not in _UNITS or not (value > 0 and value < 2**44):
+        raise UsageError(f"--max-memory: expected a size such as 512MiB or 8GiB, got {text!r}")
+    return int(value * _UNITS[unit])
+
+
+def _check_conflicts(args: argparse.Namespace) -> None:
+    """Flags that contradict each other, refused instead of one silently winning."""
+    if args.time is not None and not args.accumulate:
+        raise UsageError("--time: only with --accumulate (otherwise frame i is at time "
+                         "i / fps)")
+    if args.time is not None and not math.isfinite(args.time):
+        raise UsageError(f"--time: expected a finite number of seconds, got {args.time}")
+    if args.accumulate and args.denoise == "svgf":
+        raise UsageError("--denoise svgf: not with --accumulate (accumulation averages the "
+                         "frames instead of denoising them)")
 
 
 def command_render(args: argparse.Namespace) -> int:
-    if not np.isfinite(args.time):
-        raise UsageError(f"--time: expected a finite number of seconds, got {args.time}")
+    from tqdm import tqdm
+
+    from app.gl.context import create_context, describe
+    from app.output import new_render_id
+    from app.renderer import DEFAULT_MAX_MEMORY, Renderer
+    from app.scene import load_scene
+
+    _check_conflicts(args)
+    max_memory = (parse_memory(args.max_memory) if args.max_memory is not None
+                  else DEFAULT_MAX_MEMORY)
     scene = load_scene(args.scene)
+    _run.check()  # a signal a library swallowed (trimesh's imports)
+    _crash_point("scene_loaded")
     settings = settings_from_args(scene.settings, args)
     if args.explain:
         from app.features import explain, plan_frame
@@ -168,11 +307,15 @@ def command_render(args: argparse.Namespace) -> int:
         raise UsageError("-o/--output: required unless --explain is given")
     if args.output.suffix.lower() != ".exr":
         raise UsageError(f"-o {args.output}: expected a path ending in .exr")
-    _check_writable(args.output)
+    inputs = _scene_inputs(scene)
+    _check_output("-o", args.output, inputs)
     if args.sequence is not None:
-        _check_writable(args.sequence / "frame_0000.exr")
+        _check_output("--sequence", args.sequence / "frame_0000.exr", inputs)
     ctx = create_context(args.backend)
-    renderer = Renderer(ctx, scene, settings, accumulate=args.accumulate)
+    renderer = Renderer(ctx, scene, settings, accumulate=args.accumulate,
+                        max_memory=max_memory)
+    _run.check()
+    _crash_point("context")
     if not args.quiet:
         print(f"{describe(ctx)}; exposure {renderer.exposure:.4g}", file=sys.stderr)
     start = wallclock.perf_counter()
@@ -180,21 +323,53 @@ def command_render(args: argparse.Namespace) -> int:
                     file=sys.stderr)
 
     def frame_done(index: int) -> None:
+        _run.frames = index + 1
+        _run.check()
         progress.update(1)
         if args.sequence is not None:
-            _write_outputs(renderer, args.sequence / f"frame_{index:04d}.exr")
+            _write_outputs(renderer, args.sequence / f"frame_{index:04d}.exr", new_render_id())
+        _crash_point(f"frame{index}")
 
-    renderer.run(settings.frames, time=args.time if args.accumulate else None,
-                 on_frame=frame_done)
-    progress.close()
+    try:
+        _crash_point("start")
+        renderer.run(settings.frames, time=(args.time or 0.0) if args.accumulate else None,
+                     on_frame=frame_done)
+    finally:
+        progress.close()
     seconds = wallclock.perf_counter() - start
-    png = _write_outputs(renderer, args.output)
+    render_id = new_render_id()
+    _crash_point("before_write")
+    png = _write_outputs(renderer, args.output, render_id)
+    _run.written = f"{args.output} and {png}"
+    _crash_point("after_write")
     if not args.quiet:
         print(_summary(renderer, seconds), file=sys.stderr)
-        print(f"wrote {args.output} and {png}", file=sys.stderr)
+        print(f"wrote {args.output} and {png} (render id {render_id})", file=sys.stderr)
     renderer.release()
     ctx.release()
+    _run.check()
     return 0
+
+
+def _check_writable(path: Path) -> None:
+    """Fail before rendering, not after, when the output cannot be written."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"{path}: cannot create its folder ({exc.strerror})") from None
+    if not os.access(path.parent, os.W_OK):
+        raise UsageError(f"{path}: its folder is not writable")
+
+
+# Where TLIGHT_CRASH_AT kills a render outside the writer (app/output.py WRITE_POINTS).
+RENDER_POINTS = ("scene_loaded", "context", "start", "frame0", "frame1", "before_write",
+                 "after_write")
+
+
+def _crash_point(name: str) -> None:
+    from app.output import crash_point
+
+    crash_point(name)
 
 
 def _script(args: argparse.Namespace) -> list[dict] | None:
@@ -220,9 +395,10 @@ def _script(args: argparse.Namespace) -> list[dict] | None:
 
 
 def command_view(args: argparse.Namespace) -> int:
+    from app.scene import load_scene
     from app.viewer.app import Viewer
 
-    if not (np.isfinite(args.scale) and 0.0 < args.scale <= 1.0):
+    if not (math.isfinite(args.scale) and 0.0 < args.scale <= 1.0):
         raise UsageError(f"--scale: expected a number in (0, 1], got {args.scale}")
     actions = _script(args)
     scene = load_scene(args.scene)
@@ -240,6 +416,8 @@ def command_view(args: argparse.Namespace) -> int:
 
 
 def _scene_path(text: Path) -> Path:
+    from app.paths import SHIPPED_SCENES, shipped_scene
+
     if text.suffix == "" and str(text) in SHIPPED_SCENES:
         return shipped_scene(str(text))
     if not text.exists():
@@ -250,6 +428,9 @@ def _scene_path(text: Path) -> Path:
 
 def command_bench(args: argparse.Namespace, argv: list[str] | None) -> int:
     from app.bench import run_bench
+    from app.gl.context import create_context
+    from app.paths import SHIPPED_SCENES, shipped_scene
+    from app.scene import load_scene
 
     scenes = [_scene_path(p) for p in args.scenes] or (
         [shipped_scene("cornell")] if args.quick else [shipped_scene(n)
@@ -267,7 +448,43 @@ def command_bench(args: argparse.Namespace, argv: list[str] | None) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The command line; SIGINT and SIGTERM end it with one line and 130 / 143."""
+    global _run
+    _run = _Run()
+    previous = {}
+    if _in_main_thread():
+        previous = {signum: signal.signal(signum, _run.handle) for signum in _SIGNALS}
+    if _EARLY_SIGNALS:
+        _run.signum = _EARLY_SIGNALS[0]
+    try:
+        _run.check()
+        return _main(argv)
+    except (Interrupted, KeyboardInterrupt) as exc:
+        signum = exc.signum if isinstance(exc, Interrupted) else signal.SIGINT
+        print(f"tlight: interrupted after {_run.frames} frame{'s' if _run.frames != 1 else ''}"
+              f"; {'wrote ' + _run.written if _run.written else 'nothing written'}",
+              file=sys.stderr)
+        return 128 + int(signum)
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+
+def _in_main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
+
+
+def _main(argv: list[str] | None) -> int:
     args = build_parser().parse_args(argv)
+    from app.gl.context import ContextError
+    from app.gl.shaders import ShaderError
+    from app.output import OutputError
+    from app.renderer import RenderError
+    from app.scene import SceneError
+
+    _run.check()
     try:
         if args.command == "bench":
             return command_bench(args, argv[1:] if argv is not None else None)
@@ -278,7 +495,7 @@ def main(argv: list[str] | None = None) -> int:
             except ViewerError as exc:
                 raise UsageError(str(exc)) from None
         return command_render(args)
-    except (SceneError, ContextError, RenderError, UsageError) as exc:
+    except (SceneError, ContextError, RenderError, UsageError, OutputError) as exc:
         print(f"tlight: error: {exc}", file=sys.stderr)
         return 2
     except ShaderError as exc:  # a bug in our shaders, reported where it is

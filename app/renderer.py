@@ -16,7 +16,7 @@ from app.gl.shaders import ProgramCache
 from app.gpu_scene import GpuScene
 from app.passes.accumulate import AccumulatePass
 from app.passes.atrous import AtrousStep
-from app.passes.base import FrameState, GpuTimers, Pass, TexturePool
+from app.passes.base import FrameState, GpuTimers, Pass, RunningStat, TexturePool, frame_bytes
 from app.passes.gbuffer import GBufferPass
 from app.passes.lighting import LightingPass, auto_exposure
 from app.passes.project import ProjectPass
@@ -31,17 +31,24 @@ class RenderError(RuntimeError):
     """The renderer cannot do what was asked; one line naming the argument."""
 
 
+# The most the frame's textures may take unless the caller allows more (--max-memory).
+DEFAULT_MAX_MEMORY = 4 * 2**30
+
+
 @dataclass
 class FrameStats:
-    wall_ms: list[float]
+    wall_ms: RunningStat  # bounded: the last frames' wall times, for a running median
     rays: int
 
 
 class Renderer:
     def __init__(self, ctx: moderngl.Context, scene: Scene, settings: RenderSettings,
-                 accumulate: bool = False, interactive: bool = False) -> None:
+                 accumulate: bool = False, interactive: bool = False,
+                 max_memory: int = DEFAULT_MAX_MEMORY) -> None:
         """interactive: the camera may move at any time (the viewer), so motion vectors
-        are always computed."""
+        are always computed. max_memory: bytes the frame's textures may take (estimated
+        from the passes' declared formats before anything is allocated)."""
+        self.max_memory = max_memory
         self.ctx = ctx
         self.scene = scene
         self.accumulate = accumulate
@@ -52,7 +59,7 @@ class Renderer:
         self._projections: dict[str, ProjectPass] = {}  # on demand, by signal: layers()
         self.pool: TexturePool | None = None
         self.frame_index = 0
-        self.stats = FrameStats([], 0)
+        self.stats = FrameStats(RunningStat(), 0)
         self.configure(settings)
 
     def configure(self, settings: RenderSettings) -> None:
@@ -119,6 +126,7 @@ class Renderer:
     def _allocate_and_check(self) -> None:
         """Allocate every declared output; every input must have a producer of its format."""
         produced: dict[str, str] = {}
+        _check_memory(self.passes, self.size, self.max_memory)
         try:
             for p in self.passes:
                 for name, fmt in p.inputs.items():
@@ -216,17 +224,17 @@ class Renderer:
             "normal": (read("normal_shading")[..., :3], ("X", "Y", "Z")),
             "normal_geometric": (read("normal_geometric")[..., :3], ("X", "Y", "Z")),
             "position": (position[..., :3], ("X", "Y", "Z")),
-            "depth": (read("linear_depth")[..., :1], None),
+            "depth": (read("linear_depth")[..., :1], ("Z",)),
             "motion": (read("motion"), None),
-            "mesh_id": (position[..., 3:4] - 1.0, ("id",)),  # -1 where no surface
+            "mesh_id": (position[..., 3:4] - 1.0, None),  # -1 where no surface
         }
         # Stages of the denoiser, as irradiance on the shading normal.
         stages = {"noisy": "T_noisy", "temporal": "T_temporal", "denoised": self.t_source}
         if self.plan.has("temporal"):
             for layer, name in stages.items():
                 layers[layer] = (self.project_signal(name), None)
-            layers["variance"] = (read("variance"), ("V",))
-            layers["history_length"] = (read("history_length"), ("N",))
+            layers["variance"] = (read("variance"), None)
+            layers["history_length"] = (read("history_length"), None)
         return layers
 
     def project_signal(self, name: str) -> np.ndarray:
@@ -252,8 +260,25 @@ class Renderer:
 
 
 def _check_size(ctx: moderngl.Context, size: tuple[int, int]) -> None:
-    limit = int(ctx.info["GL_MAX_TEXTURE_SIZE"])
+    """Each side within GL_MAX_TEXTURE_SIZE and GL_MAX_FRAMEBUFFER_WIDTH/HEIGHT."""
+    info = ctx.info
+    texture = int(info["GL_MAX_TEXTURE_SIZE"])
+    limits = (min(texture, int(info.get("GL_MAX_FRAMEBUFFER_WIDTH", texture))),
+              min(texture, int(info.get("GL_MAX_FRAMEBUFFER_HEIGHT", texture))))
     w, h = size
-    if w < 1 or h < 1 or w > limit or h > limit:
-        raise RenderError(f"--size {w}x{h}: each side must be between 1 and {limit} "
-                          "(GL_MAX_TEXTURE_SIZE of this GL implementation)")
+    if not (1 <= w <= limits[0] and 1 <= h <= limits[1]):
+        raise RenderError(f"--size {w}x{h}: at most {limits[0]}x{limits[1]} on this GL "
+                          "implementation (GL_MAX_TEXTURE_SIZE, GL_MAX_FRAMEBUFFER_WIDTH/HEIGHT)")
+
+
+def _check_memory(passes: list[Pass], size: tuple[int, int], limit: int) -> None:
+    """Refuse a frame whose declared textures would take more than `limit` bytes."""
+    estimate = frame_bytes(passes, size)
+    if estimate > limit:
+        raise RenderError(f"--size {size[0]}x{size[1]}: the frame's textures would take "
+                          f"{_bytes_text(estimate)}, over the limit of {_bytes_text(limit)} "
+                          "(--max-memory raises it)")
+
+
+def _bytes_text(count: int) -> str:
+    return f"{count / 2**30:.2f} GiB" if count >= 2**30 else f"{count / 2**20:.1f} MiB"

@@ -21,8 +21,6 @@ import json
 import time
 from pathlib import Path
 
-import numpy as np
-
 from app.gl.context import create_context, describe
 from app.paths import SHIPPED_SCENES, shipped_scene
 from app.renderer import Renderer
@@ -38,7 +36,7 @@ def measure(ctx, scene, frames: int, **changes) -> dict:
     try:
         renderer.run(frames + 1)  # the first frame (JIT compile, uploads) is left out
         per_pass = renderer.timers.median_ms()
-        wall = float(np.median(renderer.stats.wall_ms[1:]))
+        wall = renderer.stats.wall_ms.median(skip_first=True)
         rays = renderer.stats.rays / renderer.frame_index
     finally:
         renderer.release()

@@ -15,7 +15,7 @@ from app.output import read_exr
 from app.paths import SCENE_DIR
 
 CORNELL = str(SCENE_DIR / "cornell.toml")
-LAYERS = {"beauty": 3, "T.v_I": 4, "T.CoCg": 2, "irradiance": 3, "albedo": 3, "normal": 3,
+LAYERS = {"T.v_I": 4, "T.CoCg": 2, "irradiance": 3, "albedo": 3, "normal": 3,
           "depth": 1, "motion": 2, "position": 3, "mesh_id": 1, "normal_geometric": 3}
 
 
@@ -24,10 +24,11 @@ def test_render_writes_exr_with_every_layer_and_a_png(ctx, tmp_path, capsys) -> 
     assert main(["render", CORNELL, "-o", str(out), "--size", "24x16", "--frames", "2",
                  "--backend", "egl"]) == 0
     channels = read_exr(out)
+    assert {"R", "G", "B"} <= set(channels)  # the beauty is the default layer
     for layer, count in LAYERS.items():
         names = [n for n in channels if n.rsplit(".", 1)[0] == layer]
         assert len(names) == count, (layer, names)
-    assert channels["beauty.R"].shape == (16, 24)
+    assert channels["R"].shape == (16, 24)
     assert all(np.isfinite(c).all() for c in channels.values())
     png = Image.open(out.with_suffix(".png"))
     assert png.size == (24, 16) and png.mode == "RGB"
@@ -111,7 +112,7 @@ def test_svgf_layers_and_sequence(ctx, tmp_path) -> None:
     channels = read_exr(out)
     for layer in ("noisy", "temporal", "denoised", "variance", "history_length"):
         assert any(n.startswith(layer + ".") for n in channels), layer
-    assert channels["history_length.N"].max() == 3.0
+    assert channels["history_length.Y"].max() == 3.0
     assert sorted(p.name for p in sequence.iterdir()) == [
         f"frame_{i:04d}.{ext}" for i in range(3) for ext in ("exr", "png")]
 

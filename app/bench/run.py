@@ -73,7 +73,7 @@ def run_config(ctx, scene: Scene, size, config: Config, flicker_reference: list[
         renderer.reset_history()
         if accumulate:
             renderer.configure(settings)  # the mean restarts too
-        renderer.timers.frames.clear()
+        renderer.timers.clear()
         renderer.stats.wall_ms.clear()
         for index in range(config.frames):
             renderer.render(truth_time if config.method != "svgf" else index / fps)
@@ -81,7 +81,7 @@ def run_config(ctx, scene: Scene, size, config: Config, flicker_reference: list[
                 kept.append(renderer.read("beauty")[..., :3])
         layers = {k: v for k, (v, _) in renderer.layers().items()}
         per_pass = renderer.timers.median_ms(skip_warmup=False)
-        wall_ms = float(np.median(renderer.stats.wall_ms))
+        wall_ms = renderer.stats.wall_ms.median()
         memory = sum(t.width * t.height * t.components * (2 if t.dtype == "f2" else 4)
                      for t in renderer.pool.textures.values()) / (size[0] * size[1])
     finally:

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import ast
 import operator
-from collections.abc import Mapping
+from collections import deque
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 
 import moderngl
@@ -223,8 +224,63 @@ def groups(size: tuple[int, int]) -> tuple[int, int]:
     return (size[0] + WORKGROUP - 1) // WORKGROUP, (size[1] + WORKGROUP - 1) // WORKGROUP
 
 
+def texture_bytes(fmt: str, size: tuple[int, int]) -> int:
+    """Bytes of one texture of format `fmt` (FORMATS) at `size`."""
+    components, dtype = FORMATS[fmt]
+    per_component = 4 if dtype in ("f4", "depth") else int(dtype[1:])
+    return components * per_component * size[0] * size[1]
+
+
+def frame_bytes(passes: Iterable[Pass], size: tuple[int, int]) -> int:
+    """The textures the passes declare (outputs and history, each name once) at `size`:
+    what the frame will allocate, estimated before allocating."""
+    formats: dict[str, str] = {}
+    for p in passes:
+        for name, resource in {**p.outputs, **p.history}.items():
+            formats.setdefault(name, resource.format)
+    return sum(texture_bytes(fmt, size) for fmt in formats.values())
+
+
+# How many frames running statistics keep: a median over the last 256 frames.
+WINDOW = 256
+
+
+class RunningStat:
+    """The last WINDOW values of a per-frame measurement (bounded however long the run):
+    a list-like window with a median."""
+
+    def __init__(self, window: int = WINDOW) -> None:
+        self.values: deque[float] = deque(maxlen=window)
+        self.count = 0  # values ever added
+
+    def append(self, value: float) -> None:
+        self.values.append(value)
+        self.count += 1
+
+    def clear(self) -> None:
+        self.values.clear()
+        self.count = 0
+
+    def median(self, skip_first: bool = False) -> float:
+        """The window's median; skip_first leaves out the run's first value (shader JIT)
+        while it is still in the window and there are others."""
+        values = list(self.values)
+        if skip_first and self.count == len(values) and len(values) > 1:
+            values = values[1:]
+        return float(np.median(values)) if values else float("nan")
+
+    def __len__(self) -> int:
+        return len(self.values)
+
+    def __iter__(self) -> Iterator[float]:
+        return iter(self.values)
+
+    def __getitem__(self, index):
+        return list(self.values)[index]
+
+
 class GpuTimers:
-    """GL timer queries per pass, kept per frame (milliseconds)."""
+    """GL timer queries per pass, kept for the last WINDOW frames (milliseconds)."""
 
     # What some drivers (llvmpipe) report for a query whose result never became valid.
     _INVALID_NS = 2**32 - 1
@@ -233,7 +289,8 @@ class GpuTimers:
         self.ctx = ctx
         self._queries: dict[str, moderngl.Query] = {}
         self._used: list[str] = []
-        self.frames: list[dict[str, float]] = []
+        self.frames: deque[dict[str, float]] = deque(maxlen=WINDOW)
+        self.count = 0  # frames ever collected
 
     def measure(self, name: str) -> moderngl.Query:
         if name not in self._queries:
@@ -248,12 +305,20 @@ class GpuTimers:
             elapsed = self._queries[name].elapsed
             frame[name] = float("nan") if elapsed >= self._INVALID_NS else elapsed / 1e6
         self.frames.append(frame)
+        self.count += 1
         self._used.clear()
 
+    def clear(self) -> None:
+        """Start the statistics over (the next frame counts as a first frame)."""
+        self.frames.clear()
+        self.count = 0
+
     def median_ms(self, skip_warmup: bool = True) -> dict[str, float]:
-        """Per pass, the median over frames; the first frame (shader JIT, uploads) is left
-        out when there are others."""
-        frames = self.frames[1:] if skip_warmup and len(self.frames) > 1 else self.frames
+        """Per pass, the median over the window's frames; the run's first frame (shader
+        JIT, uploads) is left out while it is in the window and there are others."""
+        frames = list(self.frames)
+        if skip_warmup and self.count == len(frames) and len(frames) > 1:
+            frames = frames[1:]
         names = dict.fromkeys(name for frame in frames for name in frame)
         return {name: float(np.nanmedian([f.get(name, np.nan) for f in frames]))
                 for name in names}
