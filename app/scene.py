@@ -8,6 +8,7 @@ unless said otherwise. Every problem with a scene file raises SceneError with on
 from __future__ import annotations
 
 import bisect
+import io
 import logging
 import math
 import os
@@ -338,6 +339,39 @@ def _check_view(position: np.ndarray, target: np.ndarray, up: np.ndarray, where:
              f"(target - position) of {where}, got {show(up)}")
 
 
+def _closest_to_zero(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    """(w, |a + w (b - a)|) at the w in [0, 1] where the segment from a to b comes closest
+    to zero: the closest approach of a linearly interpolated vector, solved exactly."""
+    step = b - a
+    squared = float(step @ step)
+    w = 0.0 if squared == 0.0 else min(1.0, max(0.0, -float(a @ step) / squared))
+    return w, float(np.linalg.norm(a + w * step))
+
+
+def _check_path(keyframes: tuple[Keyframe, ...], up: np.ndarray, where: str) -> None:
+    """Between keyframes the camera moves linearly, so the view direction (target -
+    position) is linear too: it must not pass through zero (the camera through its
+    target) nor along `up` (no image plane) anywhere between two keys, not only at them."""
+    up_dir = up.astype(np.float64) / np.linalg.norm(up)
+    for i in range(len(keyframes) - 1):
+        before, after = keyframes[i], keyframes[i + 1]
+        view_a = (before.values[1] - before.values[0]).astype(np.float64)
+        view_b = (after.values[1] - after.values[0]).astype(np.float64)
+        scale = max(np.linalg.norm(view_a), np.linalg.norm(view_b))
+        keys = f"{key_path(where, 'keyframes')}[{i}] and [{i + 1}]"
+        w, distance = _closest_to_zero(view_a, view_b)
+        time = before.time + w * (after.time - before.time)
+        if distance <= 1e-6 * scale:
+            fail(keys, f"expected the camera's path to keep off its target, but the "
+                 f"position reaches the target at time {time:g} s")
+        w, across = _closest_to_zero(np.cross(view_a, up_dir), np.cross(view_b, up_dir))
+        time = before.time + w * (after.time - before.time)
+        view = view_a + w * (view_b - view_a)
+        if across <= 1e-6 * max(float(np.linalg.norm(view)), 1e-30):
+            fail(keys, f"expected the view direction to stay off camera.up {show(up)}, "
+                 f"but it is parallel to it at time {time:g} s")
+
+
 def _read_camera(table: dict[str, Any], where: str) -> Camera:
     check_keys(table, where, ["position", "target", "up", "fov", "near", "far", "keyframes"])
     position = read_vector(table, "position", where)
@@ -353,6 +387,7 @@ def _read_camera(table: dict[str, Any], where: str) -> Camera:
     _check_view(position, target, up, where)
     for i, key in enumerate(keyframes):
         _check_view(*key.values, up, key_path(key_path(where, "keyframes"), i))
+    _check_path(keyframes, up, where)
     return Camera(position, target, up, float(fov), float(near), float(far), keyframes)
 
 
@@ -451,6 +486,23 @@ def _one_line(error: BaseException) -> str:
     return f"{type(error).__name__}: {text}" if text else type(error).__name__
 
 
+def _trimesh_load(trimesh, path: Path):
+    """trimesh.load, with an OBJ passed as text: trimesh guesses a text file's encoding
+    with charset_normalizer (not installed), so one Latin-1 byte in a comment would fail;
+    UTF-8 is read as such, anything else as Latin-1 (every byte is a character)."""
+    if path.suffix.lower() != ".obj":
+        return trimesh.load(path, process=False)
+    data = path.read_bytes()
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        text = data.decode("latin-1")
+    if "\0" in text:
+        raise ValueError("not a Wavefront OBJ text file (it holds NUL bytes)")
+    resolver = trimesh.resolvers.FilePathResolver(str(path))
+    return trimesh.load(io.StringIO(text), file_type="obj", resolver=resolver, process=False)
+
+
 def _load_trimesh(path: Path, where: str) -> trimesh.Trimesh:
     """The file as one Trimesh: a trimesh.Scene is flattened with its node transforms."""
     import trimesh
@@ -458,7 +510,7 @@ def _load_trimesh(path: Path, where: str) -> trimesh.Trimesh:
     try:
         # process=False: trimesh would otherwise drop NaN vertices silently, and this
         # loader must report them.
-        loaded = trimesh.load(path, process=False)
+        loaded = _trimesh_load(trimesh, path)
         if isinstance(loaded, trimesh.Scene):
             loaded = loaded.to_mesh()
     except Exception as error:  # trimesh raises many kinds for malformed files
