@@ -174,8 +174,7 @@ def build_parser() -> argparse.ArgumentParser:
     view.add_argument("--frames", type=_positive,
                       help="render this many frames, then exit (with --screenshot)")
     view.add_argument("--screenshot", type=Path, help="with --frames: write the view here")
-    view.add_argument("--script", type=Path,
-                      help="JSON list of actions to run instead of the interactive loop")
+    view.add_argument("--script", type=Path, help=SCRIPT_HELP.replace("%", "%%"))
     add_flags(view.add_argument_group("settings (a scene's [render] table sets them too)"),
               VIEW_OPTIONS)
     return parser
@@ -385,6 +384,8 @@ def _script(args: argparse.Namespace) -> list[dict] | None:
         if not (isinstance(actions, list)
                 and all(isinstance(a, dict) and len(a) == 1 for a in actions)):
             raise UsageError(f"--script {args.script}: expected a list of one-key objects")
+        for index, action in enumerate(actions):
+            _check_action(f"--script {args.script}: action {index}", action)
         return actions
     if args.screenshot is not None and args.frames is None:
         raise UsageError("--screenshot: needs --frames N")
@@ -394,12 +395,63 @@ def _script(args: argparse.Namespace) -> list[dict] | None:
                                         if args.screenshot else [])
 
 
+def _is_int(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_number(value: object) -> bool:
+    return (isinstance(value, int | float) and not isinstance(value, bool)
+            and math.isfinite(value))
+
+
+# --script actions: name -> (what the value must be, a check). `tlight view --help` and
+# the README list them (SCRIPT_HELP).
+SCRIPT_ACTIONS = {
+    "frames": ("an integer >= 0 (render that many frames)",
+               lambda v: _is_int(v) and v >= 0),
+    "poll": ("a number of seconds >= 0 (render while taking real input events)",
+             lambda v: _is_number(v) and v >= 0),
+    "key": ("a key name, as the viewer's keys (\"1\", \"T\", \"space\", ...)",
+            lambda v: isinstance(v, str) and v != ""),
+    "drag": ('[button, dx, dy]: button "left" (orbit) or "middle" (pan), dx, dy in pixels',
+             lambda v: isinstance(v, list) and len(v) == 3 and v[0] in ("left", "middle")
+             and _is_number(v[1]) and _is_number(v[2])),
+    "scroll": ("a number of wheel clicks (zoom)", _is_number),
+    "resize": ("[width, height], integers in [1, 16384] (the window's new size)",
+               lambda v: isinstance(v, list) and len(v) == 2
+               and all(_is_int(x) and 1 <= x <= 16384 for x in v)),
+    "minimise": ("true or false (the 0x0 framebuffer of a minimised window)",
+                 lambda v: isinstance(v, bool)),
+    "screenshot": ("a PNG path (the view at the render size)",
+                   lambda v: isinstance(v, str) and v != ""),
+    "exr": ("an EXR path (the frame's layers)", lambda v: isinstance(v, str) and v != ""),
+    "state": ("a JSON path (the viewer's state)", lambda v: isinstance(v, str) and v != ""),
+}
+SCRIPT_HELP = ("JSON list of one-key actions run instead of the interactive loop: "
+               + "; ".join(f"{{\"{name}\": {what}}}"
+                           for name, (what, _) in SCRIPT_ACTIONS.items()))
+
+
+def _check_action(where: str, action: dict) -> None:
+    """One --script action: a known name and a value of the kind it takes."""
+    (name, value), = action.items()
+    if name not in SCRIPT_ACTIONS:
+        raise UsageError(f"{where}: unknown action {name!r}; expected one of "
+                         + ", ".join(SCRIPT_ACTIONS))
+    what, check = SCRIPT_ACTIONS[name]
+    if not check(value):
+        raise UsageError(f"{where}: {name}: expected {what}, got {json.dumps(value)}")
+
+
 def command_view(args: argparse.Namespace) -> int:
     from app.scene import load_scene
     from app.viewer.app import Viewer
 
     if not (math.isfinite(args.scale) and 0.0 < args.scale <= 1.0):
         raise UsageError(f"--scale: expected a number in (0, 1], got {args.scale}")
+    if args.size is not None and not all(1 <= side <= 16384 for side in args.size):
+        raise UsageError(f"--size {args.size[0]}x{args.size[1]}: expected each side in "
+                         "[1, 16384]")
     actions = _script(args)
     scene = load_scene(args.scene)
     settings = settings_from_args(scene.settings, args, VIEW_OPTIONS)

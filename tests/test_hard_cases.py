@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import tracemalloc
 
 import numpy as np
 import pytest
@@ -16,6 +17,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from app import tmath
+from app.passes.base import WINDOW
 from app.paths import SCENE_DIR
 from app.renderer import Renderer
 from app.scene import load_scene
@@ -445,15 +447,25 @@ def test_thousand_animated_frames_no_drift_no_growth(ctx) -> None:
         renderer.run(100)
         rss, textures = _rss_bytes(), dict(renderer.pool.textures)
         programs = len(renderer.programs._programs)
+        tracemalloc.start()
+        python_heap = tracemalloc.get_traced_memory()[0]
         for frame in range(100, 1_000):
             renderer.render(frame / settings.fps)
+        python_growth = tracemalloc.get_traced_memory()[0] - python_heap
+        tracemalloc.stop()
         growth = _rss_bytes() - rss
         final = renderer.read("irradiance")[..., :3]
         assert set(renderer.pool.textures) == set(textures)
         assert len(renderer.programs._programs) == programs
     finally:
         renderer.release()
+    # 900 frames after warm-up: Python's heap (tracemalloc: RSS is too coarse for this)
+    # grows by under 0.5 KiB per frame (the unbounded timing lists grew by about 0.55 KiB
+    # per frame; they are now windows of app/passes/base.py WINDOW frames)
     assert growth < 4 * 2**20, f"RSS grew by {growth / 2**20:.1f} MiB"
+    assert python_growth < 900 * 512, (f"Python's heap grew by {python_growth / 900:.0f} B "
+                                       "per frame")
+    assert len(renderer.timers.frames) <= WINDOW and len(renderer.stats.wall_ms) <= WINDOW
     reference = render_layers(ctx, scene, accumulate=True, frames=256, time=999 / settings.fps,
                               width=8, height=8)["irradiance"]
     assert abs(final.mean() / reference.mean() - 1) < 0.05

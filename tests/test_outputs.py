@@ -256,3 +256,40 @@ def test_version(capsys) -> None:
     with pytest.raises(SystemExit) as code:
         main(["--version"])
     assert code.value.code == 0 and capsys.readouterr().out.startswith("tlight 0.")
+
+
+# ---------------------------------------------------------------------------------------
+# tlight view: --script and --size checked before a window opens
+
+
+@pytest.mark.parametrize("script, words", [
+    ([{"drag": ["right", 1, 2]}], 'action 0: drag: expected [button, dx, dy]: button "left"'),
+    ([{"frames": 1}, {"frames": "two"}],
+     'action 1: frames: expected an integer >= 0 (render that many frames), got "two"'),
+    ([{"frames": 1.5}], "frames: expected an integer >= 0 (render that many frames), got 1.5"),
+    ([{"resize": [70]}], "resize: expected [width, height]"),
+    ([{"resize": [70, 0]}], "resize: expected [width, height]"),
+    ([{"minimise": 1}], "minimise: expected true or false"),
+    ([{"jump": 1}], "unknown action 'jump'; expected one of frames, poll"),
+])
+def test_bad_viewer_scripts_are_one_line(capsys, tmp_path, script, words) -> None:
+    import json
+
+    path = tmp_path / "script.json"
+    path.write_text(json.dumps(script))
+    line = _one_line_error(capsys, ["view", CORNELL, "--script", str(path)])
+    assert line.startswith(f"tlight: error: --script {path}: ") and words in line, line
+
+
+def test_viewer_size_is_reported_as_given(capsys) -> None:
+    line = _one_line_error(capsys, ["view", CORNELL, "--size", "100000x10"])
+    assert "--size 100000x10:" in line
+
+
+def test_view_help_lists_the_script_actions(capsys) -> None:
+    with pytest.raises(SystemExit):
+        main(["view", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    for action in ("frames", "poll", "key", "drag", "scroll", "resize", "minimise",
+                   "screenshot", "exr", "state"):
+        assert f'{{"{action}":' in text, action
