@@ -128,7 +128,9 @@ def build_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", required=True)
     render = commands.add_parser("render", help="render a scene to EXR + PNG")
     render.add_argument("scene", type=Path, help="scene TOML file")
-    render.add_argument("-o", "--output", type=Path, help="output EXR (a PNG is written beside)")
+    render.add_argument("-o", "--output", type=Path,
+                        help="output EXR; the tonemapped PNG is written beside it, both with "
+                             "one render id, the PNG renamed first and the EXR last")
     render.add_argument("--accumulate", action="store_true",
                         help="average all frames in T space at one animation time: the "
                              "converged reference of this renderer")

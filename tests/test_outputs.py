@@ -293,3 +293,57 @@ def test_view_help_lists_the_script_actions(capsys) -> None:
     for action in ("frames", "poll", "key", "drag", "scroll", "resize", "minimise",
                    "screenshot", "exr", "state"):
         assert f'{{"{action}":' in text, action
+
+
+# ---------------------------------------------------------------------------------------
+# EXR layout others read (OpenEXR's channel naming: app/output.py docstring)
+
+
+def test_exr_layout_beauty_is_the_default_layer(ctx, tmp_path) -> None:
+    out = tmp_path / "x.exr"
+    assert _render(out) == 0
+    names = set(read_exr(out))
+    assert {"R", "G", "B"} <= names and not any(n.startswith("beauty.") for n in names)
+    assert {"depth.Z", "mesh_id.Y", "variance.Y", "history_length.Y", "motion.X",
+            "normal.X", "albedo.R", "T.v_I.W", "T.CoCg.Co"} <= names
+    assert not names & {"mesh_id.id", "variance.V", "history_length.N"}
+    np.testing.assert_array_equal(read_layer(read_exr(out), "beauty")[..., 0],
+                                  read_exr(out)["R"])
+
+
+def test_read_layer_reads_the_old_layout(tmp_path) -> None:
+    import OpenEXR
+
+    old = tmp_path / "old.exr"
+    pixels = np.arange(12, dtype=np.float32).reshape(2, 2, 3)
+    channels = {f"beauty.{c}": np.ascontiguousarray(pixels[..., i]) for i, c in enumerate("RGB")}
+    channels["mesh_id.id"] = np.zeros((2, 2), np.float32)
+    OpenEXR.File({"type": OpenEXR.scanlineimage}, channels).write(str(old))
+    np.testing.assert_array_equal(read_layer(read_exr(old), "beauty"), pixels)
+    assert read_layer(read_exr(old), "mesh_id").shape == (2, 2, 1)
+
+
+def _tool(name: str) -> str | None:
+    import shutil
+
+    return shutil.which(name)
+
+
+@pytest.mark.skipif(not (_tool("exrheader") or _tool("oiiotool")),
+                    reason="neither exrheader (apt openexr) nor oiiotool (pip OpenImageIO) "
+                           "is installed")
+def test_exr_tools_read_the_layout(ctx, tmp_path) -> None:
+    out = tmp_path / "x.exr"
+    assert _render(out) == 0
+    if _tool("exrheader"):
+        header = subprocess.run(["exrheader", str(out)], capture_output=True, text=True,
+                                check=True).stdout
+        for channel in ("R", "G", "B", "depth.Z", "mesh_id.Y", "T.v_I.X"):
+            assert f"\n    {channel}, 32-bit floating-point" in header, channel
+        assert "tlightRenderId" in header and exr_render_id(out) in header
+    if _tool("oiiotool"):
+        png = tmp_path / "oiio.png"
+        subprocess.run(["oiiotool", str(out), "--ch", "R,G,B", "-o", str(png)], check=True)
+        with Image.open(png) as image:
+            pixels = np.asarray(image.convert("RGB"))
+        assert pixels.shape == (8, 8, 3) and pixels.max() > 0  # the picture, not zeros
