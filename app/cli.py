@@ -247,10 +247,11 @@ def _check_output(flag: str, exr: Path, inputs: set[Path]) -> None:
     except OSError as exc:
         raise UsageError(f"{flag} {exr}: cannot create its folder "
                          f"({exc.strerror or exc})") from None
+    probe = exr.parent / f".{exr.name}.{os.getpid()}.probe"
     try:  # the real test: create (and remove) a file where the temporaries will be
-        probe = exr.parent / f".{exr.name}.{os.getpid()}.probe"
-        probe.open("xb").close()
-        probe.unlink()
+        with _run.deferred():  # a signal here must not leave the probe behind
+            probe.open("xb").close()
+            probe.unlink()
     except OSError as exc:
         raise UsageError(f"{flag} {exr}: cannot write in {exr.parent} "
                          f"({exc.strerror or exc})") from None
@@ -312,6 +313,7 @@ def command_render(args: argparse.Namespace) -> int:
     _check_output("-o", args.output, inputs)
     if args.sequence is not None:
         _check_output("--sequence", args.sequence / "frame_0000.exr", inputs)
+    _run.check()
     ctx = create_context(args.backend)
     renderer = Renderer(ctx, scene, settings, accumulate=args.accumulate,
                         max_memory=max_memory)

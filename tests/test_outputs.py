@@ -347,3 +347,28 @@ def test_exr_tools_read_the_layout(ctx, tmp_path) -> None:
         with Image.open(png) as image:
             pixels = np.asarray(image.convert("RGB"))
         assert pixels.shape == (8, 8, 3) and pixels.max() > 0  # the picture, not zeros
+
+
+def test_a_signal_a_library_swallows_still_ends_the_run(ctx, tmp_path, capsys,
+                                                        monkeypatch) -> None:
+    """trimesh catches BaseException while it imports its optional parts, so a Ctrl-C
+    during `import trimesh` used to be lost and the render completed."""
+    import app.cli
+    import app.scene
+
+    load = app.scene.load_scene
+
+    def load_swallowing_a_sigint(path):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.1)  # the handler runs and raises here
+        except BaseException:  # as trimesh does
+            pass
+        return load(path)
+
+    monkeypatch.setattr(app.scene, "load_scene", load_swallowing_a_sigint)
+    out = tmp_path / "x.exr"
+    assert app.cli.main(["render", CORNELL, "-o", str(out), "--size", "8x8", "--quiet"]) == 130
+    assert capsys.readouterr().err.strip() == (
+        "tlight: interrupted after 0 frames; nothing written")
+    assert not out.exists()
