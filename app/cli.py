@@ -314,42 +314,43 @@ def command_render(args: argparse.Namespace) -> int:
     if args.sequence is not None:
         _check_output("--sequence", args.sequence / "frame_0000.exr", inputs)
     _run.check()
-    ctx = create_context(args.backend)
-    renderer = Renderer(ctx, scene, settings, accumulate=args.accumulate,
-                        max_memory=max_memory)
-    _run.check()
-    _crash_point("context")
-    if not args.quiet:
-        print(f"{describe(ctx)}; exposure {renderer.exposure:.4g}", file=sys.stderr)
-    start = wallclock.perf_counter()
-    progress = tqdm(total=settings.frames, desc="frames", unit="frame", disable=args.quiet,
-                    file=sys.stderr)
-
-    def frame_done(index: int) -> None:
-        _run.frames = index + 1
+    with contextlib.ExitStack() as cleanup:  # GL released on every way out
+        ctx = create_context(args.backend)
+        cleanup.callback(ctx.release)
+        renderer = Renderer(ctx, scene, settings, accumulate=args.accumulate,
+                            max_memory=max_memory)
+        cleanup.callback(renderer.release)
         _run.check()
-        progress.update(1)
-        if args.sequence is not None:
-            _write_outputs(renderer, args.sequence / f"frame_{index:04d}.exr", new_render_id())
-        _crash_point(f"frame{index}")
+        _crash_point("context")
+        if not args.quiet:
+            print(f"{describe(ctx)}; exposure {renderer.exposure:.4g}", file=sys.stderr)
+        start = wallclock.perf_counter()
+        progress = tqdm(total=settings.frames, desc="frames", unit="frame", disable=args.quiet,
+                        file=sys.stderr)
 
-    try:
-        _crash_point("start")
-        renderer.run(settings.frames, time=(args.time or 0.0) if args.accumulate else None,
-                     on_frame=frame_done)
-    finally:
-        progress.close()
-    seconds = wallclock.perf_counter() - start
-    render_id = new_render_id()
-    _crash_point("before_write")
-    png = _write_outputs(renderer, args.output, render_id)
-    _run.written = f"{args.output} and {png}"
-    _crash_point("after_write")
-    if not args.quiet:
-        print(_summary(renderer, seconds), file=sys.stderr)
-        print(f"wrote {args.output} and {png} (render id {render_id})", file=sys.stderr)
-    renderer.release()
-    ctx.release()
+        def frame_done(index: int) -> None:
+            _run.frames = index + 1
+            _run.check()
+            progress.update(1)
+            if args.sequence is not None:
+                _write_outputs(renderer, args.sequence / f"frame_{index:04d}.exr", new_render_id())
+            _crash_point(f"frame{index}")
+
+        try:
+            _crash_point("start")
+            renderer.run(settings.frames, time=(args.time or 0.0) if args.accumulate else None,
+                         on_frame=frame_done)
+        finally:
+            progress.close()
+        seconds = wallclock.perf_counter() - start
+        render_id = new_render_id()
+        _crash_point("before_write")
+        png = _write_outputs(renderer, args.output, render_id)
+        _run.written = f"{args.output} and {png}"
+        _crash_point("after_write")
+        if not args.quiet:
+            print(_summary(renderer, seconds), file=sys.stderr)
+            print(f"wrote {args.output} and {png} (render id {render_id})", file=sys.stderr)
     _run.check()
     return 0
 

@@ -38,7 +38,14 @@ def programs(ctx: moderngl.Context) -> ProgramCache:
 
 @pytest.fixture(autouse=True)
 def no_gl_error_left(request: pytest.FixtureRequest) -> None:
+    """The session context is made current before each test that uses it (a test that runs
+    `tlight render` in-process creates and releases a context of its own, after which no
+    context is current and the session's objects cannot be used), and no GL error may be
+    left pending after it."""
+    if "ctx" in request.fixturenames:
+        request.getfixturevalue("ctx").__enter__()
     yield
     if "ctx" in request.fixturenames:
         context: moderngl.Context = request.getfixturevalue("ctx")
+        context.__enter__()
         assert context.error == "GL_NO_ERROR", f"GL error left pending: {context.error}"

@@ -279,6 +279,12 @@ class RunningStat:
         return list(self.values)[index]
 
 
+def _nan_median(values: list[float]) -> float:
+    """The median of the values that are numbers; NaN (without a warning) when none is."""
+    numbers = [v for v in values if not np.isnan(v)]
+    return float(np.median(numbers)) if numbers else float("nan")
+
+
 class GpuTimers:
     """GL timer queries per pass, kept for the last WINDOW frames (milliseconds)."""
 
@@ -320,8 +326,7 @@ class GpuTimers:
         if skip_warmup and self.count == len(frames) and len(frames) > 1:
             frames = frames[1:]
         names = dict.fromkeys(name for frame in frames for name in frame)
-        return {name: float(np.nanmedian([f.get(name, np.nan) for f in frames]))
-                for name in names}
+        return {name: _nan_median([f.get(name, np.nan) for f in frames]) for name in names}
 
     def release(self) -> None:
         self._queries.clear()  # moderngl queries are freed with their context
