@@ -79,7 +79,12 @@ def test_unwritable_output_leaves_nothing(capsys, tmp_path) -> None:
     assert "file" in line
 
 
-@pytest.mark.parametrize("argv", [["--size", "abc"], ["--frames", "0"], ["--spp", "-1"]])
+@pytest.mark.parametrize("argv", [["--size", "abc"], ["--frames", "0"], ["--spp", "-1"],
+                                  # issue 14's cases, refused since the settings are declared
+                                  # once (app/settings.py): the [render] reader's bounds
+                                  ["--bounces", "99"], ["--bounces", "100000"],
+                                  ["--seed", "1099511627776"], ["--exposure", "1e300"],
+                                  ["--exposure", "1e-300"]])
 def test_bad_arguments_are_usage_errors(capsys, argv: list[str], tmp_path) -> None:
     line = _one_line_error(capsys, ["render", CORNELL, "-o", str(tmp_path / "x.exr"), *argv])
     assert line.startswith(f"tlight: error: {argv[0]}: expected ")
