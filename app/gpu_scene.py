@@ -11,6 +11,7 @@ import numpy as np
 from PIL import Image
 
 from app.bvh import build_bvh
+from app.images import rgba8_image
 from app.scene import Material, Mesh, Scene, SceneError
 from app.shared import BOUNCE_TEXTURE_MAX_SIZE, MATERIAL_KINDS
 from app.tmath import LUMA
@@ -44,7 +45,7 @@ def _luma(rgb: np.ndarray) -> float:
 
 def _read_image(path) -> Image.Image:
     try:
-        return Image.open(path).convert("RGBA")
+        return rgba8_image(path)  # 16-bit and float images scaled, not clipped
     except OSError as exc:
         raise SceneError(f"{path}: cannot read image ({exc})") from None
 

@@ -13,6 +13,7 @@ ldconfig -p | grep -q 'libGLX_mesa.so' || need+=(libgl1 libglx-mesa0)
 ldconfig -p | grep -q 'libOSMesa.so' || need+=(libosmesa6)
 command -v Xvfb >/dev/null || need+=(xvfb)
 command -v xdotool >/dev/null || need+=(xdotool)
+command -v exrheader >/dev/null || need+=(openexr)  # the EXR layout test reads headers with it
 if [ ${#need[@]} -gt 0 ]; then
     echo "setup: installing system packages: ${need[*]}"
     sudo=""; [ "$(id -u)" -eq 0 ] || sudo="sudo"
