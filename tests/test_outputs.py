@@ -324,9 +324,10 @@ def test_read_layer_reads_the_old_layout(tmp_path) -> None:
 
 
 def _tool(name: str) -> str | None:
+    """On PATH, or beside this Python (pip's OpenImageIO puts oiiotool in the venv)."""
     import shutil
 
-    return shutil.which(name)
+    return shutil.which(name) or shutil.which(name, path=str(Path(sys.executable).parent))
 
 
 @pytest.mark.skipif(not (_tool("exrheader") or _tool("oiiotool")),
@@ -336,14 +337,15 @@ def test_exr_tools_read_the_layout(ctx, tmp_path) -> None:
     out = tmp_path / "x.exr"
     assert _render(out) == 0
     if _tool("exrheader"):
-        header = subprocess.run(["exrheader", str(out)], capture_output=True, text=True,
+        header = subprocess.run([_tool("exrheader"), str(out)], capture_output=True, text=True,
                                 check=True).stdout
         for channel in ("R", "G", "B", "depth.Z", "mesh_id.Y", "T.v_I.X"):
             assert f"\n    {channel}, 32-bit floating-point" in header, channel
         assert "tlightRenderId" in header and exr_render_id(out) in header
     if _tool("oiiotool"):
         png = tmp_path / "oiio.png"
-        subprocess.run(["oiiotool", str(out), "--ch", "R,G,B", "-o", str(png)], check=True)
+        subprocess.run([_tool("oiiotool"), str(out), "--ch", "R,G,B", "-o", str(png)],
+                       check=True)
         with Image.open(png) as image:
             pixels = np.asarray(image.convert("RGB"))
         assert pixels.shape == (8, 8, 3) and pixels.max() > 0  # the picture, not zeros
