@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from app.shared import ENCODINGS, PRECISIONS, PROJECTIONS, VARIANCE_SOURCES
+from app.shared import ENCODINGS, PRECISIONS, PROJECTIONS, VARIANCE_SCALES, VARIANCE_SOURCES
 from app.toml_read import (
     NON_NEGATIVE,
     POSITIVE,
@@ -77,6 +77,9 @@ class RenderSettings:
     atrous_iterations: int = _setting(5, "a-trous steps of SVGF", bounds=Bounds(0, 8))
     variance: str = _setting("moments", "SVGF's luminance moments, or t: the document's "
                              "estimate from T", choices=VARIANCE_SOURCES, viewer_key="V")
+    variance_scale: str = _setting("mean", "the a-trous luminance stop's variance: of the "
+                                   "temporally blended mean (x 1/n, then x alpha/(2-alpha)) "
+                                   "or of one sample (SVGF's)", choices=VARIANCE_SCALES)
     alpha: float = _setting(0.2, "temporal blend floor for the signal, as in the SVGF paper",
                             bounds=Bounds(0.0, 1.0, low_open=True))
     alpha_moments: float = _setting(0.2, "temporal blend floor for the luminance moments",
@@ -86,8 +89,19 @@ class RenderSettings:
                               "normals", bounds=NON_NEGATIVE)
     sigma_l: float = _setting(4.0, "a-trous edge-stopping on luminance, scaled by the "
                               "filtered standard deviation", bounds=POSITIVE)
-    feedback: str = _setting("atrous", "the next frame's history: the first a-trous output "
-                             "(SVGF) or the temporal result", choices=("atrous", "temporal"))
+    feedback: str = _setting("temporal", "the next frame's history: the temporal result, or "
+                             "the first a-trous output (SVGF's)",
+                             choices=("temporal", "atrous"))
+    moments_reprojection: str = _setting("nearest", "the luminance moments' history: the "
+                                         "valid tap of largest bilinear weight, or the "
+                                         "bilinear mix (SVGF's)",
+                                         choices=("nearest", "bilinear"))
+    history_clamp: float = _setting(0.0, "history rectification: the reprojected history's "
+                                    "linear luma clamped to the current 3x3 mean +- this "
+                                    "many standard deviations (0: off)", bounds=NON_NEGATIVE)
+    firefly_clamp: float = _setting(0.0, "the denoiser's input sample's luma clamped to this "
+                                    "x max(history luma, 8-neighbour mean) (0: off; never "
+                                    "in --accumulate)", bounds=NON_NEGATIVE)
     poison: float = _setting(0.0, "debug: the fraction of lighting samples replaced by NaN, "
                              "+Inf or -Inf", bounds=UNIT_INTERVAL)
 

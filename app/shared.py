@@ -20,6 +20,8 @@ ENUMS: dict[str, tuple[str, ...]] = {
     "PROJECTION": ("document", "quarter", "hemisphere", "document_scale_free",
                    "hemisphere_ring"),
     "VARIANCE_SOURCE": ("moments", "t"),
+    # the a-trous guide: the variance of the temporally blended mean, or of one sample
+    "VARIANCE_SCALE": ("mean", "sample"),
     "NORMAL_MAP": ("none", "bumps", "texture"),
     # what the viewer's display.frag draws (app/viewer/display.py VIEWS pick one each)
     "DISPLAY_MODE": ("final", "signal", "albedo", "normal", "direction", "ambient_fraction",
@@ -29,6 +31,7 @@ ENUMS: dict[str, tuple[str, ...]] = {
 ENCODINGS = ENUMS["ENCODING"]
 PROJECTIONS = ENUMS["PROJECTION"]
 VARIANCE_SOURCES = ENUMS["VARIANCE_SOURCE"]
+VARIANCE_SCALES = ENUMS["VARIANCE_SCALE"]
 NORMAL_MAP_KINDS = ENUMS["NORMAL_MAP"]
 DISPLAY_MODES = ENUMS["DISPLAY_MODE"]
 PRECISIONS = ("fp16", "fp32")  # T storage; GLSL sees T_PRECISION_FP32 = 0 or 1

@@ -36,17 +36,49 @@ def _valid(q: tuple[int, int], size: tuple[int, int], depth: float, derivative: 
     return float(np.dot(normal, prev["normal_geometric"][y, x, :3])) > 0.9
 
 
+def clamp_signal_luma(v_I: np.ndarray, CoCg: np.ndarray, luma: float, low: float,
+                      high: float) -> tuple[np.ndarray, np.ndarray]:
+    """shaders/include/rectify.glsl: the whole signal scaled so its luma is in [low, high]."""
+    target = min(max(luma, low), max(low, high))
+    if not luma > 0 or target == luma:
+        return v_I, CoCg
+    return v_I * (target / luma), CoCg * (target / luma)
+
+
+def linear_luma(v_I: np.ndarray, encoding: str) -> np.ndarray:
+    """include/rectify.glsl linear_luma: Y for t and sh, the irradiance's luma for rgb."""
+    return v_I[..., :3] @ LUMA if encoding == "rgb" else v_I[..., 3]
+
+
+def _neighbours(luma: np.ndarray, linear: np.ndarray, mesh: np.ndarray, x: int,
+                y: int) -> tuple[list[float], list[float]]:
+    """The lumas and linear lumas of the 8 neighbours on the same mesh whose both are
+    finite (the temporal pass's 3x3)."""
+    h, w = luma.shape
+    taps = [(dx, dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1)
+            if (dx or dy) and 0 <= x + dx < w and 0 <= y + dy < h
+            and mesh[y + dy, x + dx] == mesh[y, x] and np.isfinite(luma[y + dy, x + dx])
+            and np.isfinite(linear[y + dy, x + dx])]
+    return ([float(luma[y + dy, x + dx]) for dx, dy in taps],
+            [float(linear[y + dy, x + dx]) for dx, dy in taps])
+
+
 def temporal_accumulate(cur: dict[str, np.ndarray], prev: dict[str, np.ndarray],
                         alpha: float, alpha_moments: float, encoding: str = "t",
-                        projection: str = DEFAULT_PROJECTION, reset: bool = False
-                        ) -> dict[str, np.ndarray]:
+                        projection: str = DEFAULT_PROJECTION, reset: bool = False,
+                        history_clamp: float = 0.0, firefly_clamp: float = 0.0,
+                        moments_nearest: bool = True) -> dict[str, np.ndarray]:
     """cur: T_noisy v_I/CoCg, linear_depth, normal_geometric, position, motion;
-    prev: T_history v_I/CoCg, moments, history_length and the previous G-buffer."""
+    prev: T_history v_I/CoCg, moments, history_length and the previous G-buffer.
+    history_clamp: the history's linear luma clamped to the current 3x3's mean +- k sigma;
+    firefly_clamp: the sample's luma to c x max(history luma, 8-neighbour mean);
+    moments_nearest: the moments of the valid bilinear tap of largest weight."""
     h, w = cur["v_I"].shape[:2]
     out_v, out_c = cur["v_I"].copy(), cur["CoCg"].copy()
     ng = cur["normal_geometric"][..., :3]
     luma = signal_luma(cur["v_I"], cur["CoCg"], ng, encoding, projection)
     moments = np.stack([luma, luma * luma], -1)
+    linear = linear_luma(cur["v_I"], encoding)
     length = np.ones((h, w))
     for y in range(h):
         for x in range(w):
@@ -66,7 +98,8 @@ def temporal_accumulate(cur: dict[str, np.ndarray], prev: dict[str, np.ndarray],
                     q = (corner[0] + ox, corner[1] + oy)
                     if weight > 0 and _valid(q, (w, h), *args):
                         taps.append((q, weight))
-            if sum(wt for _, wt in taps) < 1e-3:
+            bilinear = sum(wt for _, wt in taps) >= 1e-3
+            if not bilinear:
                 nearest = np.floor(previous).astype(int)
                 taps = [((nearest[0] + dx, nearest[1] + dy), 1.0)
                         for dy in (-1, 0, 1) for dx in (-1, 0, 1)
@@ -78,9 +111,31 @@ def temporal_accumulate(cur: dict[str, np.ndarray], prev: dict[str, np.ndarray],
                 return sum(wt * prev[name][q[1], q[0]] for q, wt in taps) / total
             n = min(float(gather("history_length")[0]) + 1.0, MAX_HISTORY)
             a, am = max(1.0 / n, alpha), max(1.0 / n, alpha_moments)
-            out_v[y, x] = gather("v_I") + (cur["v_I"][y, x] - gather("v_I")) * a
-            out_c[y, x] = gather("CoCg") + (cur["CoCg"][y, x] - gather("CoCg")) * a
-            moments[y, x] = gather("moments")[:2] + (moments[y, x] - gather("moments")[:2]) * am
+            hv, hc = gather("v_I"), gather("CoCg")
+            sv, sc, sl = cur["v_I"][y, x], cur["CoCg"][y, x], float(luma[y, x])
+            near, near_linear = _neighbours(luma, linear, cur["position"][..., 3], x, y)
+            if history_clamp > 0:
+                sy = float(linear[y, x])
+                window = near_linear + ([sy] if np.isfinite(sy) else [])
+                mean = float(np.mean(window)) if window else 0.0
+                sigma = np.sqrt(max(float(np.mean(np.square(window))) - mean ** 2, 0.0)
+                                if window else 0.0)
+                hv, hc = clamp_signal_luma(hv, hc, float(linear_luma(hv, encoding)),
+                                           mean - history_clamp * sigma,
+                                           mean + history_clamp * sigma)
+            hl = float(signal_luma(hv, hc, ng[y, x], encoding, projection))
+            if firefly_clamp > 0:
+                reference = max(hl, float(np.mean(near)) if near else 0.0)
+                sv, sc = clamp_signal_luma(sv, sc, sl, 0.0, firefly_clamp * reference)
+                sl = float(signal_luma(sv, sc, ng[y, x], encoding, projection))
+                moments[y, x] = [sl, sl * sl]
+            out_v[y, x] = hv + (sv - hv) * a
+            out_c[y, x] = hc + (sc - hc) * a
+            previous_moments = gather("moments")[:2]
+            if moments_nearest and bilinear:
+                q = max(taps, key=lambda tap: tap[1])[0]  # the first of equal weights
+                previous_moments = prev["moments"][q[1], q[0], :2]
+            moments[y, x] = previous_moments + (moments[y, x] - previous_moments) * am
             length[y, x] = n
     return {"v_I": out_v, "CoCg": out_c, "moments": moments, "history_length": length}
 

@@ -5,12 +5,13 @@ pixels, 48x48. Each encoding is scored against its own converged accumulation, w
 isolates what the denoiser loses from what the encoding loses (ALGORITHM.md section 4);
 t and sh store the same signal, so they share one accumulation projected two ways. The
 references' own noise (256 frames) is about relMSE 0.004, well below the errors checked.
-Measured here (llvmpipe, seed 0), relMSE noisy -> denoised after 32 frames:
+Measured here (llvmpipe, seed 0), relMSE noisy -> denoised after 32 frames, before
+issue 12's fixes (older projection default for the first line):
   cornell:   t 0.42 -> 0.08, sh 0.54 -> 0.07, rgb 0.52 -> 0.08 (factors 5-8)
-  normalmap: t 0.94 -> 0.57, sh 0.25 -> 0.26, rgb 0.43 -> 6.1
-On the normal-mapped floor rgb filters irradiance that already holds the bumps, so the
-edge-stopping (on geometric normals) blurs them away; t and sh filter the directional
-signal and re-project it on the shading normal at resolve.
+  normalmap: t 0.38 -> 0.51, sh 0.25 -> 0.25, rgb 0.40 -> 6.4
+On the normal-mapped floor rgb filtered irradiance that already holds the bumps, and the
+luminance stop, opened by one sample's variance, blurred them away. With the variance of
+the blended mean (issue 12): normalmap t 0.38 -> 0.25, sh 0.25 -> 0.12, rgb 0.40 -> 0.20.
 """
 
 from __future__ import annotations
@@ -61,11 +62,17 @@ def test_denoised_static_scene_is_closer_to_the_reference(ctx, references, encod
     assert denoised < noisy / 4, f"{encoding}: noisy {noisy:.4f}, denoised {denoised:.4f}"
 
 
-def test_directional_encoding_keeps_normal_map_detail(ctx, references) -> None:
-    _, t_error = _errors(ctx, references, "normalmap", "t")
-    rgb_noisy, rgb_error = _errors(ctx, references, "normalmap", "rgb")
-    assert t_error < rgb_error / 4, f"t {t_error:.3f} vs rgb {rgb_error:.3f}"
-    assert rgb_error > rgb_noisy, "rgb's blur of the bumps costs more than its noise"
+@pytest.mark.parametrize("encoding", ENCODINGS)
+def test_denoised_normal_mapped_scene_is_closer_to_the_reference(ctx, references,
+                                                                 encoding) -> None:
+    """Measured noisy -> denoised (32 frames, 48x48): before issue 12's fixes t 0.377 ->
+    0.509, sh 0.247 -> 0.249, rgb 0.397 -> 6.38 (the a-trous blurred the bumps away: its
+    luminance stop was opened by one sample's variance, not the blend's); now t 0.377 ->
+    0.254, sh 0.247 -> 0.120, rgb 0.397 -> 0.202. So t no longer beats rgb here: what
+    made rgb lose was mostly the loose stop, which this test used to assert."""
+    noisy, denoised = _errors(ctx, references, "normalmap", encoding)
+    print(f"normalmap {encoding}: noisy {noisy:.3f}, denoised {denoised:.3f}")
+    assert denoised < 0.75 * noisy, f"{encoding}: noisy {noisy:.3f}, denoised {denoised:.3f}"
 
 
 def test_camera_cut_resets_history(ctx) -> None:
@@ -83,3 +90,35 @@ def test_camera_cut_resets_history(ctx) -> None:
         assert renderer.read("history_length").max() == 1.0
     finally:
         renderer.release()
+
+
+# The animated scene (camera orbiting, issue 12): 16 denoised frames at 64x64, scored at
+# frame 15 (t = 0.5 s) against an rgb fp32 accumulation at that time (2 x 64 frames x 4
+# spp; its own noise floor, relMSE(half, half) / 4, is about 0.001). Measured (llvmpipe):
+# see ANIMATED_MEASURED. Before issue 12's fixes the denoised image was 6x WORSE than its
+# noisy input (docs/denoiser.md).
+ANIMATED = {"width": 64, "height": 64}
+ANIMATED_MARGIN = 0.9  # the denoised relMSE must be below 0.9 x the noisy input's
+
+
+@pytest.fixture(scope="module")
+def animated_truth(ctx) -> np.ndarray:
+    scene = load_scene(SCENE_DIR / "animated.toml")
+    halves = [render_layers(ctx, scene, accumulate=True, time=15 / scene.settings.fps,
+                            frames=64, spp=4, encoding="rgb", precision="fp32", seed=seed,
+                            **ANIMATED)["irradiance"] for seed in (101, 202)]
+    return 0.5 * (halves[0] + halves[1])
+
+
+@pytest.mark.parametrize("encoding", ["t", "rgb"])
+def test_denoised_moving_camera_beats_its_noisy_input(ctx, animated_truth, encoding) -> None:
+    layers = render_layers(ctx, SCENE_DIR / "animated.toml", frames=16, encoding=encoding,
+                           **ANIMATED)
+    covered = layers["mesh_id"][..., 0] >= 0
+    ref = animated_truth[covered]
+    noisy = rel_mse(layers["noisy"][covered], ref)
+    denoised = rel_mse(layers["irradiance"][covered], ref)
+    print(f"animated 64x64 {encoding}: noisy {noisy:.4f}, temporal "
+          f"{rel_mse(layers['temporal'][covered], ref):.4f}, denoised {denoised:.4f}")
+    assert denoised < ANIMATED_MARGIN * noisy, \
+        f"{encoding}: noisy {noisy:.4f}, denoised {denoised:.4f}"

@@ -402,6 +402,75 @@ def test_ambient_part_never_negative_after_storage(ctx, programs, a, b, Ya, Yb, 
         assert (np.abs(result.blend_v_I - mirror.v_I) <= allowed).all()
 
 
+def _rectify_items(rng: np.random.Generator, n: int) -> np.ndarray:
+    """Random valid T (|v| <= Y, Y from 0 and subnormal to 6e4, chroma within Y) against
+    neighbourhoods with extremes (all dark, all bright, one firefly, tiny, mixed)."""
+    Y = np.concatenate([np.zeros(n // 16), np.full(n // 16, 2.0 ** -20),
+                        10.0 ** rng.uniform(-6, np.log10(6e4), n - n // 8)])
+    rng.shuffle(Y)
+    v = _valid_T(rng.normal(size=(n, 3)), Y * rng.uniform(0, 1, n))
+    v[:, 3] = Y
+    CoCg = rng.uniform(-0.5, 0.5, (n, 2)) * Y[:, None]
+    kinds = rng.integers(0, 5, n)
+    lumas = 10.0 ** rng.uniform(-6, 4.7, (n, 9))
+    lumas[kinds == 0] = 0.0
+    lumas[kinds == 1] = 6e4 * rng.uniform(0.5, 1, (int((kinds == 1).sum()), 9))
+    lumas[kinds == 2, 1:] = 1e-3
+    lumas[kinds == 2, 0] = 5e4
+    lumas[kinds == 3] *= 1e-30
+    items = np.zeros((n, 6, 4))
+    items[:, 0] = v
+    items[:, 1, :2] = CoCg
+    items[:, 1, 2] = rng.choice([0.25, 1.0, 2.0, 8.0], n)
+    items[:, 2:5] = np.pad(lumas, ((0, 0), (0, 3))).reshape(n, 3, 4)
+    items[:, 5, :3] = rng.normal(size=(n, 3))
+    items[:, 5, :3] /= np.linalg.norm(items[:, 5, :3], axis=1, keepdims=True)
+    return items
+
+
+@pytest.mark.parametrize("projection", ["hemisphere_ring", "document"])
+@pytest.mark.parametrize("precision", PRECISIONS)
+def test_history_rectification_keeps_v_within_Y(ctx, programs, projection: str,
+                                                precision: str) -> None:
+    """The temporal pass's history clamp (include/rectify.glsl) scales v and CoCg with Y:
+    after storage |v| <= Y, Y >= 0, direction v/Y and chroma CoCg/Y as they were, and
+    (hemisphere_ring, whose luma is linear in T) the clamped luma inside the bounds."""
+    from app.shared import enum_define
+    from tests.kernels import run_t_kernel
+    n = 4096
+    items = _rectify_items(np.random.default_rng(12), n)
+    defines = {**enum_define("ENCODING", "t"), **enum_define("PROJECTION", projection)}
+    fp32 = precision == "fp32"
+    stored_v, stored_c, out = run_t_kernel(ctx, programs, "tests/rectify_cases.comp",
+                                           items, rows=1, outputs=2, fp32=fp32,
+                                           stages=(defines,))
+    v_I, CoCg = stored_v[0], stored_c[0]
+    assert np.isfinite(v_I).all() and np.isfinite(CoCg).all()
+    assert (v_I[:, 3] >= 0).all()
+    assert (np.linalg.norm(v_I[:, :3].astype(np.float32), axis=1)
+            <= v_I[:, 3].astype(np.float32)).all()
+    Y0 = items[:, 0, 3]
+    clamped = (np.abs(v_I[:, 3] - Y0) > 1e-3 * Y0)
+    assert clamped.sum() > n // 4, "the neighbourhoods must clamp many histories"
+    ok = (Y0 > 1e-2) & (v_I[:, 3] > 1e-2)  # well above fp16's subnormals
+    ulp = 4 * (2.0 ** -24 if fp32 else 2.0 ** -11)
+    direction = v_I[ok, :3] / v_I[ok, 3:] - items[ok, 0, :3] / Y0[ok, None]
+    assert np.abs(direction).max() <= 2 * ulp + 1e-6
+    chroma = CoCg[ok] / v_I[ok, 3:] - items[ok, 1, :2] / Y0[ok, None]
+    assert np.abs(chroma).max() <= 2 * ulp + 1e-6
+    if projection == "hemisphere_ring":
+        luma, low, high, after = out[:, 0, 0], out[:, 0, 1], out[:, 0, 2], out[:, 1, 0]
+        top = np.maximum(low, high)
+        # The projection's epsilons make luma non-linear in T near 0: the bounds are
+        # checked where the history and the bounds are at normal light levels.
+        lit = (luma > 1e-3) & (top > 1e-3)
+        assert lit.sum() > n // 8
+        tol = 1e-4 * np.maximum(np.abs(top), np.abs(low))
+        assert (after[lit] <= top[lit] + tol[lit]).all()
+        raised = lit & (low > 1e-3)
+        assert (after[raised] >= low[raised] - tol[raised]).all()
+
+
 # ---------------------------------------------------------------------------------------
 # 6. Long runs
 

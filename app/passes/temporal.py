@@ -49,7 +49,10 @@ class TemporalPass(Pass):
         self.ctx = ctx
         self.shader = programs.compute("temporal/temporal_accumulate.comp",
                                        signal_defines(enc, prec, settings.projection))
-        self._uniforms = {"u_alpha": settings.alpha, "u_alpha_moments": settings.alpha_moments}
+        self._uniforms = {"u_alpha": settings.alpha, "u_alpha_moments": settings.alpha_moments,
+                          "u_history_clamp": settings.history_clamp,
+                          "u_firefly_clamp": settings.firefly_clamp,
+                          "u_moments_nearest": settings.moments_reprojection == "nearest"}
         self._reset = True
 
     def begin_frame(self, pool: TexturePool, reset: bool) -> None:

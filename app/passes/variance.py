@@ -17,11 +17,15 @@ class VariancePass(Pass):
     # The document's estimate reads only T (its v_I) and the mesh id; the moments' estimate
     # reads the moments, the history length and, for its spatial fallback with edge-stopping
     # weights, the G-buffer.
+    # Scaled to the blended mean's variance, either estimate reads the history length and
+    # the blend's alpha floor.
     compiled_out = {
         "temporal_v_I": "VARIANCE_SOURCE == VARIANCE_SOURCE_MOMENTS",
-        **dict.fromkeys(("u_sigma_n", "u_sigma_z", "moments_in", "history_length_in",
-                         "gb_linear_depth", "gb_normal_geometric"),
-                        "VARIANCE_SOURCE == VARIANCE_SOURCE_T")}
+        **dict.fromkeys(("u_sigma_n", "u_sigma_z", "moments_in", "gb_linear_depth",
+                         "gb_normal_geometric"), "VARIANCE_SOURCE == VARIANCE_SOURCE_T"),
+        "u_alpha": "VARIANCE_SCALE == VARIANCE_SCALE_SAMPLE",
+        "history_length_in": "VARIANCE_SOURCE == VARIANCE_SOURCE_T and "
+                             "VARIANCE_SCALE == VARIANCE_SCALE_SAMPLE"}
 
     def __init__(self, ctx: moderngl.Context, programs: ProgramCache,
                  settings: RenderSettings, source: str = "T_temporal",
@@ -34,14 +38,16 @@ class VariancePass(Pass):
         self.ctx = ctx
         self.shader = programs.compute("variance/variance_estimate.comp", {
             **signal_defines(enc, prec, settings.projection),
-            **enum_define("VARIANCE_SOURCE", settings.variance)})
+            **enum_define("VARIANCE_SOURCE", settings.variance),
+            **enum_define("VARIANCE_SCALE", settings.variance_scale)})
         gbuffer = {"linear_depth": "rg32f", "normal_geometric": "rgba16f", "position": "rgba32f"}
         self.declare_reads(
             {"temporal_v_I": f"{source}.v_I", "moments_in": "moments",
              "history_length_in": "history_length", **{f"gb_{name}": name for name in gbuffer}},
             {**signal_inputs(source, enc, prec), "moments": "rg32f",
              "history_length": "r32f", **gbuffer})
-        self._uniforms = {"u_sigma_n": settings.sigma_n, "u_sigma_z": settings.sigma_z}
+        self._uniforms = {"u_sigma_n": settings.sigma_n, "u_sigma_z": settings.sigma_z,
+                          "u_alpha": settings.alpha}
 
     def run(self, pool: TexturePool, frame: FrameState) -> None:
         set_uniforms(self.shader, self._uniforms, self.compiled_out)

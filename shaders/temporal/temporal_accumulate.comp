@@ -4,9 +4,17 @@
 // The history is reprojected with motion vectors through the 2x2 bilinear taps that pass
 // the depth / normal / mesh tests (a 3x3 search if none does); alpha = max(1/n, alpha_min).
 // Weights are never negative, so |v| <= Y survives the blend.
+// Before the blend (include/rectify.glsl, both off at 0): the history is clamped to the
+// current 3x3 neighbourhood's linear luma mean +- u_history_clamp standard deviations, and
+// this frame's sample to u_firefly_clamp x the larger of the history's luma and the mean
+// luma of its 8 neighbours (only where there is history: --accumulate never runs this pass).
+// The moments come from the valid tap of largest bilinear weight (u_moments_nearest): a
+// bilinear mix of moments across a lighting edge is variance w (1 - w) (l_a - l_b)^2 that
+// no sample has, and it opens the a-trous luminance stop along the edge (docs/denoiser.md).
 layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 #include "include/t_storage.glsl"
 #include "include/signal_io.glsl"
+#include "include/rectify.glsl"
 
 uniform sampler2D current_v_I;
 uniform sampler2D current_CoCg;
@@ -32,6 +40,9 @@ layout(r32f) writeonly uniform image2D out_history_length;
 uniform float u_alpha;
 uniform float u_alpha_moments;
 uniform bool u_reset;          // camera cut or resize: every pixel starts over
+uniform float u_history_clamp; // k of mean +- k sigma (0: off)
+uniform float u_firefly_clamp; // c of the sample's luma <= c x reference (0: off)
+uniform bool u_moments_nearest;
 
 // Can the previous frame's pixel q stand in for this pixel's surface?
 bool history_valid(ivec2 q, float depth, float depth_derivative, vec3 normal, float mesh) {
@@ -51,13 +62,32 @@ void main() {
     T current = fetch_signal(current_v_I, current_CoCg, pixel);
     vec3 ng = texelFetch(gb_normal_geometric, pixel, 0).xyz;
     float l = signal_luma(current, ng);
-    vec2 sample_moments = vec2(l, l * l);
 
     float mesh = texelFetch(gb_position, pixel, 0).w;
+    // The current frame's 8 neighbours on the same surface: luma sum and sum of squares.
+    float neighbour_sum = 0.0, neighbour_linear = 0.0, neighbour_squares = 0.0;
+    float neighbours = 0.0;
+    if ((u_history_clamp > 0.0 || u_firefly_clamp > 0.0) && mesh > 0.0)
+        for (int dy = -1; dy <= 1; ++dy)
+            for (int dx = -1; dx <= 1; ++dx) {
+                ivec2 q = pixel + ivec2(dx, dy);
+                if ((dx == 0 && dy == 0) || any(lessThan(q, ivec2(0)))
+                    || any(greaterThanEqual(q, size))
+                    || texelFetch(gb_position, q, 0).w != mesh) continue;
+                T tap = fetch_signal(current_v_I, current_CoCg, q);
+                float lq = signal_luma(tap, texelFetch(gb_normal_geometric, q, 0).xyz);
+                float yq = linear_luma(tap);
+                if (isnan(lq) || isinf(lq) || isnan(yq) || isinf(yq)) continue;  // poison
+                neighbour_sum += lq;
+                neighbour_linear += yq;
+                neighbour_squares += yq * yq;
+                neighbours += 1.0;
+            }
     vec2 depth = texelFetch(gb_linear_depth, pixel, 0).xy;
     T history = init_T();
     vec2 moments = vec2(0.0);
-    float length_sum = 0.0, weight_sum = 0.0;
+    float length_sum = 0.0, weight_sum = 0.0, largest = 0.0;
+    vec2 nearest_moments = vec2(0.0);
     if (!u_reset && mesh > 0.0) {
         vec2 previous = vec2(pixel) + 0.5 + texelFetch(gb_motion, pixel, 0).xy;
         vec2 base = previous - 0.5;
@@ -69,7 +99,9 @@ void main() {
             float w = (offset.x == 1 ? f.x : 1.0 - f.x) * (offset.y == 1 ? f.y : 1.0 - f.y);
             if (w <= 0.0 || !history_valid(q, depth.x, depth.y, ng, mesh)) continue;
             accumulate_T(history, fetch_signal(history_v_I, history_CoCg, q), w);
-            moments += w * texelFetch(history_moments, q, 0).xy;
+            vec2 m = texelFetch(history_moments, q, 0).xy;
+            moments += w * m;
+            if (w > largest) { largest = w; nearest_moments = m; }
             length_sum += w * texelFetch(history_length_in, q, 0).x;
             weight_sum += w;
         }
@@ -89,14 +121,35 @@ void main() {
     }
     float history_length = 1.0;
     T blended = current;
+    vec2 sample_moments = vec2(l, l * l);
     if (weight_sum >= 1e-3) {
         float inverse = 1.0 / weight_sum;
         history = scaleT(history, inverse);
+        if (u_history_clamp > 0.0) {
+            float y = linear_luma(current);
+            float yc = isnan(y) || isinf(y) ? 0.0 : y, nc = yc == y ? 1.0 : 0.0;
+            float mean = (neighbour_linear + yc) / max(neighbours + nc, 1.0);
+            float sigma = sqrt(max((neighbour_squares + yc * yc) / max(neighbours + nc, 1.0)
+                                   - mean * mean, 0.0));
+            history = clamp_signal_luma(history, linear_luma(history),
+                                        mean - u_history_clamp * sigma,
+                                        mean + u_history_clamp * sigma);
+        }
+        float history_luma = signal_luma(history, ng);
+        if (u_firefly_clamp > 0.0) {
+            float reference = max(history_luma, neighbour_sum / max(neighbours, 1.0));
+            current = clamp_signal_luma(current, l, 0.0, u_firefly_clamp * reference);
+            l = signal_luma(current, ng);
+            sample_moments = vec2(l, l * l);
+        }
         history_length = min(length_sum * inverse + 1.0, MAX_HISTORY);
         float alpha = max(1.0 / history_length, u_alpha);
         float alpha_m = max(1.0 / history_length, u_alpha_moments);
         blended = mix_T(history, current, alpha);
-        sample_moments = mix(moments * inverse, sample_moments, alpha_m);
+        // (the 3x3 search's taps weigh alike: there the mean of its taps stays)
+        vec2 previous_moments = u_moments_nearest && largest > 0.0 ? nearest_moments
+                                                                    : moments * inverse;
+        sample_moments = mix(previous_moments, sample_moments, alpha_m);
     }
     T stored = storable_T(blended);
     imageStore(out_v_I, pixel, stored.v_I);

@@ -4,6 +4,10 @@
 //      edge-aware spatial estimate while the history is shorter than 4 frames.
 //   1: the document's estimate from T alone (ALGORITHM.md section 5), on the averaged T:
 //      D = Y^2 - |v|^2, a lower bound on the trace of the sample covariance.
+// Both estimate the spread of ONE sample; the a-trous filters the temporally blended signal,
+// whose variance is lower. VARIANCE_SCALE_MEAN scales the estimate to that of the blend
+// (issue 12, docs/denoiser.md): for n frames of i.i.d. samples the running mean's 1/n, and
+// once the blend's floor alpha is reached, the exponential average's alpha / (2 - alpha).
 layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 #include "include/t_storage.glsl"
 #include "include/signal_io.glsl"
@@ -20,6 +24,19 @@ layout(r32f) writeonly uniform image2D out_variance;
 
 uniform float u_sigma_n;
 uniform float u_sigma_z;
+uniform float u_alpha;  // the temporal blend's floor (the signal's, not the moments')
+
+// The blended mean's variance per unit of one sample's variance, after n frames.
+float blend_variance_factor(float n) {
+#if VARIANCE_SCALE == VARIANCE_SCALE_MEAN
+    n = max(n, 1.0);
+    return 1.0 / n >= u_alpha ? 1.0 / n : u_alpha / (2.0 - u_alpha);
+#elif VARIANCE_SCALE == VARIANCE_SCALE_SAMPLE
+    return 1.0;
+#else
+#error unknown VARIANCE_SCALE (app/shared.py ENUMS names the values)
+#endif
+}
 
 float document_variance(T mean) {
     return max(mean.v_I.w * mean.v_I.w - dot(mean.v_I.xyz, mean.v_I.xyz), 0.0);
@@ -70,6 +87,9 @@ void main() {
         }
 #else
 #error unknown VARIANCE_SOURCE (app/shared.py ENUMS names the values)
+#endif
+#if VARIANCE_SCALE == VARIANCE_SCALE_MEAN
+        variance *= blend_variance_factor(texelFetch(history_length_in, pixel, 0).x);
 #endif
     }
     imageStore(out_variance, pixel, vec4(isnan(variance) || isinf(variance) ? 0.0 : variance));

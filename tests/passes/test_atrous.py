@@ -71,10 +71,12 @@ def test_document_variance_pass_matches_numpy(ctx) -> None:
     rng = np.random.default_rng(7)
     gbuffer = _gbuffer(rng)
     v_I, CoCg = _signal(rng)
-    s = dataclasses.replace(RenderSettings(), precision="fp32", variance="t")
+    s = dataclasses.replace(RenderSettings(), precision="fp32", variance="t",
+                            variance_scale="sample")
     variance = VariancePass(ctx, ProgramCache(ctx), s)
     pool = harness.allocate(ctx, SIZE, variance)
-    # The document's estimate reads only v_I and the mesh id (the pass declares no more).
+    # The document's estimate of one sample reads only v_I and the mesh id (the pass
+    # declares no more; scaled to the blend's, it reads the history length too).
     assert set(variance.inputs) == {"T_temporal.v_I", "position"}
     harness.run(pool, variance, {"T_temporal.v_I": v_I, "position": gbuffer["position"]})
     expected = np.where(gbuffer["position"][..., 3] > 0, tmath.variance_estimate(v_I), 0)
@@ -83,19 +85,30 @@ def test_document_variance_pass_matches_numpy(ctx) -> None:
     pool.release()
 
 
-def test_moment_variance_uses_temporal_moments_once_history_is_long(ctx) -> None:
+@pytest.mark.parametrize(("scale", "history", "factor"),
+                         [("sample", 8.0, 1.0),
+                          ("mean", 4.0, 1 / 4),           # n < 1/alpha: the mean of n
+                          ("mean", 8.0, 0.2 / (2 - 0.2)),  # the EMA's alpha / (2 - alpha)
+                          ("mean", 64.0, 0.2 / (2 - 0.2))])
+def test_moment_variance_uses_temporal_moments_once_history_is_long(
+        ctx, scale: str, history: float, factor: float) -> None:
+    """After 4 frames, E[l^2] - E[l]^2 of the moments: one sample's variance ("sample"),
+    or that of the blended mean (alpha = 0.2) the a-trous filters ("mean")."""
     rng = np.random.default_rng(8)
     gbuffer = _gbuffer(rng)
     v_I, CoCg = _signal(rng)
     m1 = rng.uniform(0.5, 1.0, SIZE[::-1])
     moments = np.stack([m1, m1 ** 2 + rng.uniform(0.0, 0.3, m1.shape)], -1)
-    s = dataclasses.replace(RenderSettings(), precision="fp32", variance="moments")
+    s = dataclasses.replace(RenderSettings(), precision="fp32", variance="moments",
+                            variance_scale=scale, alpha=0.2)
     variance = VariancePass(ctx, ProgramCache(ctx), s)
     pool = harness.allocate(ctx, SIZE, variance)
     assert "T_temporal.v_I" not in variance.inputs  # the moments stand for the signal
     harness.run(pool, variance, {"moments": moments,
-                                 "history_length": np.full((*SIZE[::-1], 1), 8.0), **gbuffer})
-    expected = np.where(gbuffer["position"][..., 3] > 0, moments[..., 1] - m1 ** 2, 0)
+                                 "history_length": np.full((*SIZE[::-1], 1), history),
+                                 **gbuffer})
+    expected = np.where(gbuffer["position"][..., 3] > 0,
+                        (moments[..., 1] - m1 ** 2) * factor, 0)
     np.testing.assert_allclose(harness.read(pool, "variance")[..., 0], expected, rtol=1e-4,
                                atol=1e-6)
     pool.release()

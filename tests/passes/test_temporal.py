@@ -69,11 +69,23 @@ def _run(ctx, current: dict, previous: dict, reset: bool = False, **settings):
     return out
 
 
-@pytest.mark.parametrize("reset", [False, True])
-def test_temporal_blend_matches_numpy(ctx, reset: bool) -> None:
+@pytest.mark.parametrize(("reset", "history_clamp", "firefly_clamp", "moments"),
+                         [(False, 0.0, 0.0, "nearest"), (True, 0.0, 0.0, "nearest"),
+                          (False, 0.0, 0.0, "bilinear"), (False, 1.0, 0.0, "nearest"),
+                          (False, 0.0, 1.5, "nearest"), (False, 0.5, 1.2, "bilinear")])
+def test_temporal_blend_matches_numpy(ctx, reset: bool, history_clamp: float,
+                                      firefly_clamp: float, moments: str) -> None:
     current, previous = _scene_images(np.random.default_rng(1))
-    gpu = _run(ctx, current, previous, reset=reset, alpha=0.2, alpha_moments=0.3)
-    ref = reference.temporal_accumulate(current, previous, 0.2, 0.3, reset=reset)
+    gpu = _run(ctx, current, previous, reset=reset, alpha=0.2, alpha_moments=0.3,
+               history_clamp=history_clamp, firefly_clamp=firefly_clamp,
+               moments_reprojection=moments)
+    ref = reference.temporal_accumulate(current, previous, 0.2, 0.3, reset=reset,
+                                        history_clamp=history_clamp,
+                                        firefly_clamp=firefly_clamp,
+                                        moments_nearest=moments == "nearest")
+    if history_clamp or firefly_clamp:  # the clamps act on this data
+        plain = reference.temporal_accumulate(current, previous, 0.2, 0.3)
+        assert np.abs(plain["v_I"] - ref["v_I"]).max() > 1e-2
     for key in ("v_I", "CoCg", "moments", "history_length"):
         np.testing.assert_allclose(gpu[key], ref[key], rtol=1e-5, atol=1e-5, err_msg=key)
 
@@ -89,12 +101,14 @@ def test_disocclusion_restarts_history(ctx) -> None:
     assert (gpu["history_length"][0, 0] > 1.0)
 
 
-def test_non_finite_input_never_enters_history(ctx) -> None:
+@pytest.mark.parametrize("clamps", [0.0, 1.0])
+def test_non_finite_input_never_enters_history(ctx, clamps: float) -> None:
+    """Also with both clamps on: a non-finite neighbour is left out of the 3x3."""
     current, previous = _scene_images(np.random.default_rng(3))
     current["v_I"][1, 1] = [np.nan, 0, 0, 1]
     current["v_I"][4, 6] = [0, 0, 0, np.inf]
     current["CoCg"][7, 9] = [-np.inf, 0]
-    gpu = _run(ctx, current, previous)
+    gpu = _run(ctx, current, previous, history_clamp=clamps, firefly_clamp=clamps)
     for key in ("v_I", "CoCg", "moments"):
         assert np.isfinite(gpu[key]).all(), key
     assert (gpu["v_I"][1, 1] == 0).all() and (gpu["v_I"][4, 6] == 0).all()

@@ -1,0 +1,102 @@
+"""Issue 12's criteria on the denoiser as it is now, per stage (a trimmed denoiser_stages.py).
+
+At --size (128) against the cached rgb fp32 truths of scripts/denoiser_stages.py
+(out/denoiser_stages/, rendered there if missing): the animated scene (camera moving,
+16 frames, scored at frame 15) and Sponza (static, 16 and 64 frames), for t/hemisphere_ring
+(the default) and rgb. Per run: relMSE of the noisy input, the temporal result and the
+output after each a-trous step 0..4 (steps 1..4 by the numpy mirror of atrous_step.comp
+from the GPU's T_temporal and variance: exact while the history does not depend on the
+steps, i.e. feedback = temporal; the GPU's 5-step output is scored too), by region (all,
+shadow, lit, disoccluded) and the shadow's luma ratio. Criteria printed per run: final <=
+0.5 x noisy, max over steps k of final(k) / final(k - 1) <= 1.05 (k = 1..5 against the
+temporal result for k = 0), and Sponza's final at 64 frames below 16.
+
+    cd /work/wt-svgf && PYTHONPATH=. /work/main/.venv/bin/python scripts/svgf_after.py \
+        [--out docs/denoiser/after.json] [--set name=value ...] [--only animated]
+
+--set changes a setting for every run (e.g. --set feedback=atrous --set history_clamp=0
+measures the "before"). ~2 minutes on 2 shared cores with the truths cached.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from app.gl.context import create_context
+from app.metrics import rel_mse
+from app.scene import load_scene
+from scripts.denoiser_stages import atrous_chain, regions, render, score, truth
+
+CONFIGS = (("t", "hemisphere_ring"), ("rgb", "hemisphere_ring"))
+
+
+def _value(text: str):
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
+def measure(ctx, name: str, frames: int, moving: bool, size: int, changes: dict) -> dict:
+    scene = load_scene(f"assets/scenes/{name}.toml")
+    time = 15 / scene.settings.fps
+    tr = truth(ctx, name, scene, time, size, 128, 4)
+    t_rgb = 0.5 * (tr["half_a"] + tr["half_b"])
+    cov = tr["covered"]
+    out = {}
+    for encoding, projection in CONFIGS:
+        fr = render(ctx, scene, frames, None if moving else time, width=size, height=size,
+                    encoding=encoding, projection=projection, **changes)
+        hist = fr.raw["history_length"][..., 0]
+        masks = regions(t_rgb, cov, hist)
+        rows = {"noisy": score(fr.stage["T_noisy"], t_rgb, masks),
+                "temporal": score(fr.stage["T_temporal"], t_rgb, masks)}
+        chain, _ = atrous_chain(fr, fr.settings.atrous_iterations, fr.settings)
+        for i, img in enumerate(chain):
+            rows[f"step {i}"] = score(img, t_rgb, masks)
+        rows["final (gpu)"] = score(fr.stage["final"], t_rgb, masks)
+        if chain:
+            rows["numpy vs gpu final (relMSE)"] = rel_mse(chain[-1][cov],
+                                                          fr.stage["final"][cov])
+        seq = [rows["temporal"]["all"]] + [rows[f"step {i}"]["all"] for i in range(len(chain))]
+        rows["criteria"] = {
+            "final / noisy": rows["final (gpu)"]["all"] / rows["noisy"]["all"],
+            "max step ratio": max((b / a for a, b in zip(seq, seq[1:], strict=False)),
+                                  default=1.0)}
+        out[f"{encoding}/{projection}"] = rows
+        print(name, frames, encoding, json.dumps(
+            {k: (v["all"] if isinstance(v, dict) and "all" in v else v)
+             for k, v in rows.items()}, default=float), flush=True)
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--size", type=int, default=128)
+    parser.add_argument("--out", type=Path)
+    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
+    parser.add_argument("--only", choices=("animated", "sponza"))
+    args = parser.parse_args()
+    changes = {k: _value(v) for k, v in (s.split("=", 1) for s in args.set)}
+    ctx = create_context("auto")
+    result: dict = {"size": args.size, "changes": changes}
+    runs = [("animated", 16, True), ("sponza", 16, False), ("sponza", 64, False)]
+    for name, frames, moving in runs:
+        if args.only and name != args.only:
+            continue
+        result[f"{name}/{frames}"] = measure(ctx, name, frames, moving, args.size, changes)
+    if "sponza/16" in result and "sponza/64" in result:
+        result["sponza 64 / 16 final"] = {
+            c: result["sponza/64"][c]["final (gpu)"]["all"]
+            / result["sponza/16"][c]["final (gpu)"]["all"] for c in result["sponza/16"]}
+        print("sponza 64/16", json.dumps(result["sponza 64 / 16 final"]))
+    if args.out:
+        args.out.write_text(json.dumps(result, indent=1, default=float))
+
+
+if __name__ == "__main__":
+    main()
