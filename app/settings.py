@@ -75,6 +75,9 @@ class RenderSettings:
                              choices=ENCODINGS, viewer_key="T")
     denoise: str = _setting("svgf", "denoiser", choices=("svgf", "none"), viewer_key="N")
     atrous_iterations: int = _setting(5, "a-trous steps of SVGF", bounds=Bounds(0, 8))
+    atrous_max_spacing: int = _setting(1, "the largest tap spacing of an a-trous step: step i "
+                                       "uses min(2^i, this); 1 filters 5x5 at spacing 1 "
+                                       "every step", bounds=Bounds(1, 128))
     variance: str = _setting("moments", "SVGF's luminance moments, or t: the document's "
                              "estimate from T", choices=VARIANCE_SOURCES, viewer_key="V")
     variance_scale: str = _setting("mean", "the a-trous luminance stop's variance: of the "

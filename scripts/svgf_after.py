@@ -55,7 +55,9 @@ def measure(ctx, name: str, frames: int, moving: bool, size: int, changes: dict)
         masks = regions(t_rgb, cov, hist)
         rows = {"noisy": score(fr.stage["T_noisy"], t_rgb, masks),
                 "temporal": score(fr.stage["T_temporal"], t_rgb, masks)}
-        chain, _ = atrous_chain(fr, fr.settings.atrous_iterations, fr.settings)
+        chain, _ = atrous_chain(fr, fr.settings.atrous_iterations, fr.settings,
+                                steps=[min(1 << i, fr.settings.atrous_max_spacing)
+                                       for i in range(fr.settings.atrous_iterations)])
         for i, img in enumerate(chain):
             rows[f"step {i}"] = score(img, t_rgb, masks)
         rows["final (gpu)"] = score(fr.stage["final"], t_rgb, masks)

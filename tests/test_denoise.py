@@ -10,8 +10,9 @@ issue 12's fixes (older projection default for the first line):
   cornell:   t 0.42 -> 0.08, sh 0.54 -> 0.07, rgb 0.52 -> 0.08 (factors 5-8)
   normalmap: t 0.38 -> 0.51, sh 0.25 -> 0.25, rgb 0.40 -> 6.4
 On the normal-mapped floor rgb filtered irradiance that already holds the bumps, and the
-luminance stop, opened by one sample's variance, blurred them away. With the variance of
-the blended mean (issue 12): normalmap t 0.38 -> 0.25, sh 0.25 -> 0.12, rgb 0.40 -> 0.20.
+luminance stop, opened by one sample's variance, blurred them away. With issue 12's
+fixes (variance of the blended mean, spacing 1): normalmap t 0.38 -> 0.070, sh 0.25 ->
+0.049, rgb 0.40 -> 0.25.
 """
 
 from __future__ import annotations
@@ -68,11 +69,19 @@ def test_denoised_normal_mapped_scene_is_closer_to_the_reference(ctx, references
     """Measured noisy -> denoised (32 frames, 48x48): before issue 12's fixes t 0.377 ->
     0.509, sh 0.247 -> 0.249, rgb 0.397 -> 6.38 (the a-trous blurred the bumps away: its
     luminance stop was opened by one sample's variance, not the blend's); now t 0.377 ->
-    0.254, sh 0.247 -> 0.120, rgb 0.397 -> 0.202. So t no longer beats rgb here: what
-    made rgb lose was mostly the loose stop, which this test used to assert."""
+    0.070, sh 0.247 -> 0.049, rgb 0.397 -> 0.247. t still beats rgb 3.5x (it was 12x,
+    mostly from rgb's loose stop, and the old test asked for 4x)."""
     noisy, denoised = _errors(ctx, references, "normalmap", encoding)
     print(f"normalmap {encoding}: noisy {noisy:.3f}, denoised {denoised:.3f}")
     assert denoised < 0.75 * noisy, f"{encoding}: noisy {noisy:.3f}, denoised {denoised:.3f}"
+
+
+def test_directional_encoding_keeps_normal_map_detail(ctx, references) -> None:
+    """rgb filters irradiance that holds the bumps, which its edge stops (on geometric
+    normals) blur; t filters the direction and projects it on the shading normal."""
+    _, t_error = _errors(ctx, references, "normalmap", "t")
+    _, rgb_error = _errors(ctx, references, "normalmap", "rgb")
+    assert t_error < rgb_error / 2.5, f"t {t_error:.3f} vs rgb {rgb_error:.3f}"
 
 
 def test_camera_cut_resets_history(ctx) -> None:
@@ -94,11 +103,11 @@ def test_camera_cut_resets_history(ctx) -> None:
 
 # The animated scene (camera orbiting, issue 12): 16 denoised frames at 64x64, scored at
 # frame 15 (t = 0.5 s) against an rgb fp32 accumulation at that time (2 x 64 frames x 4
-# spp; its own noise floor, relMSE(half, half) / 4, is about 0.001). Measured (llvmpipe):
-# see ANIMATED_MEASURED. Before issue 12's fixes the denoised image was 6x WORSE than its
-# noisy input (docs/denoiser.md).
+# spp). Measured (llvmpipe) noisy -> temporal -> denoised: t 0.153 -> 0.078 -> 0.108, rgb
+# 0.153 -> 0.078 -> 0.108 (0.70x); before issue 12's fixes the denoised image was 1.7x
+# WORSE than its noisy input (t 0.259, rgb 0.263; at 128x128 6.5x, docs/denoiser.md).
 ANIMATED = {"width": 64, "height": 64}
-ANIMATED_MARGIN = 0.9  # the denoised relMSE must be below 0.9 x the noisy input's
+ANIMATED_MARGIN = 0.8  # the denoised relMSE must be below 0.8 x the noisy input's
 
 
 @pytest.fixture(scope="module")
@@ -122,3 +131,19 @@ def test_denoised_moving_camera_beats_its_noisy_input(ctx, animated_truth, encod
           f"{rel_mse(layers['temporal'][covered], ref):.4f}, denoised {denoised:.4f}")
     assert denoised < ANIMATED_MARGIN * noisy, \
         f"{encoding}: noisy {noisy:.4f}, denoised {denoised:.4f}"
+
+
+def test_clamps_act_on_the_denoiser_never_on_accumulate(ctx) -> None:
+    """The firefly clamp and the history clamp live in the temporal pass, which
+    --accumulate does not run: its image (and T) is bit-identical with them on, so it stays
+    unbiased. On the denoised path they do change the image."""
+    scene = load_scene(SCENE_DIR / "cornell.toml")
+    small = {"width": 16, "height": 16, "frames": 4}
+    on = {"firefly_clamp": 1.0, "history_clamp": 0.5}
+    plain = render_layers(ctx, scene, accumulate=True, **small)
+    clamped = render_layers(ctx, scene, accumulate=True, **small, **on)
+    for layer in ("beauty", "irradiance", "T.v_I", "T.CoCg"):
+        np.testing.assert_array_equal(plain[layer], clamped[layer], err_msg=layer)
+    plain = render_layers(ctx, scene, **small)
+    clamped = render_layers(ctx, scene, **small, **on)
+    assert np.abs(plain["irradiance"] - clamped["irradiance"]).max() > 1e-3

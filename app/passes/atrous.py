@@ -28,8 +28,9 @@ class AtrousStep(Pass):
         self.ctx = ctx
         self.shader = programs.compute("atrous/atrous_step.comp",
                                        signal_defines(enc, prec, settings.projection))
-        self._uniforms = {"u_step": 1 << iteration, "u_sigma_z": settings.sigma_z,
-                          "u_sigma_n": settings.sigma_n, "u_sigma_l": settings.sigma_l}
+        self._uniforms = {"u_step": min(1 << iteration, settings.atrous_max_spacing),
+                          "u_sigma_z": settings.sigma_z, "u_sigma_n": settings.sigma_n,
+                          "u_sigma_l": settings.sigma_l}
 
     def run(self, pool: TexturePool, frame: FrameState) -> None:
         set_uniforms(self.shader, self._uniforms)

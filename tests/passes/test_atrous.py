@@ -46,7 +46,8 @@ def test_atrous_step_matches_numpy(ctx, encoding: str, projection: str, step: in
     v_I, CoCg = _signal(rng)
     variance = rng.uniform(0.0, 0.5, SIZE[::-1])
     s = dataclasses.replace(RenderSettings(), precision="fp32", encoding=encoding,
-                            projection=projection, sigma_z=1.0, sigma_n=128.0, sigma_l=4.0)
+                            projection=projection, sigma_z=1.0, sigma_n=128.0, sigma_l=4.0,
+                            atrous_max_spacing=128)  # SVGF's 2^i spacing
     iteration = step.bit_length() - 1
     atrous = AtrousStep(ctx, ProgramCache(ctx), s, iteration, "in", "out", "var_in", "var_out")
     pool = harness.allocate(ctx, SIZE, atrous)
@@ -65,6 +66,18 @@ def test_atrous_step_matches_numpy(ctx, encoding: str, projection: str, step: in
     out = harness.read(pool, "out.v_I")
     assert (np.linalg.norm(out[..., :3], axis=-1) <= out[..., 3] * (1 + 1e-5)).all()
     pool.release()
+
+
+def test_max_spacing_caps_the_step(ctx) -> None:
+    """atrous_max_spacing (default 1, issue 12): step i spaces its taps min(2^i, it)."""
+    s = RenderSettings()
+    programs = ProgramCache(ctx)
+    steps = [AtrousStep(ctx, programs, s, i, "in", "out", "a", "b")._uniforms["u_step"]
+             for i in range(5)]
+    assert steps == [min(1 << i, s.atrous_max_spacing) for i in range(5)] == [1] * 5
+    s = dataclasses.replace(s, atrous_max_spacing=4)
+    assert [AtrousStep(ctx, programs, s, i, "in", "out", "a", "b")._uniforms["u_step"]
+            for i in range(5)] == [1, 2, 4, 4, 4]
 
 
 def test_document_variance_pass_matches_numpy(ctx) -> None:

@@ -118,6 +118,7 @@ REACHES = {
     "sigma_z": (2.0, {("variance", "u_sigma_z"), ("atrous", "u_sigma_z")}),
     "sigma_n": (64.0, {("variance", "u_sigma_n"), ("atrous", "u_sigma_n")}),
     "sigma_l": (8.0, {("atrous", "u_sigma_l")}),
+    "atrous_max_spacing": (16, {("atrous", "u_step")}),
     "poison": (0.5, {("lighting", "POISON"), ("lighting", "u_poison")}),
 }
 
