@@ -729,6 +729,7 @@ def test_any_size_renders_with_correct_edges(ctx, size: tuple[int, int]) -> None
                   f"{last.source}.CoCg", last.variance_source, "linear_depth",
                   "normal_geometric", "position")}
         output = harness.read(pool, f"{last.target}.v_I")
+        step = last._uniforms["u_step"]  # min(16, atrous_max_spacing)
     finally:
         renderer.release()
     border = np.zeros(size[::-1], bool)
@@ -737,5 +738,5 @@ def test_any_size_renders_with_correct_edges(ctx, size: tuple[int, int]) -> None
     gbuffer = {k: inputs[k] for k in ("linear_depth", "normal_geometric", "position")}
     expected, _, _ = reference.atrous_step(
         inputs[f"{last.source}.v_I"], inputs[f"{last.source}.CoCg"][..., :2],
-        inputs[last.variance_source][..., 0], gbuffer, 16, 1.0, 128.0, 4.0, only=border)
+        inputs[last.variance_source][..., 0], gbuffer, step, 1.0, 128.0, 4.0, only=border)
     np.testing.assert_allclose(output[border], expected[border], rtol=1e-3, atol=2e-3)

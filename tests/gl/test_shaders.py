@@ -17,6 +17,7 @@ from app.shared import (
     MAX_HISTORY,
     NORMAL_MAP_KINDS,
     PROJECTIONS,
+    VARIANCE_SCALES,
     VARIANCE_SOURCES,
     WORKGROUP_SIZE,
 )
@@ -99,6 +100,10 @@ _UNKNOWN_ENUM_VALUES = {
     "VARIANCE_SOURCE": (("variance/variance_estimate.comp",),
                         {**_SIGNAL, "ENCODING": 0, "VARIANCE_SOURCE": len(VARIANCE_SOURCES)},
                         "variance/variance_estimate.comp"),
+    "VARIANCE_SCALE": (("variance/variance_estimate.comp",),
+                       {**_SIGNAL, "ENCODING": 0, "VARIANCE_SOURCE": 0,
+                        "VARIANCE_SCALE": len(VARIANCE_SCALES)},
+                       "variance/variance_estimate.comp"),
     "NORMAL_MAP": (("gbuffer/gbuffer.vert", "gbuffer/gbuffer.frag"),
                    {"MOTION_VECTORS": 0, "ALBEDO_TEXTURE": 0, "NORMAL_MAP": len(NORMAL_MAP_KINDS)},
                    "gbuffer/gbuffer.frag"),
