@@ -109,11 +109,16 @@ REACHES = {
     "precision": ("fp32", {(p, "T_PRECISION_FP32") for p in _SIGNAL_PASSES}),
     "encoding": ("sh", {(p, "ENCODING") for p in _SIGNAL_PASSES}),
     "variance": ("t", {("variance", "VARIANCE_SOURCE")}),
-    "alpha": (0.5, {("temporal", "u_alpha")}),
+    "alpha": (0.5, {("temporal", "u_alpha"), ("variance", "u_alpha")}),
+    "variance_scale": ("sample", {("variance", "VARIANCE_SCALE")}),
+    "moments_reprojection": ("bilinear", {("temporal", "u_moments_nearest")}),
+    "history_clamp": (3.5, {("temporal", "u_history_clamp")}),
+    "firefly_clamp": (17.0, {("temporal", "u_firefly_clamp")}),
     "alpha_moments": (0.5, {("temporal", "u_alpha_moments")}),
     "sigma_z": (2.0, {("variance", "u_sigma_z"), ("atrous", "u_sigma_z")}),
     "sigma_n": (64.0, {("variance", "u_sigma_n"), ("atrous", "u_sigma_n")}),
     "sigma_l": (8.0, {("atrous", "u_sigma_l")}),
+    "atrous_max_spacing": (16, {("atrous", "u_step")}),
     "poison": (0.5, {("lighting", "POISON"), ("lighting", "u_poison")}),
 }
 
