@@ -136,7 +136,7 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
         Effect("normal maps", scene.has_normal_maps, "a material has a normal map: detail "
                "normals in the G-buffer" if scene.has_normal_maps else "no normal maps"),
         Effect("motion vectors", scene.animated or interactive,
-               "camera or mesh keyframes: reprojection needs them" if scene.animated
+               "camera, mesh or light keyframes: reprojection needs them" if scene.animated
                else "interactive camera (viewer): reprojection needs them" if interactive
                else "nothing moves: no motion-vector work"),
     )

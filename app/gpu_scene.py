@@ -11,7 +11,7 @@ import numpy as np
 from PIL import Image
 
 from app.bvh import build_bvh
-from app.scene import Material, Mesh, Scene, SceneError
+from app.scene import Material, Mesh, QuadLight, Scene, SceneError, SphereLight
 from app.shared import BOUNCE_TEXTURE_MAX_SIZE, MATERIAL_KINDS
 from app.tmath import LUMA
 
@@ -33,9 +33,23 @@ class GpuMesh:
     one_sided_emitter: bool      # quad lights emit only on their front face
     albedo_texture: moderngl.Texture | None = None
     normal_texture: moderngl.Texture | None = None
+    light: QuadLight | SphereLight | None = None  # the area light this geometry draws
 
     def model_at(self, time: float) -> np.ndarray:
-        return np.eye(4) if self.source is None else self.source.transform.matrix_at(time)
+        """Object to world; light geometry is world space at the light's static position
+        and is translated by how far its keyframes moved it."""
+        if self.source is not None:
+            return self.source.transform.matrix_at(time)
+        model = np.eye(4)
+        if self.light is not None:
+            model[:3, 3] = self.light.offset_at(time)
+        return model
+
+    def emission_at(self, time: float) -> np.ndarray:
+        """The emission the G-buffer draws: a light's radiance at `time` (keyframes)."""
+        if self.light is not None:
+            return self.light.radiance_at(time)
+        return self.material.emission
 
 
 def _luma(rgb: np.ndarray) -> float:
@@ -70,8 +84,9 @@ def _icosphere(radius: float) -> trimesh.Trimesh:
 
 
 def _light_meshes(scene: Scene) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, bool,
-                                               np.ndarray]]:
-    """Rasterisable geometry of the lights: (positions, normals, indices, one-sided, radiance)."""
+                                               QuadLight | SphereLight]]:
+    """Rasterisable geometry of the lights at their static positions: (positions, normals,
+    indices, one-sided, the light)."""
     out = []
     for quad in scene.quad_lights:
         c, u, v = quad.corner, quad.edge_u, quad.edge_v
@@ -79,12 +94,12 @@ def _light_meshes(scene: Scene) -> list[tuple[np.ndarray, np.ndarray, np.ndarray
         normal = np.cross(u, v)
         normals = np.repeat((normal / np.linalg.norm(normal))[None], 4, axis=0)
         out.append((positions, normals.astype(np.float32),
-                    np.array([[0, 1, 2], [0, 2, 3]], np.uint32), True, quad.radiance))
+                    np.array([[0, 1, 2], [0, 2, 3]], np.uint32), True, quad))
     for sphere in scene.sphere_lights:
         ico = _icosphere(float(sphere.radius))
         out.append(((ico.vertices + sphere.center).astype(np.float32),
                     ico.vertex_normals.astype(np.float32), ico.faces.astype(np.uint32), False,
-                    sphere.radiance))
+                    sphere))
     return out
 
 
@@ -113,14 +128,16 @@ class GpuScene:
             self.meshes.append(self._upload_mesh(index, mesh))
         self._light_geometry = _light_meshes(scene)
         self._add_light_geometry()
-        self.materials = ctx.buffer(self._material_block())
-        self.lights = ctx.buffer(self._light_block())
+        self.materials = ctx.buffer(self._material_block(0.0))
+        self.lights = ctx.buffer(self._light_block(0.0))
+        self._lights_time = 0.0
         self.extent = self._scene_extent()
         self.bvh_nodes: moderngl.Buffer | None = None
         self.bvh_triangles: moderngl.Buffer | None = None
         self.bvh_uvs: moderngl.Buffer | None = None  # only where albedo_layer is not empty
         self._bvh_time: float | None = None
-        self.animated_geometry = any(m.transform.animated for m in scene.meshes)
+        self.animated_geometry = (any(m.transform.animated for m in scene.meshes)
+                                  or scene.lights_animated)
         self.triangle_count = 0
 
     # --- rasterisation -------------------------------------------------------------------
@@ -172,13 +189,13 @@ class GpuScene:
         return self._albedo_layers
 
     def _add_light_geometry(self) -> None:
-        for positions, normals, indices, one_sided, radiance in self._light_geometry:
+        for positions, normals, indices, one_sided, light in self._light_geometry:
             material = Material(name="light", albedo=np.zeros(3, np.float32),
-                                emission=np.asarray(radiance, np.float32), albedo_texture=None,
-                                normal_map=None)
+                                emission=np.asarray(light.radiance, np.float32),
+                                albedo_texture=None, normal_map=None)
             self.meshes.append(GpuMesh(len(self.meshes), material,
                                        *self._buffers(positions, normals, None, indices),
-                                       None, one_sided))
+                                       None, one_sided, light=light))
 
     def sky_uniforms(self) -> dict[str, tuple]:
         sky = self.scene.sky
@@ -188,7 +205,7 @@ class GpuScene:
                 "u_sky_ground": tuple(sky.ground)}
 
     # --- ray tracing ---------------------------------------------------------------------
-    def _material_block(self) -> bytes:
+    def _material_block(self, time: float) -> bytes:
         """Per material index: (albedo, MATERIAL_KIND_SURFACE), (emission, albedo texture's
         layer in albedo_layers or -1); then one row per area light, in the light buffer's
         order: (0, MATERIAL_KIND_LIGHT), (radiance, -1). A ray that hits a light stops
@@ -198,32 +215,35 @@ class GpuScene:
         rows = [np.concatenate([[*m.albedo, surface],
                                 [*m.emission, float(self.albedo_layer.get(i, -1))]])
                 for i, m in enumerate(self.scene.materials)]
-        rows += [np.concatenate([[0.0, 0.0, 0.0, light], [*radiance, -1.0]])
-                 for *_, radiance in self._light_geometry]
+        rows += [np.concatenate([[0.0, 0.0, 0.0, light], [*area.radiance_at(time), -1.0]])
+                 for *_, area in self._light_geometry]
         return np.asarray(rows or [np.zeros(8)], np.float32).tobytes()
 
     def light_material(self, light: int) -> int:
         """The material row of area light `light` (quads first, then spheres)."""
         return len(self.scene.materials) + light
 
-    def area_light_power(self) -> np.ndarray:
-        quads = [_luma(q.radiance) * np.linalg.norm(np.cross(q.edge_u, q.edge_v))
+    def area_light_power(self, time: float = 0.0) -> np.ndarray:
+        quads = [_luma(q.radiance_at(time)) * np.linalg.norm(np.cross(q.edge_u, q.edge_v))
                  for q in self.scene.quad_lights]
-        spheres = [_luma(s.radiance) * 4.0 * np.pi * s.radius ** 2
+        spheres = [_luma(s.radiance_at(time)) * 4.0 * np.pi * s.radius ** 2
                    for s in self.scene.sphere_lights]
         return np.maximum(np.array(quads + spheres, np.float64), 1e-12)
 
-    def _light_block(self) -> bytes:
-        """Area lights, quads first: 4 vec4 each (see shaders/include/lights.glsl)."""
-        power = self.area_light_power()
+    def _light_block(self, time: float) -> bytes:
+        """Area lights at `time` (their keyframes), quads first: 4 vec4 each (see
+        shaders/include/lights.glsl)."""
+        power = self.area_light_power(time)
         cdf = np.cumsum(power) / power.sum() if len(power) else power
         rows = []
         for i, q in enumerate(self.scene.quad_lights):
             area = np.linalg.norm(np.cross(q.edge_u, q.edge_v))
-            rows.append([*q.corner, area, *q.edge_u, 0, *q.edge_v, 0, *q.radiance, cdf[i]])
+            rows.append([*q.position_at(time), area, *q.edge_u, 0, *q.edge_v, 0,
+                         *q.radiance_at(time), cdf[i]])
         offset = len(self.scene.quad_lights)
         for i, s in enumerate(self.scene.sphere_lights):
-            rows.append([*s.center, s.radius, 0, 0, 0, 0, 0, 0, 0, 0, *s.radiance, cdf[offset + i]])
+            rows.append([*s.position_at(time), s.radius, 0, 0, 0, 0, 0, 0, 0, 0,
+                         *s.radiance_at(time), cdf[offset + i]])
         if rows:
             rows[-1][-1] = 1.0  # guard the last bin against rounding
         return np.asarray(rows or [np.zeros(16)], np.float32).tobytes()
@@ -246,8 +266,8 @@ class GpuScene:
             world = mesh.positions.astype(np.float64) @ m[:3, :3].T + m[:3, 3]
             tris.append(world[mesh.indices])
             materials.append(np.full(len(mesh.indices), mesh.material, np.int32))
-        for light, (positions, _, indices, _, _) in enumerate(self._light_geometry):
-            tris.append(positions.astype(np.float64)[indices])
+        for light, (positions, _, indices, _, area) in enumerate(self._light_geometry):
+            tris.append((positions.astype(np.float64) + area.offset_at(time))[indices])
             materials.append(np.full(len(indices), self.light_material(light), np.int32))
         if not tris:
             return np.zeros((0, 3, 3), np.float32), np.zeros(0, np.int32)
@@ -261,6 +281,15 @@ class GpuScene:
         uvs += [np.zeros((len(indices), 3, 2), np.float32)
                 for _, _, indices, _, _ in self._light_geometry]
         return np.concatenate(uvs).astype(np.float32) if uvs else np.zeros((0, 3, 2), np.float32)
+
+    def update_lights(self, time: float) -> None:
+        """The lights buffer and the lights' material rows at `time`, where lights have
+        keyframes (written only when the time changed)."""
+        if not self.scene.lights_animated or self._lights_time == time:
+            return
+        self.lights.write(self._light_block(time))
+        self.materials.write(self._material_block(time))
+        self._lights_time = time
 
     def update_bvh(self, time: float) -> None:
         """Build the BVH once, or again each frame when geometry is animated."""

@@ -145,21 +145,66 @@ class Mesh:
     transform: Transform
 
 
+def _step(keyframes: tuple[Keyframe, ...], time: float, part: int) -> np.ndarray:
+    """Value `part` of the last keyframe at or before `time` (the first one's before it):
+    a step, so that a light switches on or off at an instant rather than fading."""
+    times = [key.time for key in keyframes]
+    i = max(bisect.bisect_right(times, time) - 1, 0)
+    return keyframes[i].values[part].astype(np.float64)
+
+
+class _AnimatedLight:
+    """Light keyframes hold (position, radiance): the position (a quad's corner, a sphere's
+    centre) moves linearly between keys, the radiance steps (app/scene.py _step)."""
+
+    keyframes: tuple[Keyframe, ...]
+    radiance: np.ndarray
+
+    @property
+    def animated(self) -> bool:
+        return bool(self.keyframes)
+
+    def _position(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def position_at(self, time: float) -> np.ndarray:
+        if not self.keyframes:
+            return self._position().astype(np.float64)
+        return _interpolate(self.keyframes, time)[0]
+
+    def offset_at(self, time: float) -> np.ndarray:
+        """How far the light moved from its static position (its geometry's translation)."""
+        return self.position_at(time) - self._position().astype(np.float64)
+
+    def radiance_at(self, time: float) -> np.ndarray:
+        if not self.keyframes:
+            return self.radiance.astype(np.float64)
+        return _step(self.keyframes, time, 1)
+
+
 @dataclass(frozen=True, eq=False)
-class QuadLight:
+class QuadLight(_AnimatedLight):
     """A one-sided parallelogram emitting on the side of normalize(cross(edge_u, edge_v))."""
 
     corner: np.ndarray
     edge_u: np.ndarray
     edge_v: np.ndarray
     radiance: np.ndarray
+    keyframes: tuple[Keyframe, ...] = ()  # values (corner, radiance); >= 2 or none
+
+    def _position(self) -> np.ndarray:
+        return self.corner
 
 
 @dataclass(frozen=True, eq=False)
-class SphereLight:
+class SphereLight(_AnimatedLight):
     center: np.ndarray
     radius: float
     radiance: np.ndarray
+    keyframes: tuple[Keyframe, ...] = ()  # values (center, radiance); >= 2 or none
+
+    def _position(self) -> np.ndarray:
+        return self.center
 
 
 @dataclass(frozen=True, eq=False)
@@ -232,7 +277,13 @@ class Scene:
 
     @property
     def animated(self) -> bool:
-        return self.camera.animated or any(mesh.transform.animated for mesh in self.meshes)
+        return (self.camera.animated or any(mesh.transform.animated for mesh in self.meshes)
+                or self.lights_animated)
+
+    @property
+    def lights_animated(self) -> bool:
+        """A light moves or changes radiance (its keyframes)."""
+        return any(light.animated for light in (*self.quad_lights, *self.sphere_lights))
 
     @property
     def triangle_count(self) -> int:
@@ -571,22 +622,36 @@ def _read_mesh(table: dict[str, Any], where: str, base: Path,
 
 
 def _read_quad_light(table: dict[str, Any], where: str) -> QuadLight:
-    check_keys(table, where, ["type", "corner", "edge_u", "edge_v", "radiance"])
+    check_keys(table, where, ["type", "corner", "edge_u", "edge_v", "radiance", "keyframes"])
     edge_u = read_vector(table, "edge_u", where)
     edge_v = read_vector(table, "edge_v", where)
     normal = np.cross(edge_u.astype(np.float64), edge_v.astype(np.float64))
     if np.linalg.norm(normal) <= 1e-12 * np.linalg.norm(edge_u) * np.linalg.norm(edge_v):
         fail(where, f"edge_u {show(edge_u)} and edge_v {show(edge_v)} "
              f"span zero area; expected two non-parallel, non-zero edges")
-    return QuadLight(read_vector(table, "corner", where), edge_u, edge_v,
-                     read_vector(table, "radiance", where, bounds=NON_NEGATIVE))
+    corner = read_vector(table, "corner", where)
+    radiance = read_vector(table, "radiance", where, bounds=NON_NEGATIVE)
+    return QuadLight(corner, edge_u, edge_v, radiance,
+                     _read_light_keyframes(table, where, "corner", corner, radiance))
 
 
 def _read_sphere_light(table: dict[str, Any], where: str) -> SphereLight:
-    check_keys(table, where, ["type", "center", "radius", "radiance"])
-    return SphereLight(read_vector(table, "center", where),
-                       float(read_number(table, "radius", where, POSITIVE)),
-                       read_vector(table, "radiance", where, bounds=NON_NEGATIVE))
+    check_keys(table, where, ["type", "center", "radius", "radiance", "keyframes"])
+    center = read_vector(table, "center", where)
+    radiance = read_vector(table, "radiance", where, bounds=NON_NEGATIVE)
+    return SphereLight(center, float(read_number(table, "radius", where, POSITIVE)), radiance,
+                       _read_light_keyframes(table, where, "center", center, radiance))
+
+
+def _read_light_keyframes(table: dict[str, Any], where: str, position_key: str,
+                          position: np.ndarray, radiance: np.ndarray) -> tuple[Keyframe, ...]:
+    """A light's [[lights.keyframes]]: its position key (corner or center) and radiance,
+    each defaulting to the light's static value."""
+    return _read_keyframes(table, where, {
+        position_key: partial(read_vector, key=position_key, default=position),
+        "radiance": partial(read_vector, key="radiance", bounds=NON_NEGATIVE,
+                            default=radiance),
+    })
 
 
 _LIGHT_READERS = {"quad": _read_quad_light, "sphere": _read_sphere_light}

@@ -24,6 +24,9 @@ EXPECTED = {
                   {"NUM_AREA_LIGHTS": 1, "NUM_QUAD_LIGHTS": 0, "HAS_SUN": 0, "HAS_SKY": 1}),
     "animated": ({"sun", "sky", "motion vectors"},
                  {"HAS_SUN": 1, "HAS_SKY": 1, "BOUNCES": 0}),
+    # only lights and a mesh move (the camera is static): motion vectors all the same
+    "dynamic": ({"area lights", "sky", "motion vectors"},
+                {"NUM_AREA_LIGHTS": 2, "NUM_QUAD_LIGHTS": 1, "HAS_SUN": 0, "BOUNCES": 0}),
 }
 SVGF_FRAME = ("gbuffer", "lighting", "temporal", "variance",
               *(f"atrous[{i}]" for i in range(5)), "resolve")

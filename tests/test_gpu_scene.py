@@ -92,3 +92,80 @@ def test_light_sampling_picks_lights_by_power(ctx, tmp_path) -> None:
     chi_square = float(np.sum((counts - expected) ** 2 / expected))
     assert chi_square < 13.8, (counts, expected)
     np.testing.assert_allclose(picks[:, 1], share[index], rtol=1e-5)
+
+
+# A floor, a pillar, and a sphere light that moves from x = -2 to x = +2 behind it over one
+# second; a quad light, overhead, that switches off at t = 0.5 s.
+MOVING_LIGHT = """
+[render]
+size = [32, 32]
+bounces = 0
+[camera]
+position = [0.0, 6.0, 0.01]
+target = [0.0, 0.0, 0.0]
+fov = 60.0
+[materials.grey]
+albedo = [0.5, 0.5, 0.5]
+[[meshes]]
+primitive = "plane"
+size = [8.0, 8.0]
+material = "grey"
+[[meshes]]
+primitive = "box"
+size = [0.4, 1.5, 0.4]
+translate = [0.0, 0.75, 0.0]
+material = "grey"
+[[lights]]
+type = "sphere"
+center = [-2.0, 1.0, 0.0]
+radius = 0.1
+radiance = [200.0, 200.0, 200.0]
+[[lights.keyframes]]
+time = 0.0
+[[lights.keyframes]]
+time = 1.0
+center = [2.0, 1.0, 0.0]
+[[lights]]
+type = "quad"
+corner = [2.5, 3.0, 2.5]
+edge_u = [0.5, 0.0, 0.0]
+edge_v = [0.0, 0.0, 0.5]
+radiance = [50.0, 50.0, 50.0]
+[[lights.keyframes]]
+time = 0.0
+[[lights.keyframes]]
+time = 0.5
+radiance = [0.0, 0.0, 0.0]
+"""
+
+
+def test_a_moving_light_moves_its_shadow_and_its_geometry(ctx, tmp_path) -> None:
+    """The pillar's shadow lies on the side away from the light: right of it at t = 0,
+    left of it at t = 1 (the lights buffer follows the keyframes), the light's triangles in
+    the BVH move with it, and the switched-off quad's material row has zero radiance."""
+    from tests.helpers import render_layers
+
+    scene = load_scene(write_scene(tmp_path, MOVING_LIGHT))
+    gpu = GpuScene(ctx, scene)
+    try:
+        (start, _), (end, _) = gpu.world_triangles(0.0), gpu.world_triangles(1.0)
+        n_sphere = len(start) - len(scene.meshes[0].indices) - len(scene.meshes[1].indices) - 2
+        sphere = slice(len(start) - n_sphere, len(start))  # quads first, then spheres
+        np.testing.assert_allclose(end[sphere] - start[sphere], np.broadcast_to(
+            [4.0, 0.0, 0.0], start[sphere].shape), atol=1e-5)
+        rows = np.frombuffer(gpu.materials.read(), np.float32).reshape(-1, 8)
+        assert rows[gpu.light_material(0), 4:7].min() > 0  # the quad: quads come first
+        gpu.update_lights(0.75)
+        rows = np.frombuffer(gpu.materials.read(), np.float32).reshape(-1, 8)
+        np.testing.assert_array_equal(rows[gpu.light_material(0), 4:7], 0.0)
+    finally:
+        gpu.release()
+    means = []
+    for time in (0.0, 1.0):
+        irradiance = render_layers(ctx, scene, accumulate=True, time=time, frames=16,
+                                   denoise="none")["irradiance"][..., 1]
+        row = irradiance[12:20]  # a band through the pillar (image x = world x)
+        means.append((row[:, 2:12].mean(), row[:, 20:30].mean()))
+    (left0, right0), (left1, right1) = means
+    assert right0 < 0.6 * left0  # light at -x: the shadow falls to +x
+    assert left1 < 0.6 * right1

@@ -379,6 +379,17 @@ BAD_INPUT = {
     "missing light type": (_delete("sky.type"), "sky.type: missing required key"),
     "sphere subdivisions": (_set("meshes[2].subdivisions", 2), "meshes[2].subdivisions: "
                             "expected an integer in [3, 512], got 2"),
+    "one light keyframe": (_set("lights[0].keyframes", [{"time": 0.0}]),
+                           "lights[0].keyframes: expected at least 2 keyframes, got 1"),
+    "quad keyframe with a sphere's key": (
+        _set("lights[1].keyframes", [{"time": 0.0}, {"time": 1.0, "center": [0, 3, 0]}]),
+        "lights[1].keyframes[1].center: unknown key"),
+    "negative keyframe radiance": (
+        _set("lights[0].keyframes", [{"time": 0.0}, {"time": 1.0, "radiance": [1, -1, 1]}]),
+        "lights[0].keyframes[1].radiance: expected"),
+    "light keyframe times decreasing": (
+        _set("lights[0].keyframes", [{"time": 1.0}, {"time": 0.5}]),
+        "lights[0].keyframes[1].time: expected a time greater"),
 }
 
 
@@ -604,6 +615,39 @@ def test_loaded_keyframes_inherit_static_parts(tmp_path: Path) -> None:
     sphere = scene.meshes[2].transform
     np.testing.assert_allclose(sphere.matrix_at(1.0)[:3, 3], [0.5, 2, 0])
     np.testing.assert_allclose(np.diag(sphere.matrix_at(1.0))[:3], [1.5, 1.5, 1.5])
+
+
+def test_light_keyframes_move_linearly_and_step_radiance(tmp_path: Path) -> None:
+    """A light's position (sphere centre, quad corner) interpolates like a mesh's; its
+    radiance steps: the value of the last key at or before the time, so a light switches
+    off at an instant. Keys inherit the light's static values; a light that changes makes
+    the scene animated (motion vectors)."""
+    document = base_document()
+    document["camera"].pop("keyframes")
+    document["meshes"][2].pop("keyframes")
+    document["lights"][0]["keyframes"] = [{"time": 0.0},
+                                          {"time": 2.0, "center": [3, 3, 1]}]
+    document["lights"][1]["keyframes"] = [{"time": 0.0},
+                                          {"time": 1.0, "radiance": [0, 0, 0]}]
+    scene = load_scene(write_scene(tmp_path, document))
+    sphere, quad = scene.sphere_lights[0], scene.quad_lights[0]
+    assert scene.animated and scene.lights_animated and sphere.animated and quad.animated
+    np.testing.assert_allclose(sphere.position_at(1.0), [2, 3, 1])
+    np.testing.assert_allclose(sphere.offset_at(1.0), [1, 0, 0])
+    np.testing.assert_allclose(sphere.radiance_at(1.5), [10, 10, 10])
+    np.testing.assert_allclose(quad.position_at(0.5), [0, 3, 0])
+    np.testing.assert_allclose(quad.radiance_at(0.999), [5, 5, 5])
+    np.testing.assert_allclose(quad.radiance_at(1.0), [0, 0, 0])
+    np.testing.assert_allclose(quad.radiance_at(9.0), [0, 0, 0])
+    np.testing.assert_allclose(quad.radiance_at(-1.0), [5, 5, 5])
+
+
+def test_dynamic_scene(shipped: dict[str, Scene]) -> None:
+    scene = shipped["dynamic"]
+    assert scene.animated and not scene.camera.animated and scene.lights_animated
+    assert scene.meshes[2].transform.animated
+    quad = scene.quad_lights[0]
+    assert quad.radiance_at(0.79).any() and not quad.radiance_at(0.8).any()
 
 
 def test_readme_example_loads(tmp_path: Path) -> None:

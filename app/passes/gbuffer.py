@@ -89,7 +89,7 @@ class GBufferPass(Pass):
             "u_normal_matrix": gl_matrix(np.linalg.inv(model[:3, :3]).T),
             "u_view": gl_matrix(view.view), "u_view_projection": gl_matrix(view.view_projection),
             "u_camera_position": tuple(view.position), "u_albedo": tuple(material.albedo),
-            "u_emission": tuple(material.emission),
+            "u_emission": tuple(mesh.emission_at(frame.time)),
             "u_one_sided_emitter": mesh.one_sided_emitter, "u_mesh_id": float(mesh.mesh_id),
             "u_viewport": size}
         if self.motion_vectors:

@@ -120,6 +120,7 @@ class LightingPass(Pass):
 
     def run(self, pool: TexturePool, frame: FrameState) -> None:
         self.scene.update_bvh(frame.time)
+        self.scene.update_lights(frame.time)
         while (truncated := self._dispatch(pool, frame)) > 0:
             if self.chunk_samples == 1:
                 raise SampleBudgetError(
