@@ -62,8 +62,10 @@ class PassSpec:
 
 
 # What the passes with fixed inputs and outputs read and write, for --explain.
-_FIXED_INPUTS = {"gbuffer": "scene", "lighting": "G-buffer, scene"}
-_FIXED_OUTPUTS = {"gbuffer": "G-buffer", "resolve": "beauty, irradiance"}
+_FIXED_INPUTS = {"gbuffer": "scene", "lighting": "G-buffer, scene",
+                 "gradient": "gradient_luma (lighting), last frame's"}
+_FIXED_OUTPUTS = {"gbuffer": "G-buffer", "resolve": "beauty, irradiance",
+                  "gradient": "asvgf_alpha (temporal)"}
 
 
 @dataclass(frozen=True)
@@ -141,6 +143,7 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
                else "nothing moves: no motion-vector work"),
     )
     stochastic = direct_sources
+    gradients = asvgf_gradients(settings, accumulate) and direct_sources
     lighting_defines = {
         "NUM_QUAD_LIGHTS": n_quads,
         "NUM_AREA_LIGHTS": n_quads + n_spheres,
@@ -151,8 +154,12 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
         "BOUNCE_TEXTURES": int(bounce_textures),
         "HEMISPHERE_RAYS": int(hemisphere and direct_sources),
         "SPP": settings.spp,
-        **signal_defines(settings.encoding, settings.precision),
+        # the gradient samples' luma is the temporal pass's (signal_luma): it projects
+        **signal_defines(settings.encoding, settings.precision,
+                         settings.projection if gradients else None),
         "POISON": int(settings.poison > 0.0),
+        # A-SVGF's re-shaded gradient samples: only where the temporal pass uses them
+        "GRADIENT_SAMPLES": int(gradients),
     }
     if settings.variance == "t" and settings.encoding == "rgb":
         raise PlanError("--variance t: needs --encoding t or sh (rgb has no direction)")
@@ -193,6 +200,11 @@ def _passes(settings: RenderSettings, stochastic: bool, accumulate: bool,
     return tuple(passes)
 
 
+def asvgf_gradients(settings: RenderSettings, accumulate: bool) -> bool:
+    """Whether the frame has A-SVGF's gradient pass: --temporal asvgf on the denoised path."""
+    return settings.temporal == "asvgf" and settings.denoise == "svgf" and not accumulate
+
+
 def default_jitter(settings: RenderSettings, accumulate: bool) -> bool:
     """Pixel-area sampling (a jittered G-buffer) by default only in --accumulate of rgb,
     whose box-filtered mean is exact. T holds one surface's light: where a pixel's area
@@ -219,7 +231,12 @@ def _svgf(settings: RenderSettings) -> list[PassSpec]:
     the temporal output is the history."""
     iterations = settings.atrous_iterations
     from_first = settings.feedback == "atrous" and iterations > 0
-    steps = [PassSpec("temporal", "temporal", source="T_noisy", target="T_temporal",
+    # A-SVGF: the temporal gradients (from the lighting pass's re-shaded samples) give the
+    # temporal pass its per-pixel blend floor.
+    gradient = ([PassSpec("gradient", "gradient", params={"strata": "3x3"})]
+                if settings.temporal == "asvgf" else [])
+    steps = [*gradient,
+             PassSpec("temporal", "temporal", source="T_noisy", target="T_temporal",
                       history_source="T_feedback" if from_first else "T_temporal"),
              PassSpec("variance", "variance", source="T_temporal", variance_target="variance")]
     for i in range(iterations):

@@ -223,17 +223,25 @@ class GpuScene:
         """The material row of area light `light` (quads first, then spheres)."""
         return len(self.scene.materials) + light
 
-    def area_light_power(self, time: float = 0.0) -> np.ndarray:
-        quads = [_luma(q.radiance_at(time)) * np.linalg.norm(np.cross(q.edge_u, q.edge_v))
+    def area_light_power(self) -> np.ndarray:
+        """What light sampling picks lights by (power = luma x area), from each light's
+        brightest radiance over its keyframes: the same at every time, so that a light
+        switching off does not change which light the other pixels' random numbers pick
+        (A-SVGF's re-shaded samples rely on it); an off light is picked and gives 0."""
+        def brightest(light: QuadLight | SphereLight) -> float:
+            return max([_luma(light.radiance),
+                        *(_luma(key.values[1]) for key in light.keyframes)])
+
+        quads = [brightest(q) * np.linalg.norm(np.cross(q.edge_u, q.edge_v))
                  for q in self.scene.quad_lights]
-        spheres = [_luma(s.radiance_at(time)) * 4.0 * np.pi * s.radius ** 2
+        spheres = [brightest(s) * 4.0 * np.pi * s.radius ** 2
                    for s in self.scene.sphere_lights]
         return np.maximum(np.array(quads + spheres, np.float64), 1e-12)
 
     def _light_block(self, time: float) -> bytes:
         """Area lights at `time` (their keyframes), quads first: 4 vec4 each (see
         shaders/include/lights.glsl)."""
-        power = self.area_light_power(time)
+        power = self.area_light_power()
         cdf = np.cumsum(power) / power.sum() if len(power) else power
         rows = []
         for i, q in enumerate(self.scene.quad_lights):

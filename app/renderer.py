@@ -18,6 +18,7 @@ from app.passes.accumulate import AccumulatePass
 from app.passes.atrous import AtrousStep
 from app.passes.base import FrameState, GpuTimers, Pass, TexturePool
 from app.passes.gbuffer import GBufferPass
+from app.passes.gradient import GradientPass
 from app.passes.lighting import LightingPass, SampleBudgetError, auto_exposure
 from app.passes.project import ProjectPass
 from app.passes.resolve import ResolvePass
@@ -110,6 +111,7 @@ class Renderer:
                                                exposure, target=p.target),
             "accumulate": lambda p: AccumulatePass(ctx, programs, s.encoding, s.precision,
                                                    p.source, p.target),
+            "gradient": lambda p: GradientPass(ctx, programs),
             "temporal": lambda p: TemporalPass(ctx, programs, s, p.history_source, p.source,
                                                p.target),
             "variance": lambda p: VariancePass(ctx, programs, s, p.source, p.variance_target),

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from app.shared import ENCODINGS, PRECISIONS, PROJECTIONS, VARIANCE_SOURCES
+from app.shared import ENCODINGS, PRECISIONS, PROJECTIONS, TEMPORAL_FILTERS, VARIANCE_SOURCES
 from app.toml_read import (
     NON_NEGATIVE,
     POSITIVE,
@@ -79,6 +79,10 @@ class RenderSettings:
                              "estimate from T", choices=VARIANCE_SOURCES, viewer_key="V")
     alpha: float = _setting(0.2, "temporal blend floor for the signal, as in the SVGF paper",
                             bounds=Bounds(0.0, 1.0, low_open=True))
+    temporal: str = _setting("svgf", "temporal blend floor: svgf, the constant alpha; asvgf, "
+                             "a per-pixel alpha from temporal gradients (A-SVGF, HPG 2018): "
+                             "1/64 where nothing changes, up to 1 where the light changed",
+                             choices=TEMPORAL_FILTERS)
     alpha_moments: float = _setting(0.2, "temporal blend floor for the luminance moments",
                                     bounds=Bounds(0.0, 1.0, low_open=True))
     sigma_z: float = _setting(1.0, "a-trous edge-stopping on depth", bounds=NON_NEGATIVE)

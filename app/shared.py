@@ -20,6 +20,8 @@ ENUMS: dict[str, tuple[str, ...]] = {
     "PROJECTION": ("document", "quarter", "hemisphere", "document_scale_free",
                    "hemisphere_ring"),
     "VARIANCE_SOURCE": ("moments", "t"),
+    # the temporal blend's floor: SVGF's constant alpha, or A-SVGF's per-pixel alpha
+    "TEMPORAL": ("svgf", "asvgf"),
     "NORMAL_MAP": ("none", "bumps", "texture"),
     # what the viewer's display.frag draws (app/viewer/display.py VIEWS pick one each)
     "DISPLAY_MODE": ("final", "signal", "albedo", "normal", "direction", "ambient_fraction",
@@ -29,6 +31,7 @@ ENUMS: dict[str, tuple[str, ...]] = {
 ENCODINGS = ENUMS["ENCODING"]
 PROJECTIONS = ENUMS["PROJECTION"]
 VARIANCE_SOURCES = ENUMS["VARIANCE_SOURCE"]
+TEMPORAL_FILTERS = ENUMS["TEMPORAL"]
 NORMAL_MAP_KINDS = ENUMS["NORMAL_MAP"]
 DISPLAY_MODES = ENUMS["DISPLAY_MODE"]
 PRECISIONS = ("fp16", "fp32")  # T storage; GLSL sees T_PRECISION_FP32 = 0 or 1
@@ -48,6 +51,15 @@ T_STORAGE_ULP = {"fp16": 4.88e-4, "fp32": 5.96e-8}
 T_LENGTH_MARGIN = 4.8e-7
 # Temporal accumulation keeps at most this many frames of history per pixel.
 MAX_HISTORY = 64.0
+# A-SVGF (--temporal asvgf, app/passes/gradient.py): one gradient sample per stratum of
+# GRADIENT_STRATUM x GRADIENT_STRATUM pixels, GRADIENT_ATROUS_STEPS a-trous steps over the
+# stratum grid, alpha = clamp(GRADIENT_SCALE x filtered |delta luma| / filtered
+# max(luma now, luma before), ASVGF_ALPHA_MIN, 1). ASVGF_ALPHA_MIN = 1/MAX_HISTORY: static
+# pixels keep up to 64 frames of history.
+GRADIENT_STRATUM = 3
+GRADIENT_ATROUS_STEPS = 3
+GRADIENT_SCALE = 1.0
+ASVGF_ALPHA_MIN = 1.0 / 64.0
 # The Y of YCoCg: irradiance_to_T's luma weights for (R, G, B).
 LUMA = (0.25, 0.5, 0.25)
 # The sRGB transfer curve (IEC 61966-2-1): linear segment below the thresholds, else a power.
@@ -99,6 +111,8 @@ def glsl_defines() -> dict[str, int | float | str]:
         **{f"T_STORAGE_MAX_{p.upper()}": v for p, v in T_STORAGE_MAX.items()},
         **{f"T_STORAGE_ULP_{p.upper()}": v for p, v in T_STORAGE_ULP.items()},
         "T_LENGTH_MARGIN": T_LENGTH_MARGIN, "MAX_HISTORY": MAX_HISTORY,
+        "GRADIENT_STRATUM": GRADIENT_STRATUM, "GRADIENT_SCALE": GRADIENT_SCALE,
+        "ASVGF_ALPHA_MIN": ASVGF_ALPHA_MIN,
         "LUMA_WEIGHTS": _vec3(LUMA),
         "SRGB_DECODE_THRESHOLD": SRGB_DECODE_THRESHOLD,
         "SRGB_ENCODE_THRESHOLD": SRGB_ENCODE_THRESHOLD,

@@ -12,6 +12,7 @@ from app.gpu_scene import GpuScene
 from app.passes.base import (
     FrameState,
     Pass,
+    Resource,
     TexturePool,
     bind_images,
     bind_samplers,
@@ -59,10 +60,13 @@ class LightingPass(Pass):
                     "u_ray_epsilon": "HEMISPHERE_RAYS == 0 and NUM_AREA_LIGHTS == 0 "
                                      "and HAS_SUN == 0",
                     "gb_normal_shading": "ENCODING != ENCODING_RGB",  # rgb projects on it
-                    "u_last_chunk": "CHUNKED == 0"}
+                    "u_last_chunk": "CHUNKED == 0",
+                    "gb_motion": "GRADIENT_SAMPLES == 0"}
     # Partial sums between the dispatches of one frame's samples (only when there are
     # several): fp32, since a sum of many samples in fp16 would lose the later ones.
     PARTIAL = "lighting_partial"
+    # A-SVGF's gradient samples (GRADIENT_SAMPLES; shaders/lighting/lighting.comp).
+    GRADIENT_LUMA = "gradient_luma"
 
     def __init__(self, ctx: moderngl.Context, programs: ProgramCache, scene: GpuScene,
                  defines: dict[str, int], settings: RenderSettings, exposure: float,
@@ -70,6 +74,11 @@ class LightingPass(Pass):
         self.target = target
         self.outputs = signal_outputs(target, settings.encoding, settings.precision,
                                       "this frame's noisy lighting")
+        self.gradient_samples = bool(defines.get("GRADIENT_SAMPLES"))
+        if self.gradient_samples:
+            self.outputs = {**self.outputs, self.GRADIENT_LUMA: Resource(
+                "rgba32f", "per pixel its samples' luma, the re-shaded luma at gradient "
+                "pixels and the mesh id (exact in fp32)")}
         self.ctx = ctx
         self.scene = scene
         self.spp, self.bounces, self.encoding = settings.spp, settings.bounces, settings.encoding
@@ -79,7 +88,8 @@ class LightingPass(Pass):
         # driver has no such budget and keeps one dispatch per frame.
         self.chunk_samples = settings.spp
         self._use_program(chunked=False)
-        self.declare_reads({f"gb_{name}": name for name in self._GBUFFER}, self._GBUFFER)
+        self.declare_reads({**{f"gb_{name}": name for name in self._GBUFFER},
+                            "gb_motion": "motion"}, {**self._GBUFFER, "motion": "rg16f"})
         self.counter = ctx.buffer(reserve=4)
         self.truncated = ctx.buffer(reserve=4)
         self.rays_total = 0
@@ -110,6 +120,8 @@ class LightingPass(Pass):
         self.shader = self._programs.compute("lighting/lighting.comp",
                                              {**self._defines, "CHUNKED": int(chunked)})
         self.images = signal_uniforms("out", self.target, self.encoding)
+        if self._defines.get("GRADIENT_SAMPLES"):
+            self.images |= {"out_gradient_luma": self.GRADIENT_LUMA}
         if chunked:
             self.images |= signal_uniforms("partial", self.PARTIAL, self.encoding)
 

@@ -47,8 +47,14 @@ class TemporalPass(Pass):
                        "out_history_length": "history_length"}
         self.feedback = feedback
         self.ctx = ctx
+        # A-SVGF (--temporal asvgf): the blend floor is the gradient pass's per-pixel alpha.
+        adaptive = settings.temporal == "asvgf"
+        if adaptive:
+            self.inputs = {**self.inputs, "asvgf_alpha": "r32f"}
+            self.samplers = {**self.samplers, "adaptive_alpha": "asvgf_alpha"}
         self.shader = programs.compute("temporal/temporal_accumulate.comp",
-                                       signal_defines(enc, prec, settings.projection))
+                                       {**signal_defines(enc, prec, settings.projection),
+                                        "ADAPTIVE_ALPHA": int(adaptive)})
         self._uniforms = {"u_alpha": settings.alpha, "u_alpha_moments": settings.alpha_moments}
         self._reset = True
 

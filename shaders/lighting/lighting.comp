@@ -4,7 +4,10 @@
 // (ALGORITHM.md section 2, step 1). Effects compile in only when the scene has them:
 // NUM_AREA_LIGHTS (NUM_QUAD_LIGHTS of them quads), HAS_SUN, HAS_SKY, BOUNCES,
 // HAS_EMISSIVE_MESHES; HEMISPHERE_RAYS is on when any of the last three needs rays;
-// BOUNCE_TEXTURES where bounce hits read albedo textures.
+// BOUNCE_TEXTURES where bounce hits read albedo textures. GRADIENT_SAMPLES (A-SVGF,
+// app/passes/gradient.py): every pixel also writes the luma of its samples, and one pixel
+// per GRADIENT_STRATUM^2 stratum re-shades its surface with the random numbers that the
+// pixel it reprojects to used last frame.
 layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 
 #include "include/t_storage.glsl"
@@ -22,6 +25,12 @@ layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 uniform sampler2D gb_position;  // units set by name (app/passes/base.py bind)
 uniform sampler2D gb_normal_geometric;
 uniform sampler2D gb_normal_shading;  // rgb projects samples on it
+#if GRADIENT_SAMPLES
+uniform sampler2D gb_motion;
+// x: luma of this frame's samples (the first dispatch's, per sample), y: the re-shaded luma
+// at the stratum's chosen pixel (-1 elsewhere), z: the mesh id + 1 (position.w).
+layout(rgba32f) writeonly uniform image2D out_gradient_luma;
+#endif
 layout(T_VI_FORMAT) writeonly uniform image2D out_v_I;
 #if SIGNAL_HAS_COCG
 layout(T_COCG_FORMAT) writeonly uniform image2D out_CoCg;
@@ -219,23 +228,12 @@ void store_partial(ivec2 pixel, T accum) {
 }
 #endif
 
-void main() {
-    ivec2 pixel = ivec2(gl_GlobalInvocationID.xy);
-    if (any(greaterThanEqual(pixel, imageSize(out_v_I)))) return;
-    vec4 position = texelFetch(gb_position, pixel, 0);
-    T accum = init_T();
-#if CHUNKED
-    if (u_sample_begin > 0u) accum = load_partial(pixel);
-#endif
-    bool completed = true;
-    if (position.w > 0.0) {
-        vec3 ng = texelFetch(gb_normal_geometric, pixel, 0).xyz;
-        shading_normal = texelFetch(gb_normal_shading, pixel, 0).xyz;
-        vec3 origin = position.xyz + ng * u_ray_epsilon;
-        Rng rng = chunk_rng(pixel);
+// This dispatch's u_sample_count samples at `origin`, added to accum; false when the loop
+// budget ended the loop early.
+bool shade(inout T accum, vec3 origin, vec3 ng, Rng rng) {
         // One iteration more than the samples, which only notes that the loop got there:
         // a loop budget spent during any sample's tracing ends this loop before it.
-        completed = false;
+        bool completed = false;
         for (int s = 0; s <= u_sample_count; ++s) {
             if (s == u_sample_count) {
                 completed = true;
@@ -256,7 +254,60 @@ void main() {
             }
 #endif
         }
+        return completed;
+}
+
+#if GRADIENT_SAMPLES
+// The stratum's one gradient pixel this frame: a hash of stratum, frame and seed.
+bool gradient_pixel(ivec2 pixel) {
+    uvec2 stratum = uvec2(pixel / GRADIENT_STRATUM);
+    uint pick = pcg_hash(stratum.x ^ pcg_hash(stratum.y ^ pcg_hash(u_frame ^ pcg_hash(
+                         u_seed ^ 0x9e3779b9u)))) % uint(GRADIENT_STRATUM * GRADIENT_STRATUM);
+    ivec2 within = pixel - ivec2(stratum) * GRADIENT_STRATUM;
+    return uint(within.y * GRADIENT_STRATUM + within.x) == pick;
+}
+#endif
+
+void main() {
+    ivec2 pixel = ivec2(gl_GlobalInvocationID.xy);
+    if (any(greaterThanEqual(pixel, imageSize(out_v_I)))) return;
+    vec4 position = texelFetch(gb_position, pixel, 0);
+    T accum = init_T();
+#if CHUNKED
+    if (u_sample_begin > 0u) accum = load_partial(pixel);
+#endif
+    bool completed = true;
+#if GRADIENT_SAMPLES
+    float reshaded = -1.0;
+#endif
+    if (position.w > 0.0) {
+        vec3 ng = texelFetch(gb_normal_geometric, pixel, 0).xyz;
+        shading_normal = texelFetch(gb_normal_shading, pixel, 0).xyz;
+        vec3 origin = position.xyz + ng * u_ray_epsilon;
+        completed = shade(accum, origin, ng, chunk_rng(pixel));
+#if GRADIENT_SAMPLES
+        // Re-shade this surface with last frame's random numbers of the pixel it
+        // reprojects to (the same pixel on a static camera): the luma difference to what
+        // that pixel stored last frame is then the change of the scene, not noise.
+        ivec2 previous = ivec2(floor(vec2(pixel) + 0.5 + texelFetch(gb_motion, pixel, 0).xy));
+        if (u_sample_begin == 0u && u_frame > 0u && gradient_pixel(pixel)
+            && all(greaterThanEqual(previous, ivec2(0)))
+            && all(lessThan(previous, imageSize(out_v_I)))) {
+            T again = init_T();
+            completed = shade(again, origin, ng,
+                              rng_init(uvec2(previous), u_frame - 1u, u_seed)) && completed;
+            reshaded = signal_luma(again, ng) * float(SPP) / float(u_sample_count);
+        }
+#endif
     }
+#if GRADIENT_SAMPLES
+    if (u_sample_begin == 0u) {
+        float own = position.w > 0.0 ? signal_luma(accum, texelFetch(gb_normal_geometric,
+                                       pixel, 0).xyz) * float(SPP) / float(u_sample_count)
+                                     : 0.0;
+        imageStore(out_gradient_luma, pixel, vec4(own, reshaded, position.w, 0.0));
+    }
+#endif
     if (ray_count > 0u) atomicAdd(rays_traced, ray_count);
     if (!completed) atomicAdd(truncated_invocations, 1u);
 #if CHUNKED

@@ -32,6 +32,11 @@ layout(r32f) writeonly uniform image2D out_history_length;
 uniform float u_alpha;
 uniform float u_alpha_moments;
 uniform bool u_reset;          // camera cut or resize: every pixel starts over
+#if ADAPTIVE_ALPHA
+// A-SVGF (app/passes/gradient.py): per GRADIENT_STRATUM^2 stratum, the blend floor from the
+// temporal gradient, in [ASVGF_ALPHA_MIN, 1]; -1 where it has no sample (then u_alpha).
+uniform sampler2D adaptive_alpha;
+#endif
 
 // Can the previous frame's pixel q stand in for this pixel's surface?
 bool history_valid(ivec2 q, float depth, float depth_derivative, vec3 normal, float mesh) {
@@ -93,7 +98,17 @@ void main() {
         float inverse = 1.0 / weight_sum;
         history = scaleT(history, inverse);
         history_length = min(length_sum * inverse + 1.0, MAX_HISTORY);
-        float alpha = max(1.0 / history_length, u_alpha);
+        float alpha_floor = u_alpha;
+#if ADAPTIVE_ALPHA
+        float adaptive = texelFetch(adaptive_alpha, pixel / GRADIENT_STRATUM, 0).x;
+        if (adaptive > 0.0) {
+            alpha_floor = adaptive;
+            // The history then holds about 1/alpha frames' worth: the following frames
+            // blend as after a restart (1/n), not with the floor of a long history.
+            history_length = min(history_length, 1.0 / adaptive);
+        }
+#endif
+        float alpha = max(1.0 / history_length, alpha_floor);
         float alpha_m = max(1.0 / history_length, u_alpha_moments);
         blended = mix_T(history, current, alpha);
         sample_moments = mix(moments * inverse, sample_moments, alpha_m);

@@ -115,6 +115,7 @@ REACHES = {
     "sigma_n": (64.0, {("variance", "u_sigma_n"), ("atrous", "u_sigma_n")}),
     "sigma_l": (8.0, {("atrous", "u_sigma_l")}),
     "poison": (0.5, {("lighting", "POISON"), ("lighting", "u_poison")}),
+    "temporal": ("asvgf", {("temporal", "ADAPTIVE_ALPHA"), ("lighting", "GRADIENT_SAMPLES")}),
 }
 
 

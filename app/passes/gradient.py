@@ -1,0 +1,88 @@
+"""A-SVGF temporal gradients (compute; Schied, Peters, Dachsbacher, HPG 2018): a per-pixel
+temporal blend floor from how much this pixel's light changed since last frame.
+
+What is built (a simplification of the paper's forward projection): the lighting pass
+(GRADIENT_SAMPLES) picks one pixel p per GRADIENT_STRATUM^2 stratum, finds the pixel q it
+reprojects to with the motion vectors, and shades p's current surface again with the random
+numbers q used last frame (rng_init(q, frame - 1, seed)). On a static camera p = q and the
+surface is the same, so the re-shaded luma differs from q's luma last frame only by what
+changed in the scene (a light moved or went off, an occluder moved). Here the samples are
+kept where q saw the same mesh, filtered by GRADIENT_ATROUS_STEPS a-trous steps on the
+stratum grid (|delta| and max(luma) separately), and turned into
+alpha = clamp(GRADIENT_SCALE |delta| / max(luma), ASVGF_ALPHA_MIN, 1) per stratum, which the
+temporal pass (ADAPTIVE_ALPHA) takes instead of the constant floor. Textures of the pool's
+size; only the stratum grid's corner of them is used.
+"""
+
+from __future__ import annotations
+
+import moderngl
+
+from app.gl.shaders import ProgramCache
+from app.passes.base import (
+    FrameState,
+    Pass,
+    Resource,
+    TexturePool,
+    bind_images,
+    bind_samplers,
+    groups,
+    set_uniforms,
+)
+from app.shared import GRADIENT_ATROUS_STEPS, GRADIENT_STRATUM
+
+GRADIENT_LUMA = "gradient_luma"  # written by the lighting pass (GRADIENT_SAMPLES)
+ALPHA = "asvgf_alpha"  # read by the temporal pass (ADAPTIVE_ALPHA)
+
+
+def strata(size: tuple[int, int]) -> tuple[int, int]:
+    """The stratum grid of an image of `size`."""
+    return tuple(-(-n // GRADIENT_STRATUM) for n in size)  # type: ignore[return-value]
+
+
+class GradientPass(Pass):
+    name = "gradient"
+
+    def __init__(self, ctx: moderngl.Context, programs: ProgramCache) -> None:
+        self.ctx = ctx
+        self.samples = programs.compute("gradient/gradient_samples.comp", {})
+        self.atrous = programs.compute("gradient/gradient_atrous.comp", {})
+        self.shader = self.samples
+        self.inputs = {GRADIENT_LUMA: "rgba32f", "motion": "rg16f", "position": "rgba32f"}
+        self.history = {f"{GRADIENT_LUMA}_history": Resource(
+            "rgba32f", "last frame's gradient_luma (its per-pixel luma and mesh id)")}
+        self.outputs = {
+            "gradient0": Resource("rgba32f", "gradient samples and a-trous ping-pong: "
+                                  "|delta luma|, max luma, weight"),
+            "gradient1": Resource("rgba32f", "a-trous ping-pong"),
+            ALPHA: Resource("r32f", "per stratum the temporal blend floor, or -1"),
+        }
+        self.samplers = {"gradient_luma": GRADIENT_LUMA,
+                         "gradient_luma_history": f"{GRADIENT_LUMA}_history",
+                         "gb_motion": "motion", "gb_position": "position"}
+        self._reset = True
+
+    def sampled(self) -> list[tuple[moderngl.ComputeShader, set[str]]]:
+        return [(self.samples, set(self.samplers)), (self.atrous, {"gradient_in"})]
+
+    def begin_frame(self, pool: TexturePool, reset: bool) -> None:
+        # Last frame's lumas become the history before the lighting pass writes this one's.
+        self._reset = reset
+        pool.swap(f"{GRADIENT_LUMA}_history", GRADIENT_LUMA)
+
+    def run(self, pool: TexturePool, frame: FrameState) -> None:
+        grid = strata(pool.size)
+        set_uniforms(self.samples, {"u_reset": self._reset})
+        bind_samplers(self.samples, {u: pool[t] for u, t in self.samplers.items()})
+        bind_images(self.samples, {"out_gradient": pool["gradient0"]})
+        self.samples.run(*groups(grid))
+        self.ctx.memory_barrier()
+        source, target = "gradient0", "gradient1"
+        for step in range(GRADIENT_ATROUS_STEPS):
+            set_uniforms(self.atrous, {"u_step": 1 << step, "u_strata": grid,
+                                       "u_last": step == GRADIENT_ATROUS_STEPS - 1})
+            bind_samplers(self.atrous, {"gradient_in": pool[source]})
+            bind_images(self.atrous, {"out_gradient": pool[target], "out_alpha": pool[ALPHA]})
+            self.atrous.run(*groups(grid))
+            self.ctx.memory_barrier()
+            source, target = target, source

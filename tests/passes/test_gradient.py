@@ -1,0 +1,89 @@
+"""A-SVGF's temporal gradients (app/passes/gradient.py) on a known change."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from app.passes.gradient import ALPHA, strata
+from app.renderer import Renderer
+from app.scene import load_scene
+from app.shared import ASVGF_ALPHA_MIN
+from tests.helpers import write_scene
+
+# A floor seen from above (image x = world x), split by a wall at x = 0; over each half a
+# small downward quad light. The left one switches off at t = 0.1 s (frame 3 at 30 fps),
+# the right one stays; nothing else moves. The wall keeps each light off the other half.
+SWITCH_OFF = """
+[render]
+size = [120, 30]
+bounces = 0
+fps = 30.0
+temporal = "asvgf"
+[camera]
+position = [0.0, 6.0, 0.001]
+target = [0.0, 0.0, 0.0]
+fov = 22.0
+[materials.grey]
+albedo = [0.5, 0.5, 0.5]
+[[meshes]]
+primitive = "plane"
+size = [20.0, 20.0]
+material = "grey"
+[[meshes]]
+primitive = "box"
+size = [0.05, 3.0, 20.0]
+translate = [0.0, 1.5, 0.0]
+material = "grey"
+[[lights]]
+type = "quad"
+corner = [-3.2, 0.6, -0.2]
+edge_u = [0.4, 0.0, 0.0]
+edge_v = [0.0, 0.0, 0.4]
+radiance = [40.0, 40.0, 40.0]
+[[lights.keyframes]]
+time = 0.0
+[[lights.keyframes]]
+time = 0.1
+radiance = [0.0, 0.0, 0.0]
+[[lights]]
+type = "quad"
+corner = [2.8, 0.6, -0.2]
+edge_u = [0.4, 0.0, 0.0]
+edge_v = [0.0, 0.0, 0.4]
+radiance = [40.0, 40.0, 40.0]
+"""
+
+
+def _alpha(renderer: Renderer) -> np.ndarray:
+    """The gradient pass's alpha per stratum, top row first."""
+    w, h = strata(renderer.size)
+    return renderer.read(ALPHA)[::-1][:h, :w][::-1, :, 0]
+
+
+def test_a_light_switched_off_gives_alpha_1_where_it_lit_and_the_floor_elsewhere(
+        ctx, tmp_path) -> None:
+    """Re-shading with last frame's random numbers makes the gradient exact where nothing
+    changed: the right half (its light unchanged) gets exactly ASVGF_ALPHA_MIN, the left
+    half, lit only by the light that went off, alpha 1; before and after the switch every
+    stratum is at the floor. The temporal pass then restarts the left half's history."""
+    scene = load_scene(write_scene(tmp_path, SWITCH_OFF))
+    renderer = Renderer(ctx, scene, dataclasses.replace(scene.settings, frames=5))
+    try:
+        alphas, lengths = [], []
+        for frame in range(5):
+            renderer.render(frame / 30.0)
+            alphas.append(_alpha(renderer))
+            lengths.append(renderer.read("history_length")[..., 0])
+    finally:
+        renderer.release()
+    # strata more than the filter's reach (1 + 2 + 4 strata) from the wall at column 20
+    left, right = np.s_[:, :12], np.s_[:, 28:]
+    for frame in (1, 2, 4):  # no change (frame 0 has no last frame)
+        np.testing.assert_array_equal(alphas[frame], ASVGF_ALPHA_MIN)
+    switch = alphas[3]
+    np.testing.assert_array_equal(switch[right], ASVGF_ALPHA_MIN)
+    np.testing.assert_allclose(switch[left], 1.0, atol=1e-6)
+    # the left half starts over (history length 1), the right half keeps its frames
+    assert lengths[3][:, :30].max() == 1.0 and lengths[3][:, 90:].min() == 4.0
