@@ -58,7 +58,7 @@ MAX_HISTORY = 64.0
 # pixels keep up to 64 frames of history.
 GRADIENT_STRATUM = 3
 GRADIENT_ATROUS_STEPS = 3
-GRADIENT_SCALE = 1.0
+GRADIENT_SCALE = 8.0
 ASVGF_ALPHA_MIN = 1.0 / 64.0
 # The Y of YCoCg: irradiance_to_T's luma weights for (R, G, B).
 LUMA = (0.25, 0.5, 0.25)

@@ -3,7 +3,11 @@ asvgf (issue 12, items 2 and 6), and the temporal part's GPU time (docs/denoiser
 section "A-SVGF and the dynamic scene").
 
     PYTHONPATH=. /work/main/.venv/bin/python scripts/dynamic_lag.py [--size 64]
-        [--truth-frames 32] [--truth-spp 8] [--encodings t,rgb,sh] [--out out/dynamic_lag]
+        [--truth-frames 32] [--truth-spp 8] [--encodings t,rgb,sh]
+        [--feedback atrous,temporal] [--gradient-scale X] [--out out/dynamic_lag]
+
+(--gradient-scale overrides app/shared.py GRADIENT_SCALE, the lambda of alpha = clamp(lambda
+|delta| / max luma, 1/64, 1), for this run: the experiment that chose it.)
 
 Truth: per frame i (time i / fps) an rgb fp32 --accumulate at pixel centres (jitter off,
 as the tests), truth-frames x truth-spp samples, cached in --out. Each configuration
@@ -11,9 +15,11 @@ renders frames 0..47 (48 frames, the scene's) with the default SVGF otherwise, a
 frame's irradiance (the resolve's, on the shading normal) is scored against that frame's
 truth: relMSE (app/metrics.py rel_mse) over covered pixels.
 
-- steady: the mean relMSE over frames 16..23 (the light and box moving, before the switch).
+- steady: the mean relMSE over frames 16..23 (the light and box moving, before the switch);
+  steady after: frames 40..47 (the level the filter settles to with the light off).
 - lag: frames after the switch-off (frame 24, t = 0.8 s) until relMSE <= 1.2 x steady
-  (0: already at the switch frame; ">23" if never within the sequence).
+  (0: already at the switch frame; None if never within the sequence); lag after: the same
+  against 1.2 x steady after.
 - ghost: relMSE over the pixels the box covered 2 frames earlier and does not cover now
   (mesh id), pooled over frames 4..47, with the mean ratio result/truth of their luma there;
   and "changed": relMSE over the pixels whose truth luma changed by more than 25% over
@@ -21,8 +27,13 @@ truth: relMSE (app/metrics.py rel_mse) over covered pixels.
   box itself), which is where ghosts of anything that moved sit.
 - flicker: the bench's definition (app/bench/run.py _flicker) on the irradiance of frames
   32..47: mean frame-to-frame change minus the truth's, relative to the truth's mean.
-- GPU ms: GL timer queries (renderer.timers), median per pass over the 48 frames; the
-  temporal part is temporal + variance (svgf) and gradient + temporal + variance (asvgf);
+- GPU ms (--timing R, run alone): R times the 48 frames of svgf and asvgf (t, default
+  feedback), the two renderers' frames interleaved (same load), per frame the sum of the
+  temporal part's GL timer queries; median and quartiles over all frames but each run's
+  first.
+- GPU ms in each configuration's row: GL timer queries (renderer.timers), median per pass
+  over the 48 frames (noisy on shared cores: use --timing for the comparison); the temporal
+  part is temporal + variance (svgf) and gradient + temporal + variance (asvgf);
   the lighting pass is listed too, since asvgf re-shades one pixel in 9 there.
 """
 
@@ -35,7 +46,9 @@ from pathlib import Path
 
 import numpy as np
 
+from app import shared
 from app.gl.context import create_context
+from app.gl.shaders import SHARED_DEFINES
 from app.metrics import rel_mse
 from app.paths import shipped_scene
 from app.renderer import Renderer
@@ -45,6 +58,7 @@ from app.tmath import LUMA
 FRAMES = 48
 SWITCH = 24  # the quad light's radiance steps to 0 at t = 0.8 s
 STEADY = range(16, 24)
+STEADY_AFTER = range(40, 48)
 FLICKER = range(32, 48)
 BOX_ID = 2  # meshes[2] in dynamic.toml
 
@@ -69,9 +83,9 @@ def truths(ctx, scene, size: int, frames: int, spp: int, out: Path) -> np.ndarra
     return np.stack(result)
 
 
-def run(ctx, scene, size: int, temporal: str, encoding: str) -> dict:
+def run(ctx, scene, size: int, temporal: str, encoding: str, feedback: str) -> dict:
     settings = dataclasses.replace(scene.settings, width=size, height=size,
-                                   temporal=temporal, encoding=encoding)
+                                   temporal=temporal, encoding=encoding, feedback=feedback)
     r = Renderer(ctx, scene, settings, jitter=False)
     irradiance, mesh = [], []
     try:
@@ -95,6 +109,9 @@ def score(result: dict, truth: np.ndarray) -> dict:
     err = [rel_mse(x[i][covered[i]], truth[i][covered[i]]) for i in range(FRAMES)]
     steady = float(np.mean([err[i] for i in STEADY]))
     lag = next((k for k in range(FRAMES - SWITCH) if err[SWITCH + k] <= 1.2 * steady), None)
+    steady_after = float(np.mean([err[i] for i in STEADY_AFTER]))
+    lag_after = next((k for k in range(FRAMES - SWITCH)
+                      if err[SWITCH + k] <= 1.2 * steady_after), None)
     left_x, left_t, changed_x, changed_t = [], [], [], []
     for i in range(4, FRAMES):
         left = (mesh[i - 2] == BOX_ID) & (mesh[i] != BOX_ID) & covered[i]
@@ -114,7 +131,8 @@ def score(result: dict, truth: np.ndarray) -> dict:
     fx, ft = [x[i] for i in FLICKER], [truth[i] for i in FLICKER]
     t = result["timers"]
     temporal_part = t.get("gradient", 0.0) + t["temporal"] + t["variance"]
-    return {"relmse": err, "steady": steady, "lag": lag,
+    return {"relmse": err, "steady": steady, "lag": lag, "steady_after": steady_after,
+            "lag_after": lag_after,
             "after_switch": err[SWITCH:SWITCH + 6],
             "ghost_relmse": rel_mse(lx, lt), "ghost_ratio": float(luma(lx).sum() / luma(lt).sum()),
             "ghost_pixels": int(len(lx)),
@@ -130,25 +148,70 @@ def main() -> None:
     parser.add_argument("--truth-frames", type=int, default=32)
     parser.add_argument("--truth-spp", type=int, default=8)
     parser.add_argument("--encodings", default="t,rgb,sh")
+    parser.add_argument("--feedback", default="atrous,temporal")
+    parser.add_argument("--timing", type=int, default=0, metavar="R")
+    parser.add_argument("--gradient-scale", type=float, default=None)
     parser.add_argument("--out", type=Path, default=Path("out/dynamic_lag"))
     args = parser.parse_args()
+    if args.gradient_scale is not None:
+        shared.GRADIENT_SCALE = args.gradient_scale
+        SHARED_DEFINES["GRADIENT_SCALE"] = args.gradient_scale  # what programs are built with
     ctx = create_context()
     scene = load_scene(shipped_scene("dynamic"))
+    if args.timing:
+        timing(ctx, scene, args.size, args.timing)
+        return
     truth = truths(ctx, scene, args.size, args.truth_frames, args.truth_spp, args.out)
     results = {}
-    for encoding in args.encodings.split(","):
-        for temporal in ("svgf", "asvgf"):
-            s = score(run(ctx, scene, args.size, temporal, encoding), truth)
-            results[f"{encoding}/{temporal}"] = s
-            print(f"{encoding:>3} {temporal:>5}: steady {s['steady']:.4f} lag {s['lag']} "
-                  f"after switch {' '.join(f'{e:.3f}' for e in s['after_switch'])} | ghost "
-                  f"{s['ghost_relmse']:.4f} (ratio {s['ghost_ratio']:.2f}, "
-                  f"{s['ghost_pixels']} px) changed {s['changed_relmse']:.4f} "
-                  f"({s['changed_pixels']} px) | flicker {s['flicker']:.4f} | temporal part "
-                  f"{s['temporal_part_ms']:.2f} ms, lighting {s['gpu_ms']['lighting']:.2f} ms",
-                  flush=True)
+    for feedback in args.feedback.split(","):
+        for encoding in args.encodings.split(","):
+            for temporal in ("svgf", "asvgf"):
+                key = f"{encoding}/{temporal}/feedback {feedback}"
+                s = results[key] = score(run(ctx, scene, args.size, temporal, encoding,
+                                             feedback), truth)
+                report(key, s)
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / f"results_{args.size}.json").write_text(json.dumps(results, indent=1))
+    name = f"results_{args.size}_{args.encodings}_{args.feedback}_{shared.GRADIENT_SCALE:g}.json"
+    name = name.replace(",", "+")
+    (args.out / name).write_text(json.dumps(results, indent=1))
+
+
+def timing(ctx, scene, size: int, repeats: int) -> None:
+    """Both configurations alive at once, their frames interleaved (svgf frame i, asvgf
+    frame i, ...), so that both see the same load on shared cores."""
+    parts = {"svgf": ("temporal", "variance"), "asvgf": ("gradient", "temporal", "variance")}
+    per_frame: dict[str, dict[str, list[float]]] = {t: {} for t in parts}
+    for _ in range(repeats):
+        renderers = {t: Renderer(ctx, scene, dataclasses.replace(
+            scene.settings, width=size, height=size, temporal=t), jitter=False) for t in parts}
+        try:
+            for i in range(FRAMES):
+                for r in renderers.values():
+                    r.render(i / scene.settings.fps)
+            for temporal, names in parts.items():
+                for frame in renderers[temporal].timers.frames[1:]:
+                    for name in (*names, "lighting"):
+                        per_frame[temporal].setdefault(name, []).append(frame[name])
+                    per_frame[temporal].setdefault("part", []).append(
+                        sum(frame[n] for n in names))
+        finally:
+            for r in renderers.values():
+                r.release()
+    for temporal, values in per_frame.items():
+        print(temporal, "  ".join(
+            f"{name} {np.median(v):.3f} [{np.percentile(v, 25):.3f}, {np.percentile(v, 75):.3f}]"
+            for name, v in values.items()), "ms (median [quartiles])")
+
+
+def report(key: str, s: dict) -> None:
+    print(f"{key}: steady {s['steady']:.4f} lag {s['lag']} | steady after "
+          f"{s['steady_after']:.4f} lag after {s['lag_after']} | "
+          f"after switch {' '.join(f'{e:.3f}' for e in s['after_switch'])} | ghost "
+          f"{s['ghost_relmse']:.4f} (ratio {s['ghost_ratio']:.2f}, "
+          f"{s['ghost_pixels']} px) changed {s['changed_relmse']:.4f} "
+          f"({s['changed_pixels']} px) | flicker {s['flicker']:.4f} | temporal part "
+          f"{s['temporal_part_ms']:.2f} ms, lighting {s['gpu_ms']['lighting']:.2f} ms",
+          flush=True)
 
 
 if __name__ == "__main__":
