@@ -20,8 +20,6 @@ ENUMS: dict[str, tuple[str, ...]] = {
     "PROJECTION": ("document", "quarter", "hemisphere", "document_scale_free",
                    "hemisphere_ring"),
     "VARIANCE_SOURCE": ("moments", "t"),
-    # the temporal blend's floor: SVGF's constant alpha, or A-SVGF's per-pixel alpha
-    "TEMPORAL": ("svgf", "asvgf"),
     "NORMAL_MAP": ("none", "bumps", "texture"),
     # what the viewer's display.frag draws (app/viewer/display.py VIEWS pick one each)
     "DISPLAY_MODE": ("final", "signal", "albedo", "normal", "direction", "ambient_fraction",
@@ -31,7 +29,9 @@ ENUMS: dict[str, tuple[str, ...]] = {
 ENCODINGS = ENUMS["ENCODING"]
 PROJECTIONS = ENUMS["PROJECTION"]
 VARIANCE_SOURCES = ENUMS["VARIANCE_SOURCE"]
-TEMPORAL_FILTERS = ENUMS["TEMPORAL"]
+# The temporal blend's floor: SVGF's constant alpha, or A-SVGF's per-pixel alpha. Not an
+# enumeration: shaders see only ADAPTIVE_ALPHA (temporal) and GRADIENT_SAMPLES (lighting).
+TEMPORAL_FILTERS = ("svgf", "asvgf")
 NORMAL_MAP_KINDS = ENUMS["NORMAL_MAP"]
 DISPLAY_MODES = ENUMS["DISPLAY_MODE"]
 PRECISIONS = ("fp16", "fp32")  # T storage; GLSL sees T_PRECISION_FP32 = 0 or 1
