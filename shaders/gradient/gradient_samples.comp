@@ -1,10 +1,10 @@
 #version 430
 // A-SVGF temporal gradient samples (Schied, Peters, Dachsbacher, HPG 2018), one per
 // GRADIENT_STRATUM^2 stratum, on the stratum grid (the top-left ceil(size / STRATUM) texels).
-// The lighting pass re-shaded one pixel p of the stratum with the random numbers that the
+// The lighting pass shaded one pixel p of the stratum with the random numbers that the
 // pixel q it reprojects to used last frame (lighting.comp, GRADIENT_SAMPLES); here the
 // gradient sample is |luma(re-shaded) - luma(q's samples last frame)|, kept only where q saw
-// the same mesh. Out: (|delta|, max(luma now, luma before), 1, 0), or 0 where the stratum has
+// the same mesh and had used its own random numbers (was not itself a gradient pixel). Out: (|delta|, max(luma now, luma before), 1, 0), or 0 where the stratum has
 // no sample (first frame, off screen, disoccluded, no surface).
 layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 
@@ -29,7 +29,7 @@ void main() {
         ivec2 previous = ivec2(floor(vec2(pixel) + 0.5 + texelFetch(gb_motion, pixel, 0).xy));
         vec4 before = texelFetch(gradient_luma_history, previous, 0);
         float mesh = texelFetch(gb_position, pixel, 0).w;
-        if (mesh > 0.0 && before.z == mesh)
+        if (mesh > 0.0 && before.z == mesh && before.w == 0.0)
             result = vec4(abs(now.y - before.x), max(now.y, before.x), 1.0, 0.0);
         break;
     }

@@ -6,8 +6,8 @@
 // HAS_EMISSIVE_MESHES; HEMISPHERE_RAYS is on when any of the last three needs rays;
 // BOUNCE_TEXTURES where bounce hits read albedo textures. GRADIENT_SAMPLES (A-SVGF,
 // app/passes/gradient.py): every pixel also writes the luma of its samples, and one pixel
-// per GRADIENT_STRATUM^2 stratum re-shades its surface with the random numbers that the
-// pixel it reprojects to used last frame.
+// per GRADIENT_STRATUM^2 stratum takes its samples with the random numbers that the pixel
+// it reprojects to used last frame (its samples this frame are the re-shade).
 layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 
 #include "include/t_storage.glsl"
@@ -28,7 +28,8 @@ uniform sampler2D gb_normal_shading;  // rgb projects samples on it
 #if GRADIENT_SAMPLES
 uniform sampler2D gb_motion;
 // x: luma of this frame's samples (the first dispatch's, per sample), y: the re-shaded luma
-// at the stratum's chosen pixel (-1 elsewhere), z: the mesh id + 1 (position.w).
+// at the stratum's chosen pixel (-1 elsewhere), z: the mesh id + 1 (position.w), w: 1 where
+// the samples used another pixel's random numbers (the gradient pixel), else 0.
 layout(rgba32f) writeonly uniform image2D out_gradient_luma;
 #endif
 layout(T_VI_FORMAT) writeonly uniform image2D out_v_I;
@@ -258,11 +259,14 @@ bool shade(inout T accum, vec3 origin, vec3 ng, Rng rng) {
 }
 
 #if GRADIENT_SAMPLES
-// The stratum's one gradient pixel this frame: a hash of stratum, frame and seed.
+// The stratum's one gradient pixel this frame: from a hash of stratum and seed, moved on by
+// one pixel every frame, so that no pixel is the gradient pixel on two consecutive frames
+// (on a static camera the pixel whose last-frame random numbers are reused always used its
+// own).
 bool gradient_pixel(ivec2 pixel) {
     uvec2 stratum = uvec2(pixel / GRADIENT_STRATUM);
-    uint pick = pcg_hash(stratum.x ^ pcg_hash(stratum.y ^ pcg_hash(u_frame ^ pcg_hash(
-                         u_seed ^ 0x9e3779b9u)))) % uint(GRADIENT_STRATUM * GRADIENT_STRATUM);
+    uint pick = (pcg_hash(stratum.x ^ pcg_hash(stratum.y ^ pcg_hash(u_seed ^ 0x9e3779b9u)))
+                 + u_frame) % uint(GRADIENT_STRATUM * GRADIENT_STRATUM);
     ivec2 within = pixel - ivec2(stratum) * GRADIENT_STRATUM;
     return uint(within.y * GRADIENT_STRATUM + within.x) == pick;
 }
@@ -279,25 +283,27 @@ void main() {
     bool completed = true;
 #if GRADIENT_SAMPLES
     float reshaded = -1.0;
+    bool gradient = false;
 #endif
     if (position.w > 0.0) {
         vec3 ng = texelFetch(gb_normal_geometric, pixel, 0).xyz;
         shading_normal = texelFetch(gb_normal_shading, pixel, 0).xyz;
         vec3 origin = position.xyz + ng * u_ray_epsilon;
-        completed = shade(accum, origin, ng, chunk_rng(pixel));
+        Rng rng = chunk_rng(pixel);
 #if GRADIENT_SAMPLES
-        // Re-shade this surface with last frame's random numbers of the pixel it
-        // reprojects to (the same pixel on a static camera): the luma difference to what
-        // that pixel stored last frame is then the change of the scene, not noise.
+        // The gradient pixel shades this surface with last frame's random numbers of the
+        // pixel it reprojects to (the same pixel on a static camera): the luma difference
+        // to what that pixel stored last frame is then the change of the scene, not noise.
+        // These are also its samples this frame (as in A-SVGF): no second shading.
         ivec2 previous = ivec2(floor(vec2(pixel) + 0.5 + texelFetch(gb_motion, pixel, 0).xy));
-        if (u_sample_begin == 0u && u_frame > 0u && gradient_pixel(pixel)
-            && all(greaterThanEqual(previous, ivec2(0)))
-            && all(lessThan(previous, imageSize(out_v_I)))) {
-            T again = init_T();
-            completed = shade(again, origin, ng,
-                              rng_init(uvec2(previous), u_frame - 1u, u_seed)) && completed;
-            reshaded = signal_luma(again, ng) * float(SPP) / float(u_sample_count);
-        }
+        gradient = u_sample_begin == 0u && u_frame > 0u && gradient_pixel(pixel)
+                   && all(greaterThanEqual(previous, ivec2(0)))
+                   && all(lessThan(previous, imageSize(out_v_I)));
+        if (gradient) rng = rng_init(uvec2(previous), u_frame - 1u, u_seed);
+#endif
+        completed = shade(accum, origin, ng, rng);
+#if GRADIENT_SAMPLES
+        if (gradient) reshaded = signal_luma(accum, ng) * float(SPP) / float(u_sample_count);
 #endif
     }
 #if GRADIENT_SAMPLES
@@ -305,7 +311,8 @@ void main() {
         float own = position.w > 0.0 ? signal_luma(accum, texelFetch(gb_normal_geometric,
                                        pixel, 0).xyz) * float(SPP) / float(u_sample_count)
                                      : 0.0;
-        imageStore(out_gradient_luma, pixel, vec4(own, reshaded, position.w, 0.0));
+        imageStore(out_gradient_luma, pixel, vec4(own, reshaded, position.w,
+                                                  gradient ? 1.0 : 0.0));
     }
 #endif
     if (ray_count > 0u) atomicAdd(rays_traced, ray_count);
