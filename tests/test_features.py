@@ -169,3 +169,17 @@ material = "grey"
     assert not plan.stochastic
     assert plan.pass_names == ("gbuffer", "resolve")
     assert not plan.effect("indirect bounces").on
+
+
+def test_asvgf_adds_the_gradient_pass_and_its_samples() -> None:
+    """--temporal asvgf: the gradient pass runs before the temporal pass and the lighting
+    pass writes gradient samples; svgf (the default), --accumulate and --denoise none have
+    neither."""
+    scene = load_scene(SCENE_DIR / "dynamic.toml")
+    asvgf = dataclasses.replace(scene.settings, temporal="asvgf")
+    plan = plan_frame(scene, asvgf)
+    assert plan.pass_names == ("gbuffer", "lighting", "gradient", *SVGF_FRAME[2:])
+    assert plan.lighting_defines["GRADIENT_SAMPLES"] == 1
+    for other in (plan_frame(scene, scene.settings), plan_frame(scene, asvgf, accumulate=True),
+                  plan_frame(scene, dataclasses.replace(asvgf, denoise="none"))):
+        assert not other.has("gradient") and other.lighting_defines["GRADIENT_SAMPLES"] == 0
