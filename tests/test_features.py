@@ -24,6 +24,9 @@ EXPECTED = {
                   {"NUM_AREA_LIGHTS": 1, "NUM_QUAD_LIGHTS": 0, "HAS_SUN": 0, "HAS_SKY": 1}),
     "animated": ({"sun", "sky", "motion vectors"},
                  {"HAS_SUN": 1, "HAS_SKY": 1, "BOUNCES": 0}),
+    # only lights and a mesh move (the camera is static): motion vectors all the same
+    "dynamic": ({"area lights", "sky", "motion vectors"},
+                {"NUM_AREA_LIGHTS": 2, "NUM_QUAD_LIGHTS": 1, "HAS_SUN": 0, "BOUNCES": 0}),
 }
 SVGF_FRAME = ("gbuffer", "lighting", "temporal", "variance",
               *(f"atrous[{i}]" for i in range(5)), "resolve")
@@ -166,3 +169,17 @@ material = "grey"
     assert not plan.stochastic
     assert plan.pass_names == ("gbuffer", "resolve")
     assert not plan.effect("indirect bounces").on
+
+
+def test_asvgf_adds_the_gradient_pass_and_its_samples() -> None:
+    """--temporal asvgf: the gradient pass runs before the temporal pass and the lighting
+    pass writes gradient samples; svgf (the default), --accumulate and --denoise none have
+    neither."""
+    scene = load_scene(SCENE_DIR / "dynamic.toml")
+    asvgf = dataclasses.replace(scene.settings, temporal="asvgf")
+    plan = plan_frame(scene, asvgf)
+    assert plan.pass_names == ("gbuffer", "lighting", "gradient", *SVGF_FRAME[2:])
+    assert plan.lighting_defines["GRADIENT_SAMPLES"] == 1
+    for other in (plan_frame(scene, scene.settings), plan_frame(scene, asvgf, accumulate=True),
+                  plan_frame(scene, dataclasses.replace(asvgf, denoise="none"))):
+        assert not other.has("gradient") and other.lighting_defines["GRADIENT_SAMPLES"] == 0

@@ -43,6 +43,11 @@ uniform bool u_reset;          // camera cut or resize: every pixel starts over
 uniform float u_history_clamp; // k of mean +- k sigma (0: off)
 uniform float u_firefly_clamp; // c of the sample's luma <= c x reference (0: off)
 uniform bool u_moments_nearest;
+#if ADAPTIVE_ALPHA
+// A-SVGF (app/passes/gradient.py): per GRADIENT_STRATUM^2 stratum, the blend floor from the
+// temporal gradient, in [ASVGF_ALPHA_MIN, 1]; -1 where it has no sample (then u_alpha).
+uniform sampler2D adaptive_alpha;
+#endif
 
 // Can the previous frame's pixel q stand in for this pixel's surface?
 bool history_valid(ivec2 q, float depth, float depth_derivative, vec3 normal, float mesh) {
@@ -143,7 +148,17 @@ void main() {
             sample_moments = vec2(l, l * l);
         }
         history_length = min(length_sum * inverse + 1.0, MAX_HISTORY);
-        float alpha = max(1.0 / history_length, u_alpha);
+        float alpha_floor = u_alpha;
+#if ADAPTIVE_ALPHA
+        float adaptive = texelFetch(adaptive_alpha, pixel / GRADIENT_STRATUM, 0).x;
+        if (adaptive > 0.0) {
+            alpha_floor = adaptive;
+            // The history then holds about 1/alpha frames' worth: the following frames
+            // blend as after a restart (1/n), not with the floor of a long history.
+            history_length = min(history_length, 1.0 / adaptive);
+        }
+#endif
+        float alpha = max(1.0 / history_length, alpha_floor);
         float alpha_m = max(1.0 / history_length, u_alpha_moments);
         blended = mix_T(history, current, alpha);
         // (the 3x3 search's taps weigh alike: there the mean of its taps stays)

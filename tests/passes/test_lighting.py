@@ -120,6 +120,7 @@ REACHES = {
     "sigma_l": (8.0, {("atrous", "u_sigma_l")}),
     "atrous_max_spacing": (16, {("atrous", "u_step")}),
     "poison": (0.5, {("lighting", "POISON"), ("lighting", "u_poison")}),
+    "temporal": ("asvgf", {("temporal", "ADAPTIVE_ALPHA"), ("lighting", "GRADIENT_SAMPLES")}),
 }
 
 
