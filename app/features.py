@@ -163,6 +163,9 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
     }
     if settings.variance == "t" and settings.encoding == "rgb":
         raise PlanError("--variance t: needs --encoding t or sh (rgb has no direction)")
+    if jitter and accumulate and not per_frame_resolve(settings.encoding):
+        raise PlanError(f"--encoding {settings.encoding}: pixel-area sampling (jitter) needs "
+                        "--encoding rgb (a mean T over two surfaces is not one surface's T)")
     return Plan(effects, lighting_defines, scene.animated or interactive, stochastic,
                 _passes(settings, stochastic, accumulate, scene.animated or interactive,
                         default_jitter(settings, accumulate) if jitter is None else jitter,
@@ -181,22 +184,18 @@ def _passes(settings: RenderSettings, stochastic: bool, accumulate: bool,
         signal = "T_noisy"
         if accumulate:
             # A mean over thousands of frames needs fp32: fp16's 11-bit mantissa stalls 1/n.
-            # It is what the EXR's T layers keep. With a jittered G-buffer the resolve
-            # averages its results over frames (the mean T projected on one frame's normal
-            # and albedo would be wrong where they change within the pixel, silhouettes):
-            # of each frame's own T where the projection is linear in T, else of the final
-            # mean T on every frame's G-buffer again (Renderer.layers replays them).
+            # It is what the EXR's T layers keep. With a jittered G-buffer (rgb only) the
+            # resolve averages each frame's own result instead (the mean projected on one
+            # frame's normal and albedo would be wrong where they change within the pixel).
             passes.append(PassSpec("accumulate", "accumulate", source=signal, target="T_mean"))
-            if not (jitter and per_frame_resolve(settings.encoding)):
+            if not jitter:
                 signal, precision = "T_mean", "fp32"
         elif settings.denoise == "svgf":
             passes += _svgf(settings)
             signal = passes[-1].target if passes[-1].kind == "atrous" else "T_temporal"
-    # replay: the resolve of the final mean T on every frame's G-buffer again.
     passes.append(PassSpec("resolve", "resolve", source=signal,
                            params={"source_precision": precision,
-                                   "running_mean": accumulate and jitter,
-                                   "replay": accumulate and jitter and signal == "T_mean"}))
+                                   "running_mean": accumulate and jitter}))
     return tuple(passes)
 
 

@@ -86,8 +86,6 @@ class Renderer:
         self._allocate_and_check()
         self.timers = GpuTimers(self.ctx)
         self._previous: tuple[float, CameraState] | None = None
-        self._replay: list[FrameState] = []  # the frames the final mean T is resolved on
-        self._replayed = 0
 
     def _release_frame(self) -> None:
         for p in [*self.passes, *self._projections.values()]:
@@ -162,7 +160,6 @@ class Renderer:
         self.pool = TexturePool(self.ctx, self.size)
         self._allocate_and_check()
         self.reset_history()
-        self._replay, self._replayed = [], 0  # the means start over
 
     def reset_history(self) -> None:
         """A camera cut: the next frame starts every pixel's history over."""
@@ -202,23 +199,6 @@ class Renderer:
         self.stats.wall_ms.append((wallclock.perf_counter() - start) * 1e3)
         self._previous = (time, view)
         self.frame_index += 1
-        if self.plan.passes[-1].params["replay"]:
-            self._replay.append(frame)
-
-    def _resolve_on_every_frame(self) -> None:
-        """--accumulate of t or sh: the final mean T resolved on each frame's (jittered)
-        G-buffer again, and averaged (the box filter, where the projection is not linear
-        in T so that each frame's own could not be averaged: features.per_frame_resolve).
-        Rasterizing and resolving only; once per frame count."""
-        if self._replayed == len(self._replay):
-            return
-        gbuffer, resolve = self.passes[0], self.passes[-1]
-        resolve.frames = 0
-        for frame in self._replay:
-            gbuffer.run(self.pool, frame)
-            resolve.run(self.pool, frame)
-        self.ctx.finish()
-        self._replayed = len(self._replay)
 
     def run(self, frames: int, time: float | None = None,
             on_frame: Callable[[int], object] | None = None) -> None:
@@ -250,7 +230,6 @@ class Renderer:
 
     def layers(self) -> dict[str, tuple[np.ndarray, tuple[str, ...] | None]]:
         """Every layer the EXR holds, float32 (H, W, C), top row first."""
-        self._resolve_on_every_frame()
         read = self.read
         v_I, CoCg = self._signal(self.t_source)
         position = read("position")

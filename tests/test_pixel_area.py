@@ -155,22 +155,14 @@ def test_sky_pixels_are_box_filtered_too(ctx, tmp_path) -> None:
     assert np.abs(centre / box - 1).max() > 0.05  # the kink row: a test that can fail
 
 
-def test_t_resolves_the_converged_T_on_every_frame(ctx, tmp_path) -> None:
-    """t's projections are not linear in T, so the converged image is the final mean T
-    projected on every frame's G-buffer: flat areas keep the converged projection (the
-    document's 2 pi L under a uniform sky, tests/test_analytic.py), where a mean of each
-    frame's few-sample projections would not (0.84 pi L at 8 samples); edges get the
-    covered fraction of it (the projection is scale-free: a part of T projects alike).
-    Asked for explicitly: t keeps pixel centres by default (features.default_jitter), since
-    a pixel over two surfaces mixes their T; here the other side is sky."""
-    layers = render_layers(ctx, write_scene(tmp_path, SCENE), accumulate=True, frames=256,
-                           spp=4, encoding="t", projection="document", precision="fp32",
-                           jitter=True)
-    # Per column (the edges run along columns), averaged over rows against the noise.
-    irradiance = layers["irradiance"][..., 1].mean(axis=0) / (2.0 * math.pi * SKY_L)
-    fraction = _covered_fraction()
-    np.testing.assert_allclose(irradiance, fraction, atol=0.03)
-    np.testing.assert_allclose(irradiance[fraction == 1.0].mean(), 1.0, rtol=0.01)
+def test_pixel_area_sampling_of_t_is_refused(ctx, tmp_path) -> None:
+    """t's mean T over a pixel that covers two surfaces mixes their light (the Cornell
+    box's small box came out 14% dark at its edges), so asking for it is one line."""
+    from app.renderer import RenderError
+
+    with pytest.raises(RenderError, match="--encoding t: pixel-area sampling"):
+        render_layers(ctx, write_scene(tmp_path, SCENE), accumulate=True, frames=1,
+                      encoding="t", jitter=True)
 
 
 def test_t_and_sh_keep_pixel_centres_by_default_rgb_samples_the_area(ctx, tmp_path) -> None:
