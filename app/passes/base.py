@@ -85,13 +85,16 @@ class Pass:
     outputs: Mapping[str, Resource] = {}
     history: Mapping[str, Resource] = {}  # kept between frames, allocated (zeroed) once
     samplers: Mapping[str, str] = {}
+    # Sampler uniform -> a texture that is not the pool's (the scene's own, e.g. albedo
+    # textures), bound beside `samplers`.
+    scene_textures: Mapping[str, moderngl.Texture] = {}
     images: Mapping[str, str] = {}
     compiled_out: Mapping[str, str] = {}
     shader: GlProgram
 
     def sampled(self) -> list[tuple[GlProgram, set[str]]]:
         """Each program the pass runs, with the sampler uniforms it declares it reads."""
-        return [(self.shader, set(self.samplers))]
+        return [(self.shader, set(self.samplers) | set(self.scene_textures))]
 
     def declare_reads(self, samplers: Mapping[str, str], inputs: Mapping[str, str]) -> None:
         """Set `samplers` and `inputs` to what self.shader's permutation reads: a sampler
@@ -103,7 +106,8 @@ class Pass:
 
     def bind(self, pool: TexturePool) -> None:
         """This pass's declared textures, bound by uniform name to self.shader."""
-        bind_samplers(self.shader, {u: pool[t] for u, t in self.samplers.items()})
+        bind_samplers(self.shader, {**{u: pool[t] for u, t in self.samplers.items()},
+                                    **self.scene_textures})
         bind_images(self.shader, {u: pool[t] for u, t in self.images.items()})
 
     def begin_frame(self, pool: TexturePool, reset: bool) -> None:

@@ -14,8 +14,6 @@ from app.passes.base import (
     Pass,
     Resource,
     TexturePool,
-    bind_images,
-    bind_samplers,
     groups,
     set_uniforms,
 )
@@ -104,16 +102,8 @@ class LightingPass(Pass):
                                   u_sun_cos_radius=math.cos(math.radians(sun.angular_radius_deg)))
         self._uniforms.update(scene.sky_uniforms())
         # Not a pool texture: the scene's albedo textures, for bounce hits.
-        self._scene_textures = ({"u_albedo_layers": scene.albedo_layers()}
+        self.scene_textures = ({"u_albedo_layers": scene.albedo_layers()}
                                 if defines.get("BOUNCE_TEXTURES") else {})
-
-    def sampled(self) -> list[tuple[moderngl.ComputeShader, set[str]]]:
-        return [(self.shader, set(self.samplers) | set(self._scene_textures))]
-
-    def bind(self, pool: TexturePool) -> None:
-        bind_samplers(self.shader, {**{u: pool[t] for u, t in self.samplers.items()},
-                                    **self._scene_textures})
-        bind_images(self.shader, {u: pool[t] for u, t in self.images.items()})
 
     def _use_program(self, chunked: bool) -> None:
         """The program for one dispatch per frame, or for several that sum in fp32."""
@@ -156,7 +146,7 @@ class LightingPass(Pass):
         buffers = {"BVH_NODES": self.scene.bvh_nodes, "BVH_TRIANGLES": self.scene.bvh_triangles,
                    "MATERIALS": self.scene.materials, "LIGHTS": self.scene.lights,
                    "RAY_COUNTER": self.counter, "TRUNCATED": self.truncated}
-        if self._scene_textures:
+        if self.scene_textures:
             buffers["TRIANGLE_UVS"] = self.scene.bvh_uvs
         for name, buffer in buffers.items():
             buffer.bind_to_storage_buffer(SSBO_BINDINGS[name])
