@@ -40,6 +40,7 @@ from app.settings import (  # noqa: E402
     RenderSettings,
     add_flags,
     changes_from_args,
+    setting,
 )
 
 if TYPE_CHECKING:
@@ -409,6 +410,10 @@ def _is_number(value: object) -> bool:
             and math.isfinite(value))
 
 
+# An image side, as the width and height settings declare it (the window's too).
+_SIDE = setting("width").bounds
+_SIDE_RANGE = f"[{_SIDE.low:g}, {_SIDE.high:g}]"
+
 # --script actions: name -> (what the value must be, a check). `tlight view --help` and
 # the README list them (SCRIPT_HELP).
 SCRIPT_ACTIONS = {
@@ -422,9 +427,9 @@ SCRIPT_ACTIONS = {
              lambda v: isinstance(v, list) and len(v) == 3 and v[0] in ("left", "middle")
              and _is_number(v[1]) and _is_number(v[2])),
     "scroll": ("a number of wheel clicks (zoom)", _is_number),
-    "resize": ("[width, height], integers in [1, 16384] (the window's new size)",
+    "resize": (f"[width, height], integers in {_SIDE_RANGE} (the window's new size)",
                lambda v: isinstance(v, list) and len(v) == 2
-               and all(_is_int(x) and 1 <= x <= 16384 for x in v)),
+               and all(_is_int(x) and _SIDE.contains(x) for x in v)),
     "minimise": ("true or false (the 0x0 framebuffer of a minimised window)",
                  lambda v: isinstance(v, bool)),
     "screenshot": ("a PNG path (the view at the render size)",
@@ -454,9 +459,9 @@ def command_view(args: argparse.Namespace) -> int:
 
     if not (math.isfinite(args.scale) and 0.0 < args.scale <= 1.0):
         raise UsageError(f"--scale: expected a number in (0, 1], got {args.scale}")
-    if args.size is not None and not all(1 <= side <= 16384 for side in args.size):
+    if args.size is not None and not all(_SIDE.contains(side) for side in args.size):
         raise UsageError(f"--size {args.size[0]}x{args.size[1]}: expected each side in "
-                         "[1, 16384]")
+                         f"{_SIDE_RANGE}")
     actions = _script(args)
     scene = load_scene(args.scene)
     settings = settings_from_args(scene.settings, args, VIEW_OPTIONS)

@@ -18,6 +18,7 @@ reads the earlier layout (`beauty.R`, `depth.Z`, `mesh_id.id`, ...) the goldens 
 
 from __future__ import annotations
 
+import contextlib
 import io
 import os
 import signal
@@ -147,7 +148,7 @@ def write_result(exr: Path, layers: Layers, rgb8: np.ndarray, render_id: str,
         _write_chunked(png_tmp, _png_bytes(rgb8, render_id), "png")
         _fsync(png_tmp)
         crash_point("png.synced")
-        with critical() if critical is not None else _nothing():
+        with critical() if critical is not None else contextlib.nullcontext():
             png_tmp.replace(png)
             crash_point("png.renamed")
             exr_tmp.replace(exr)
@@ -164,14 +165,6 @@ def write_result(exr: Path, layers: Layers, rgb8: np.ndarray, render_id: str,
         pass
     crash_point("dir.synced")
     return png
-
-
-class _nothing:
-    def __enter__(self) -> None:
-        return None
-
-    def __exit__(self, *exc: object) -> None:
-        return None
 
 
 def write_exr(path: Path, layers: Layers, render_id: str | None = None) -> None:
