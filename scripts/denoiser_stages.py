@@ -22,7 +22,7 @@ and on Sponza (static), at --size (default 128x128):
 - suspects (a)-(f) of issue 12, each by a controlled run or a numpy re-filtering of the
   same frame that changes one factor.
 
-    cd /work/wt-denoise && PYTHONPATH=. /work/main/.venv/bin/python scripts/denoiser_stages.py
+    PYTHONPATH=. .venv/bin/python scripts/denoiser_stages.py
     ... scripts/denoiser_stages.py --extra     # follow-ups: docs/denoiser/extra.json
     ... scripts/denoiser_stages.py --firefly   # firefly-clamp replay: firefly.json
     ... scripts/denoiser_stages.py --tables    # stages.json as markdown (docs/denoiser.md)

@@ -2,7 +2,7 @@
 asvgf (issue 12, items 2 and 6), and the temporal part's GPU time (docs/denoiser.md,
 section "A-SVGF and the dynamic scene").
 
-    PYTHONPATH=. /work/main/.venv/bin/python scripts/dynamic_lag.py [--size 64]
+    PYTHONPATH=. .venv/bin/python scripts/dynamic_lag.py [--size 64]
         [--truth-frames 32] [--truth-spp 8] [--encodings t,rgb,sh]
         [--feedback atrous,temporal] [--gradient-scale X] [--out out/dynamic_lag]
 

@@ -11,7 +11,7 @@ shadow, lit, disoccluded) and the shadow's luma ratio. Criteria printed per run:
 0.5 x noisy, max over steps k of final(k) / final(k - 1) <= 1.05 (k = 1..5 against the
 temporal result for k = 0), and Sponza's final at 64 frames below 16.
 
-    cd /work/wt-svgf && PYTHONPATH=. /work/main/.venv/bin/python scripts/svgf_after.py \
+    PYTHONPATH=. .venv/bin/python scripts/svgf_after.py \
         [--out docs/denoiser/after.json] [--set name=value ...] [--only animated]
 
 --set changes a setting for every run (e.g. --set feedback=atrous --set history_clamp=0
