@@ -86,8 +86,10 @@ class Frame:
 
 def render(ctx, scene, frames: int, time: float | None = None, accumulate: bool = False,
            stages=("T_noisy", "T_temporal"), **changes) -> Frame:
+    # Pixel centres always: the denoised frames sample them, so their truth must too (rgb's
+    # --accumulate would box-filter by default).
     r = Renderer(ctx, scene, dataclasses.replace(scene.settings, **changes),
-                 accumulate=accumulate)
+                 accumulate=accumulate, jitter=False)
     try:
         r.run(frames, time=time)
         return Frame(r, stages)
@@ -109,7 +111,8 @@ def truth(ctx, name: str, scene, time: float, size: int, frames: int, spp: int) 
     for projection in ("document", "hemisphere"):
         rr = Renderer(ctx, scene, dataclasses.replace(scene.settings, encoding="t",
                                                       projection=projection, seed=303,
-                                                      **common), accumulate=True)
+                                                      **common), accumulate=True,
+                         jitter=False)
         rr.run(frames // 2, time=time)
         data[f"t_{projection}"] = rr.project_signal(rr.t_source)
         rr.release()
