@@ -155,8 +155,8 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
         "HEMISPHERE_RAYS": int(hemisphere and direct_sources),
         "SPP": settings.spp,
         # the gradient samples' luma is the temporal pass's (signal_luma): it projects
-        **signal_defines(settings.encoding, settings.precision,
-                         settings.projection if gradients else None),
+        **signal_defines(settings.encoding, settings.precision, chroma=settings.chroma,
+                         projection=settings.projection if gradients else None),
         "POISON": int(settings.poison > 0.0),
         # A-SVGF's re-shaded gradient samples: only where the temporal pass uses them
         "GRADIENT_SAMPLES": int(gradients),

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from app.shared import (
+    CHROMAS,
     ENCODINGS,
     PRECISIONS,
     PROJECTIONS,
@@ -76,6 +77,11 @@ class RenderSettings:
     projection: str = _setting("hemisphere_ring", "how T is projected onto the normal "
                                "(ALGORITHM.md section 4; document is the document's own)",
                                choices=PROJECTIONS, viewer_key="J")
+    chroma: str = _setting("irradiance", "how T's CoCg weights each sample (ALGORITHM.md "
+                           "section 4c): document, like Y (by L/pdf, so grazing "
+                           "cosine-sampled samples dominate the colour), or irradiance, by "
+                           "its cosine to Ng (then the colour on N = Ng is rgb's exactly)",
+                           choices=CHROMAS)
     precision: str = _setting("fp16", "T storage precision; fp16 is the document's "
                               "mediump layout", choices=PRECISIONS)
     encoding: str = _setting("t", "lighting signal: t (the document's), sh (SH L1) or rgb",

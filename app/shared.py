@@ -20,6 +20,9 @@ ENUMS: dict[str, tuple[str, ...]] = {
     "PROJECTION": ("document", "quarter", "hemisphere", "document_scale_free",
                    "hemisphere_ring"),
     "VARIANCE_SOURCE": ("moments", "t"),
+    # how T's CoCg weights each sample (ALGORITHM.md section 4c): as Y does (the document),
+    # or by the sample's cosine to Ng (so the colour on N = Ng is the irradiance's own)
+    "CHROMA": ("document", "irradiance"),
     # the a-trous guide: the variance of the temporally blended mean, or of one sample
     "VARIANCE_SCALE": ("mean", "sample"),
     "NORMAL_MAP": ("none", "bumps", "texture"),
@@ -30,6 +33,7 @@ ENUMS: dict[str, tuple[str, ...]] = {
 
 ENCODINGS = ENUMS["ENCODING"]
 PROJECTIONS = ENUMS["PROJECTION"]
+CHROMAS = ENUMS["CHROMA"]
 VARIANCE_SOURCES = ENUMS["VARIANCE_SOURCE"]
 VARIANCE_SCALES = ENUMS["VARIANCE_SCALE"]
 # The temporal blend's floor: SVGF's constant alpha, or A-SVGF's per-pixel alpha. Not an

@@ -155,14 +155,33 @@ def project_SH_irradiance(L: T, N: np.ndarray) -> np.ndarray:
     return np.maximum(T_chroma(L) * luma[..., None], 0.0)
 
 
+def with_document_chroma(L: T, Ng: np.ndarray, chroma: str) -> T:
+    """Mirror of with_document_chroma in shaders/include/signal.glsl: the irradiance
+    chroma's CoCg / v.Ng, bounded, times Y (ALGORITHM.md section 4c)."""
+    if chroma == "document":
+        return L
+    v_n = _dot(L.v_I[..., :3], Ng)[..., None]
+    safe = np.where(v_n > 0.0, v_n, 1.0)
+    ratio = np.where(v_n > 0.0, np.clip(L.CoCg / safe, [-4.0, -2.0], [4.0, 2.0]), 0.0)
+    return T(L.v_I, ratio * L.v_I[..., 3:4])
+
+
+def encode_chroma(CoCg: np.ndarray, direction: np.ndarray, Ng: np.ndarray,
+                  chroma: str) -> np.ndarray:
+    """A sample's CoCg as encode_sample (shaders/include/signal.glsl) stores it."""
+    if chroma == "document":
+        return CoCg
+    return CoCg * np.maximum(_dot(direction, Ng), 0.0)[..., None]
+
+
 def signal_irradiance(L: T, N: np.ndarray, Ng: np.ndarray, encoding: str,
-                      projection: str) -> np.ndarray:
+                      projection: str, chroma: str) -> np.ndarray:
     """Mirror of signal_irradiance in shaders/include/signal.glsl."""
     if encoding == "rgb":
         return np.maximum(L.v_I[..., :3], 0.0)
     if encoding == "sh":
-        return project_SH_irradiance(L, N)
-    return project_irradiance(L, N, Ng, projection)
+        return project_SH_irradiance(with_document_chroma(L, Ng, chroma), N)
+    return project_irradiance(with_document_chroma(L, Ng, chroma), N, Ng, projection)
 
 
 def storage_rounded(x: np.ndarray, fp32: bool) -> np.ndarray:

@@ -42,9 +42,10 @@ def layers_after(ctx, scene, frames: int, time: float | None, accumulate: bool,
         renderer.release()
 
 
-def own_references(t_layers: dict, rgb: np.ndarray) -> dict[tuple[str, str], np.ndarray]:
+def own_references(t_layers: dict, rgb: np.ndarray, chroma: str
+                   ) -> dict[tuple[str, str], np.ndarray]:
     return {(encoding, projection): rgb if encoding == "rgb"
-            else irradiance_with_projection(t_layers, encoding, projection)
+            else irradiance_with_projection(t_layers, encoding, projection, chroma)
             for encoding, projection in CONFIGS}
 
 
@@ -65,7 +66,7 @@ def main() -> None:
                              **size)
         t_ref = layers_after(ctx, scene, args.reference_frames, time, True, encoding="t",
                              **size)
-        own = own_references(t_ref, truth["irradiance"])
+        own = own_references(t_ref, truth["irradiance"], scene.settings.chroma)
         covered = truth["mesh_id"][..., 0] >= 0
         results[name] = {}
         for encoding, projection in CONFIGS:

@@ -5,16 +5,17 @@ Cornell box at one bounce (issue 11's comparison), from the renderer's own shade
         [--spp 16] [--out docs/bench/projection_surfaces]
 
 Renders `tlight render assets/scenes/cornell.toml --bounces 1 --accumulate` once per
-projection with the t encoding and once with --encoding rgb (same seed, so the same
-samples), and writes OUT.md and OUT.json: per surface (walls, ceiling, floor, box tops, box
-fronts), the ratio of mean irradiance luma to rgb's, the share of that surface's pixels more
-than 10% off, and the irradiance relMSE over all covered pixels.
+projection and chroma weighting with the t encoding and once with --encoding rgb (same seed,
+so the same samples), and writes OUT.md and OUT.json: per surface (walls, ceiling, floor, box
+tops, box fronts), the ratio of mean irradiance luma to rgb's, the share of that surface's
+pixels more than 10% off, and the irradiance relMSE over all covered pixels.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import itertools
 import json
 from pathlib import Path
 
@@ -25,7 +26,7 @@ from app.metrics import rel_mse
 from app.paths import shipped_scene
 from app.renderer import Renderer
 from app.scene import load_scene
-from app.shared import PROJECTIONS
+from app.shared import CHROMAS, PROJECTIONS
 from app.tmath import LUMA
 
 # Cornell meshes in cornell.toml's order
@@ -78,9 +79,9 @@ def main() -> None:
     covered = truth["mesh_id"][..., 0] >= 0
     reference = truth["irradiance"] @ LUMA
     results = {}
-    for projection in PROJECTIONS:
+    for projection, chroma in itertools.product(PROJECTIONS, CHROMAS):
         image = _converged(ctx, scene, args.frames, encoding="t", projection=projection,
-                           **common)["irradiance"]
+                           chroma=chroma, **common)["irradiance"]
         luma = image @ LUMA
         per_surface = {}
         for name, mask in masks.items():
@@ -88,7 +89,7 @@ def main() -> None:
             ratio = luma[lit] / reference[lit]
             per_surface[name] = {"ratio": float(luma[lit].mean() / reference[lit].mean()),
                                  "off_10pct": float(np.mean(np.abs(ratio - 1) > 0.1))}
-        results[projection] = {
+        results[f"{projection} | {chroma}"] = {
             "surfaces": per_surface,
             "rel_mse": rel_mse(image[covered], truth["irradiance"][covered])}
     command = (f"PYTHONPATH=. .venv/bin/python scripts/projection_surfaces.py --size {args.size}"
@@ -98,9 +99,11 @@ def main() -> None:
              f"Made by `{command}`: converged `--accumulate`, {args.size}x{args.size}, "
              f"{args.frames * args.spp} samples per pixel, the same seed for every run. Each "
              "cell: mean irradiance luma / rgb's, and in brackets the share of the surface's "
-             "pixels more than 10% off.", "",
-             "| projection | relMSE | " + " | ".join(names) + " |",
-             "|---|---|" + "---|" * len(names)]
+             "pixels more than 10% off (luma: the same for both chroma weightings); relMSE is "
+             "of the RGB irradiance over all covered pixels, so it sees the colour too "
+             "(ALGORITHM.md section 4c).", "",
+             "| projection | chroma | relMSE | " + " | ".join(names) + " |",
+             "|---|---|---|" + "---|" * len(names)]
     for projection, result in results.items():
         cells = [f"{result['surfaces'][n]['ratio']:.3f} ({result['surfaces'][n]['off_10pct']:.0%})"
                  for n in names]

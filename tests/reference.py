@@ -14,12 +14,14 @@ from app.settings import default
 from app.shared import MAX_HISTORY
 from app.tmath import LUMA
 
-DEFAULT_PROJECTION = default("projection")  # the passes under test use the default
+DEFAULT_PROJECTION = default("projection")  # the passes under test use the defaults
+DEFAULT_CHROMA = default("chroma")
 
 
 def signal_luma(v_I: np.ndarray, CoCg: np.ndarray, ng: np.ndarray, encoding: str,
                 projection: str) -> np.ndarray:
-    irradiance = tmath.signal_irradiance(tmath.T(v_I, CoCg), ng, ng, encoding, projection)
+    irradiance = tmath.signal_irradiance(tmath.T(v_I, CoCg), ng, ng, encoding, projection,
+                                         DEFAULT_CHROMA)
     return irradiance @ LUMA
 
 

@@ -42,7 +42,7 @@ def references(ctx) -> dict[str, dict[str, np.ndarray]]:
                           jitter=False, **SIZE)
         out[name] = {
             "t": t["irradiance"],
-            "sh": irradiance_with_projection(t, "sh", "document"),
+            "sh": irradiance_with_projection(t, "sh", "document", scene.settings.chroma),
             "rgb": render_layers(ctx, scene, accumulate=True, frames=REFERENCE_FRAMES,
                                  encoding="rgb", jitter=False, **SIZE)["irradiance"],
         }

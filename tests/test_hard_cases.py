@@ -21,7 +21,7 @@ from app.passes.base import WINDOW
 from app.paths import SCENE_DIR
 from app.renderer import Renderer
 from app.scene import load_scene
-from app.settings import setting
+from app.settings import default, setting
 from app.shared import MAX_HISTORY, PRECISIONS
 from tests.helpers import render_layers, write_scene
 from tests.kernels import run_hard_cases
@@ -441,7 +441,8 @@ def test_history_rectification_keeps_v_within_Y(ctx, programs, projection: str,
     from tests.kernels import run_t_kernel
     n = 4096
     items = _rectify_items(np.random.default_rng(12), n)
-    defines = {**enum_define("ENCODING", "t"), **enum_define("PROJECTION", projection)}
+    defines = {**enum_define("ENCODING", "t"), **enum_define("PROJECTION", projection),
+               **enum_define("CHROMA", default("chroma"))}
     fp32 = precision == "fp32"
     stored_v, stored_c, out = run_t_kernel(ctx, programs, "tests/rectify_cases.comp",
                                            items, rows=1, outputs=2, fp32=fp32,

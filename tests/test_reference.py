@@ -47,9 +47,10 @@ def test_refine_merges_a_fresh_chunk_with_equal_weight(ctx, cornell, tmp_path) -
     assert (ref.spp, ref.chunks) == (8, 1)
     refined = reference.refine(ctx, cornell, ref)
     assert (refined.spp, refined.chunks) == (16, 2)
-    # Chunk 1 is stream s accumulated with seed SEED_BASE + 3 + s.
+    # Chunk 1: rgb_a and t accumulated with seed SEED_BASE + 3, rgb_b with SEED_BASE + 4.
     a, b, t = (reference._accumulated(ctx, cornell, SIZE, 8, 0.0, reference.SEED_BASE + 3 + s,
-                                      encoding) for s, encoding in enumerate(("rgb", "rgb", "t")))
+                                      encoding) for s, encoding in ((0, "rgb"), (1, "rgb"),
+                                                                    (0, "t")))
     np.testing.assert_allclose(refined.beauty_halves[0], (ref.beauty_halves[0] + a["beauty"]) / 2,
                                rtol=1e-6)
     np.testing.assert_allclose(refined.irradiance_halves[1],
@@ -62,6 +63,25 @@ def test_refine_merges_a_fresh_chunk_with_equal_weight(ctx, cornell, tmp_path) -
     more = reference.refine(ctx, cornell, refined)
     for quantity in ("beauty", "irradiance"):
         assert 1.5 < ref.noise(quantity) / more.noise(quantity) < 10, quantity
+
+
+def test_the_bias_is_measured_on_the_same_samples(ctx, cornell, tmp_path) -> None:
+    """t shares the first half's random numbers: where N = Ng (the Cornell box has no normal
+    maps) the exact projection with the irradiance chroma is rgb's sample for sample, every
+    channel, so its paired bias is far below the noise an independent accumulation adds."""
+    ref = reference.reference(ctx, cornell, SIZE, 8, 0.0, tmp_path, [])
+    assert ref.chroma == "irradiance"
+    converged = ref.converged()
+    flat = ref.covered & (np.abs(ref.t_layers["normal"] - ref.t_layers["normal_geometric"])
+                          .max(axis=-1) < 1e-4)
+    assert flat.mean() > 0.3
+    np.testing.assert_allclose(converged["t/hemisphere_ring"][flat],
+                               ref.irradiance_halves[0][flat],
+                               rtol=1e-3, atol=1e-6)  # fp32 sums in another order
+    biases = ref.biases()
+    assert "rgb" not in biases
+    assert biases["t/hemisphere_ring"] < ref.noise("irradiance") / 10
+    assert biases["t/document as written"] > 10 * biases["t/hemisphere_ring"]
 
 
 def test_the_cache_is_reused_and_extended(ctx, cornell, tmp_path, monkeypatch) -> None:
@@ -77,7 +97,7 @@ def test_the_cache_is_reused_and_extended(ctx, cornell, tmp_path, monkeypatch) -
     again = reference.reference(ctx, cornell, SIZE, 8, 0.0, tmp_path, [])
     assert calls == [] and np.array_equal(again.beauty_halves, first.beauty_halves)
     bigger = reference.reference(ctx, cornell, SIZE, 16, 0.0, tmp_path, [])
-    assert calls == [8, 8, 8] and bigger.spp == 16  # one doubling of three streams, saved
+    assert calls == [8] * 4 and bigger.spp == 16  # one doubling of the four streams, saved
     assert reference.reference(ctx, cornell, SIZE, 16, 0.0, tmp_path, []).chunks == 2
     assert len(list(tmp_path.glob("*.npz"))) == 1
 
@@ -103,7 +123,8 @@ def synthetic_truth(noise: float, spp: int = 4) -> reference.Reference:
     shape = (8, 8, 3)
     offset = np.sqrt(noise * 4)
     halves = np.stack([np.full(shape, 1.0 + offset / 2), np.full(shape, 1.0 - offset / 2)])
-    return reference.Reference(Path("unused.npz"), 0.0, spp, 1, halves, halves.copy(), {},
+    return reference.Reference(Path("unused.npz"), 0.0, spp, 1, halves, halves.copy(), {}, {},
+                               "irradiance",
                                np.ones(shape[:2], bool))
 
 

@@ -166,3 +166,49 @@ def test_variance_estimate_scales_with_lambda_squared() -> None:
     for lam in (1e-3, 0.5, 7.0, 1e3):
         np.testing.assert_allclose(tmath.variance_estimate(lam * mean),
                                    lam ** 2 * tmath.variance_estimate(mean), rtol=1e-10)
+
+
+def _coloured_T(chroma: str, Ng: np.ndarray, rng: np.random.Generator, n: int = 64
+                ) -> tuple[tmath.T, np.ndarray]:
+    """n samples of different colours in Ng's hemisphere (radiance / pdf, cosine pdf),
+    encoded as the lighting pass does, and rgb's irradiance on Ng from the same samples."""
+    total, rgb = tmath.init_T(), np.zeros(3)
+    for _ in range(n):
+        d = _unit(rng, 1)[0]
+        d = d if d @ Ng > 0 else -d
+        value = rng.uniform(0.0, 2.0, 3) * np.pi / max(d @ Ng, 1e-3)
+        sample = tmath.irradiance_to_T(value, d)
+        sample = tmath.T(sample.v_I, tmath.encode_chroma(sample.CoCg, d, Ng, chroma))
+        total = tmath.accumulate_T(total, sample, 1.0 / n)
+        rgb += value * (d @ Ng) / n
+    return total, rgb
+
+
+def test_irradiance_chroma_is_exact_on_the_geometric_normal() -> None:
+    """ALGORITHM.md section 4c: weighting each sample's CoCg by its cosine to Ng makes the
+    colour on N = Ng rgb's own, channel by channel, for samples of any colours; the
+    document's weighting (like Y, by 1/cos for cosine-sampled light) does not."""
+    rng = np.random.default_rng(21)
+    Ng = _unit(rng, 1)[0]
+    for projection in ("hemisphere_ring", "hemisphere"):
+        L, rgb = _coloured_T("irradiance", Ng, rng)
+        luma = tmath.project_irradiance(L, Ng, Ng, projection) @ tmath.LUMA
+        got = tmath.signal_irradiance(L, Ng, Ng, "t", projection, "irradiance")
+        np.testing.assert_allclose(got * (rgb @ tmath.LUMA) / luma, rgb, rtol=1e-9)
+    L, rgb = _coloured_T("irradiance", Ng, rng)
+    np.testing.assert_allclose(tmath.signal_irradiance(L, Ng, Ng, "t", "hemisphere_ring",
+                                                       "irradiance"), rgb, rtol=1e-9)
+    L, rgb = _coloured_T("document", Ng, rng)
+    document = tmath.signal_irradiance(L, Ng, Ng, "t", "hemisphere_ring", "document")
+    assert np.abs(document / rgb - 1).max() > 0.02
+
+
+def test_irradiance_chroma_is_bounded_where_filtering_mixed_normals() -> None:
+    """A T whose v.Ng is tiny (neighbours of another Ng blended in) keeps the colour ratios
+    of non-negative RGB instead of dividing CoCg by almost zero."""
+    Ng = np.array([0.0, 0.0, 1.0])
+    L = tmath.T(np.array([1.0, 0.0, 1e-9, 1.2]), np.array([0.3, -0.2]))
+    converted = tmath.with_document_chroma(L, Ng, "irradiance")
+    np.testing.assert_allclose(converted.CoCg, [4.0 * 1.2, -2.0 * 1.2])
+    assert np.all(tmath.signal_irradiance(L, np.array([1.0, 0.0, 0.0]), Ng, "t",
+                                          "hemisphere_ring", "irradiance") >= 0)

@@ -11,7 +11,6 @@ import numpy as np
 
 from app.bench.configs import DEFAULTS
 from app.bench.run import NOISE_MARGIN
-from app.metrics import rel_mse
 from app.reference import Reference
 from app.settings import setting
 
@@ -141,13 +140,12 @@ def write_report(out: Path, results: dict[str, list[dict]], truths: dict[str, Re
              "(HDR) on the linear image.", "", "## Headline", "", *head, ""]
     for scene, scene_rows in results.items():
         truth = truths[scene]
-        covered = truth.covered
-        biases = ", ".join(f"{k} {rel_mse(v[covered], truth.irradiance[covered]):.4f}"
-                           for k, v in truth.converged().items())
+        biases = ", ".join(f"{k} {v:.5f}" for k, v in truth.biases().items())
         lines += [f"## {scene}", "", f"![{scene}]({scene}.png)", "",
                   *truth_lines(truth, scene_rows), "",
                   "Converged bias of each encoding/projection (its own accumulation vs the "
-                  f"ground truth, relMSE of the lighting): {biases}", "",
+                  "ground truth's first half, which used the same samples, relMSE of the "
+                  f"lighting): {biases}", "",
                   "Final image and demodulated lighting, each: relMSE, PSNR (dB), SSIM, FLIP.",
                   "",
                   "| configuration | axis | frames | final relMSE | PSNR | SSIM | FLIP | "

@@ -27,7 +27,8 @@ class AtrousStep(Pass):
                         variance_target: Resource("r32f", "variance filtered with the signal")}
         self.ctx = ctx
         self.shader = programs.compute("atrous/atrous_step.comp",
-                                       signal_defines(enc, prec, settings.projection))
+                                       signal_defines(
+            enc, prec, chroma=settings.chroma, projection=settings.projection))
         self._uniforms = {"u_step": min(1 << iteration, settings.atrous_max_spacing),
                           "u_sigma_z": settings.sigma_z, "u_sigma_n": settings.sigma_n,
                           "u_sigma_l": settings.sigma_l}

@@ -38,7 +38,8 @@ class ProjectPass(Pass):
                                          "normal, physical units")}
         self.images = {"out_irradiance": target}
         self.shader = programs.compute("project/project_signal.comp", signal_defines(
-            settings.encoding, source_precision, settings.projection))
+            settings.encoding, source_precision, chroma=settings.chroma,
+            projection=settings.projection))
         normals = {"normal_geometric": "rgba16f", "normal_shading": "rgba16f"}
         self.declare_reads(
             {**signal_uniforms("in", source, settings.encoding),

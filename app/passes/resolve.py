@@ -45,7 +45,8 @@ class ResolvePass(Pass):
         each frame's projected on its own G-buffer."""
         self.ctx = ctx
         self.shader = programs.compute("resolve/resolve.comp", {
-            **signal_defines(settings.encoding, source_precision, settings.projection),
+            **signal_defines(settings.encoding, source_precision, chroma=settings.chroma,
+                            projection=settings.projection),
             "STOCHASTIC": int(t_source is not None), "HAS_SKY": int(scene.scene.sky is not None),
             "RUNNING_MEAN": int(running_mean)})
         self.running_mean = running_mean

@@ -6,10 +6,12 @@ from app.passes.base import Resource
 from app.shared import enum_define
 
 # Conditions (app/passes/base.py condition_holds) under which a program that projects the
-# signal reads no geometric normal (only the hemisphere projections of T use Ng) and no
+# signal reads no geometric normal (only the hemisphere projections of T, and the irradiance
+# chroma of t and sh, use Ng) and no
 # shading normal (rgb holds irradiance on it already): for the passes' compiled_out.
-NO_GEOMETRIC_NORMAL = ("ENCODING != ENCODING_T or PROJECTION not in "
-                       "(PROJECTION_HEMISPHERE, PROJECTION_HEMISPHERE_RING)")
+NO_GEOMETRIC_NORMAL = ("ENCODING == ENCODING_RGB or (CHROMA == CHROMA_DOCUMENT and "
+                       "(ENCODING == ENCODING_SH or PROJECTION not in "
+                       "(PROJECTION_HEMISPHERE, PROJECTION_HEMISPHERE_RING)))")
 NO_SHADING_NORMAL = "ENCODING == ENCODING_RGB"
 
 
@@ -42,11 +44,16 @@ def signal_uniforms(uniform: str, prefix: str, encoding: str) -> dict[str, str]:
     return {f"{uniform}_{part}": f"{prefix}.{part}" for part in parts}
 
 
-def signal_defines(encoding: str, precision: str, projection: str | None = None
-                   ) -> dict[str, int]:
-    """Defines of a shader that stores the signal; `projection` for ones that project it
-    (resolve, and SVGF's luminance guide)."""
+def signal_defines(encoding: str, precision: str, *, chroma: str | None = None,
+                   projection: str | None = None) -> dict[str, int]:
+    """Defines of a shader that stores the signal; `chroma` for ones that encode samples or
+    project the signal, `projection` for ones that project it (resolve, and SVGF's
+    luminance guide)."""
+    if projection is not None and chroma is None:
+        raise ValueError("signal_defines: projecting the signal needs its chroma weighting")
     defines = {**enum_define("ENCODING", encoding), "T_PRECISION_FP32": int(precision == "fp32")}
+    if chroma is not None:
+        defines |= enum_define("CHROMA", chroma)
     if projection is not None:
         defines |= enum_define("PROJECTION", projection)
     return defines

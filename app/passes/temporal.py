@@ -53,7 +53,8 @@ class TemporalPass(Pass):
             self.inputs = {**self.inputs, "asvgf_alpha": "r32f"}
             self.samplers = {**self.samplers, "adaptive_alpha": "asvgf_alpha"}
         self.shader = programs.compute("temporal/temporal_accumulate.comp",
-                                       {**signal_defines(enc, prec, settings.projection),
+                                       {**signal_defines(enc, prec, chroma=settings.chroma,
+                                                        projection=settings.projection),
                                         "ADAPTIVE_ALPHA": int(adaptive)})
         self._uniforms = {"u_alpha": settings.alpha, "u_alpha_moments": settings.alpha_moments,
                           "u_history_clamp": settings.history_clamp,

@@ -37,7 +37,7 @@ class VariancePass(Pass):
         self.images = {"out_variance": target}
         self.ctx = ctx
         self.shader = programs.compute("variance/variance_estimate.comp", {
-            **signal_defines(enc, prec, settings.projection),
+            **signal_defines(enc, prec, chroma=settings.chroma, projection=settings.projection),
             **enum_define("VARIANCE_SOURCE", settings.variance),
             **enum_define("VARIANCE_SCALE", settings.variance_scale)})
         gbuffer = {"linear_depth": "rg32f", "normal_geometric": "rgba16f", "position": "rgba32f"}

@@ -77,11 +77,13 @@ class Display:
     def _compiled(self, view: View, renderer: Renderer
                   ) -> tuple[moderngl.Program, moderngl.VertexArray]:
         s = renderer.settings
-        key = (s.encoding, s.precision, s.projection, view.mode)
+        key = (s.encoding, s.precision, s.chroma, s.projection, view.mode)
         if key not in self._vaos:
             program = self.programs.program(
                 "viewer/fullscreen.vert", "viewer/display.frag",
-                {**signal_defines(*key[:3]), **enum_define("DISPLAY_MODE", view.mode)})
+                {**signal_defines(s.encoding, s.precision, chroma=s.chroma,
+                                 projection=s.projection),
+                 **enum_define("DISPLAY_MODE", view.mode)})
             self._vaos[key] = (program, self.ctx.vertex_array(program, []))
         return self._vaos[key]
 

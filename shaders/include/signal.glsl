@@ -19,26 +19,56 @@ vec3 project_SH_irradiance(T L, vec3 N)
     return max(T_chroma(L) * luma, vec3(0.0));
 }
 
-// One lighting sample of radiance / pdf arriving from dir; ns is the shading normal.
-T encode_sample(vec3 value, vec3 dir, vec3 ns)
+#if defined(PROJECTION) && !defined(CHROMA)
+#error a program that projects the signal needs CHROMA (app/passes/signal.py signal_defines)
+#endif
+#if defined(CHROMA) && CHROMA != CHROMA_DOCUMENT && CHROMA != CHROMA_IRRADIANCE
+#error unknown CHROMA (app/shared.py ENUMS names the values)
+#endif
+
+#ifdef CHROMA  // programs that encode samples or project the signal
+// One lighting sample of radiance / pdf arriving from dir; ns is the shading normal, ng the
+// geometric one.
+T encode_sample(vec3 value, vec3 dir, vec3 ns, vec3 ng)
 {
 #if ENCODING == ENCODING_RGB
     return T(vec4(max(value, vec3(0.0)) * max(dot(dir, ns), 0.0), 0.0), vec2(0.0));
 #else
-    return irradiance_to_T(value, dir);
+    T sample_T = irradiance_to_T(value, dir);
+#if CHROMA == CHROMA_IRRADIANCE
+    // The colour weighted as the sample's irradiance on Ng is (ALGORITHM.md section 4c).
+    sample_T.CoCg *= max(dot(dir, ng), 0.0);
+#endif
+    return sample_T;
 #endif
 }
+#endif
 
 #ifdef PROJECTION  // programs that project the signal (not the lighting pass)
+// T with its CoCg weighted like Y, as every projection (the document's included) reads it.
+// The irradiance chroma's colour per unit of luma is CoCg / v.Ng (each sample weighted by
+// its Y times its cosine to Ng, whose sum is v.Ng); it is scaled by Y to read so, and kept
+// within the ratios non-negative RGB can have (|Co| <= 4Y, |Cg| <= 2Y), which only a
+// spatial filter mixing different Ng can leave. ALGORITHM.md section 4c.
+T with_document_chroma(T s, vec3 ng)
+{
+#if CHROMA == CHROMA_IRRADIANCE
+    float v_n = dot(s.v_I.xyz, ng);
+    vec2 ratio = v_n > 0.0 ? clamp(s.CoCg / v_n, vec2(-4.0, -2.0), vec2(4.0, 2.0)) : vec2(0.0);
+    s.CoCg = ratio * s.v_I.w;
+#endif
+    return s;
+}
+
 // Irradiance on a surface with shading normal ns and geometric normal ng.
 vec3 signal_irradiance(T s, vec3 ns, vec3 ng)
 {
 #if ENCODING == ENCODING_RGB
     return max(s.v_I.rgb, vec3(0.0));
 #elif ENCODING == ENCODING_SH
-    return project_SH_irradiance(s, ns);
+    return project_SH_irradiance(with_document_chroma(s, ng), ns);
 #else
-    return project_irradiance(s, ns, ng);
+    return project_irradiance(with_document_chroma(s, ng), ns, ng);
 #endif
 }
 

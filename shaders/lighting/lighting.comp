@@ -178,7 +178,7 @@ vec3 incident_radiance(vec3 origin, vec3 dir, inout Rng rng) {
 }
 #endif
 
-vec3 shading_normal;
+vec3 shading_normal, geometric_normal;
 #if POISON
 // Debug (--poison): replace this fraction of samples by NaN, +Inf or -Inf, drawn from a hash
 // of its own so that the clean samples stay exactly those of an unpoisoned run.
@@ -199,7 +199,7 @@ void add_sample(inout T accum, vec3 value, vec3 dir) {
 #if POISON
     value = poisoned(value, uvec2(gl_GlobalInvocationID.xy));
 #endif
-    T encoded = encode_sample(value * u_exposure, dir, shading_normal);
+    T encoded = encode_sample(value * u_exposure, dir, shading_normal, geometric_normal);
     if (finite_T(encoded)) accumulate_T(accum, encoded, 1.0 / float(SPP));
 }
 
@@ -288,6 +288,7 @@ void main() {
     if (position.w > 0.0) {
         vec3 ng = texelFetch(gb_normal_geometric, pixel, 0).xyz;
         shading_normal = texelFetch(gb_normal_shading, pixel, 0).xyz;
+        geometric_normal = ng;
         vec3 origin = position.xyz + ng * u_ray_epsilon;
         Rng rng = chunk_rng(pixel);
 #if GRADIENT_SAMPLES

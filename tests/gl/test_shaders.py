@@ -11,6 +11,7 @@ from app.gl import shaders
 from app.gl.shaders import ProgramCache, ShaderError, compose
 from app.shared import (
     BVH_MAX_DEPTH,
+    CHROMAS,
     DISPLAY_MODES,
     ENCODINGS,
     ENUMS,
@@ -90,13 +91,16 @@ def test_a_permutation_cannot_redefine_a_shared_name() -> None:
 
 # An out-of-range value of each enumeration, in a shader that uses it: (program, defines,
 # the file whose #error fires).
-_SIGNAL = {"T_PRECISION_FP32": 0, "PROJECTION": 0}
+_SIGNAL = {"T_PRECISION_FP32": 0, "PROJECTION": 0, "CHROMA": 0}
 _UNKNOWN_ENUM_VALUES = {
     "ENCODING": (("resolve/resolve.comp",), {**_SIGNAL, "ENCODING": len(ENCODINGS), "STOCHASTIC": 1,
                                              "HAS_SKY": 0}, "include/encoding_defines.glsl"),
     "PROJECTION": (("resolve/resolve.comp",), {**_SIGNAL, "ENCODING": 0, "STOCHASTIC": 1,
                                                "PROJECTION": len(PROJECTIONS), "HAS_SKY": 0},
                    "include/t_projection.glsl"),
+    "CHROMA": (("resolve/resolve.comp",), {**_SIGNAL, "ENCODING": 0, "STOCHASTIC": 1,
+                                           "CHROMA": len(CHROMAS), "HAS_SKY": 0},
+               "include/signal.glsl"),
     "VARIANCE_SOURCE": (("variance/variance_estimate.comp",),
                         {**_SIGNAL, "ENCODING": 0, "VARIANCE_SOURCE": len(VARIANCE_SOURCES)},
                         "variance/variance_estimate.comp"),

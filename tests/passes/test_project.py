@@ -32,7 +32,7 @@ def _mirror(renderer: Renderer, name: str, encoding: str, projection: str) -> np
     normal, geometric = renderer.read("normal_shading")[..., :3], renderer.read(
         "normal_geometric")[..., :3]
     return tmath.signal_irradiance(tmath.T(v_I, CoCg), normal, geometric, encoding,
-                                   projection)
+                                   projection, renderer.settings.chroma)
 
 
 @pytest.mark.parametrize(("encoding", "projection", "precision"), CASES)

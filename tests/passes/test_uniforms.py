@@ -13,7 +13,8 @@ from app.passes.signal import signal_defines
 @pytest.fixture(scope="module")
 def resolve(ctx):
     cache = ProgramCache(ctx)
-    yield cache.compute("resolve/resolve.comp", {**signal_defines("t", "fp16", "document"),
+    yield cache.compute("resolve/resolve.comp", {**signal_defines("t", "fp16", chroma="document",
+                                                                projection="document"),
                                                  "STOCHASTIC": 1, "HAS_SKY": 0})
     cache.release()
 
