@@ -110,6 +110,7 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
     n_quads, n_spheres = len(scene.quad_lights), len(scene.sphere_lights)
     emissive = scene.has_emissive_meshes
     sky = scene.sky is not None
+    environment = sky and scene.sky.environment is not None
     sun = scene.sun is not None
     bounces = settings.bounces
     hemisphere = sky or emissive or bounces > 0
@@ -123,7 +124,7 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
                else "no [[lights]]: light sampling not compiled"),
         Effect("sun", sun, "[sun] present: cone sampling with shadow rays" if sun
                else "no [sun] table: sun code not compiled"),
-        Effect("sky", sky, f"[sky] {scene.sky.kind}: cosine rays with visibility" if sky
+        Effect("sky", sky, _sky_reason(scene, settings) if sky
                else "no [sky] table: no sky rays"),
         Effect("emissive meshes", emissive, "a mesh material has emission: hemisphere rays "
                "gather it" if emissive else "no mesh material emits"),
@@ -149,6 +150,8 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
         "NUM_AREA_LIGHTS": n_quads + n_spheres,
         "HAS_SUN": int(sun),
         "HAS_SKY": int(sky),
+        "HAS_ENVIRONMENT": int(environment),
+        "ENVIRONMENT_NEE": int(environment and settings.environment_sampling == "mis"),
         "HAS_EMISSIVE_MESHES": int(emissive),
         "BOUNCES": bounces if direct_sources else 0,
         "BOUNCE_TEXTURES": int(bounce_textures),
@@ -170,6 +173,18 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
                 _passes(settings, stochastic, accumulate, scene.animated or interactive,
                         default_jitter(settings, accumulate) if jitter is None else jitter,
                         lighting_defines))
+
+
+def _sky_reason(scene: Scene, settings: RenderSettings) -> str:
+    sky = scene.sky
+    assert sky is not None
+    if sky.environment is None:
+        return f"[sky] {sky.kind}: cosine rays with visibility"
+    image = f"[sky] environment {sky.environment.image.name}"
+    if settings.environment_sampling == "hemisphere":
+        return f"{image}: cosine rays with visibility alone (environment_sampling hemisphere)"
+    return (f"{image}: importance-sampled (luma x sin theta CDF) with shadow rays, MIS "
+            "(power heuristic) with the cosine rays")
 
 
 def _passes(settings: RenderSettings, stochastic: bool, accumulate: bool,

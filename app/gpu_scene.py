@@ -11,9 +11,10 @@ import numpy as np
 from PIL import Image
 
 from app.bvh import build_bvh
+from app.gl.shaders import ProgramCache
 from app.images import rgba8_image
 from app.scene import Material, Mesh, QuadLight, Scene, SceneError, SphereLight
-from app.shared import BOUNCE_TEXTURE_MAX_SIZE, MATERIAL_KINDS
+from app.shared import BOUNCE_TEXTURE_MAX_SIZE, MATERIAL_KINDS, SSBO_BINDINGS
 from app.tmath import LUMA
 
 if TYPE_CHECKING:
@@ -125,6 +126,8 @@ class GpuScene:
         self.albedo_layer = {i: layer for layer, i in enumerate(
             i for i, m in enumerate(scene.materials) if m.albedo_texture is not None)}
         self._albedo_layers: moderngl.TextureArray | None = None
+        self._environment: moderngl.Texture | None = None
+        self._environment_cdf: moderngl.Buffer | None = None
         for index, mesh in enumerate(scene.meshes):
             self.meshes.append(self._upload_mesh(index, mesh))
         self._light_geometry = _light_meshes(scene)
@@ -198,12 +201,46 @@ class GpuScene:
                                        *self._buffers(positions, normals, None, indices),
                                        None, one_sided, light=light))
 
-    def sky_uniforms(self) -> dict[str, tuple]:
+    def sky_uniforms(self) -> dict[str, object]:
         sky = self.scene.sky
         if sky is None:
             return {}
+        if sky.environment is not None:
+            return {"u_environment_rotation": sky.environment.rotation_deg / 360.0}
         return {"u_sky_zenith": tuple(sky.zenith), "u_sky_horizon": tuple(sky.horizon),
                 "u_sky_ground": tuple(sky.ground)}
+
+    def environment_texture(self) -> moderngl.Texture:
+        """The environment sky's radiance (times intensity) as an RGBA32F texture, row 0 the
+        image's top (shaders/include/environment.glsl): bilinear, repeating along u (the
+        azimuth wraps), clamped along v. Uploaded on first use."""
+        environment = self.scene.sky.environment if self.scene.sky is not None else None
+        assert environment is not None, "the scene's sky is not an environment"
+        if self._environment is None:
+            height, width, _ = environment.radiance.shape
+            rgba = np.concatenate([environment.radiance,
+                                   np.ones((height, width, 1), np.float32)], axis=2)
+            self._environment = self.ctx.texture((width, height), 4, rgba.tobytes(), dtype="f4")
+            self._environment.filter = (moderngl.LINEAR, moderngl.LINEAR)
+            self._environment.repeat_x, self._environment.repeat_y = True, False
+        return self._environment
+
+    def environment_cdf(self, programs: ProgramCache) -> moderngl.Buffer:
+        """The environment's sampling CDFs (layout: shaders/include/environment_sampling.glsl),
+        built on the GPU from the texture on first use: per row in parallel, then the
+        marginal over the rows (shaders/environment/environment_cdf.comp)."""
+        if self._environment_cdf is None:
+            texture = self.environment_texture()
+            width, height = texture.size
+            self._environment_cdf = self.ctx.buffer(reserve=4 * height * (width + 1))
+            self._environment_cdf.bind_to_storage_buffer(SSBO_BINDINGS["ENVIRONMENT_CDF"])
+            texture.use(0)
+            for rows in (1, 0):
+                program = programs.compute("environment/environment_cdf.comp", {"ROWS": rows})
+                program["u_environment"].value = 0
+                program.run((height + 63) // 64 if rows else 1)
+                self.ctx.memory_barrier()
+        return self._environment_cdf
 
     # --- ray tracing ---------------------------------------------------------------------
     def _material_block(self, time: float) -> bytes:
@@ -323,6 +360,7 @@ class GpuScene:
             for buffer in (mesh.positions, mesh.normals, mesh.uvs, mesh.indices):
                 buffer.release()
         for obj in [*self._textures.values(), self.materials, self.lights, self.bvh_nodes,
-                    self.bvh_triangles, self.bvh_uvs, self._albedo_layers]:
+                    self.bvh_triangles, self.bvh_uvs, self._albedo_layers, self._environment,
+                    self._environment_cdf]:
             if obj is not None:
                 obj.release()

@@ -23,6 +23,7 @@ import numpy as np
 from PIL import Image
 
 from app import primitives
+from app.environment import EnvironmentImageError, read_environment_image
 from app.primitives import Geometry
 from app.settings import RenderSettings, settings_from_table
 from app.toml_read import (
@@ -51,8 +52,8 @@ if TYPE_CHECKING:  # trimesh (with scipy, networkx) is 0.5 s of start-up: import
 logging.getLogger("trimesh").setLevel(logging.ERROR)
 
 __all__ = [
-    "Camera", "Keyframe", "Material", "Mesh", "NormalMap", "QuadLight", "Scene", "SceneError",
-    "Sky", "SphereLight", "Sun", "Transform", "load_scene",
+    "Camera", "Environment", "Keyframe", "Material", "Mesh", "NormalMap", "QuadLight", "Scene",
+    "SceneError", "Sky", "SphereLight", "Sun", "Transform", "load_scene",
 ]
 
 # Dataclasses holding arrays use eq=False: numpy arrays make field-wise == and hashing
@@ -216,11 +217,22 @@ class Sun:
 
 
 @dataclass(frozen=True, eq=False)
+class Environment:
+    """An equirectangular HDR image around the scene (app/environment.py: its mapping)."""
+
+    image: Path
+    radiance: np.ndarray  # (H, W, 3) float32, the image times intensity, top row first
+    intensity: float  # >= 0
+    rotation_deg: float  # about +y, counter-clockwise seen from above
+
+
+@dataclass(frozen=True, eq=False)
 class Sky:
-    kind: str  # "constant" (zenith == horizon == ground) or "gradient"
-    zenith: np.ndarray
+    kind: str  # "constant" (zenith == horizon == ground), "gradient" or "environment"
+    zenith: np.ndarray  # the gradient's colours (zero for an environment)
     horizon: np.ndarray
     ground: np.ndarray
+    environment: Environment | None = None  # kind "environment" only
 
 
 @dataclass(frozen=True, eq=False)
@@ -343,7 +355,7 @@ def _scene_from_document(document: dict[str, Any], path: Path) -> Scene:
         quad_lights=tuple(light for light in lights if isinstance(light, QuadLight)),
         sphere_lights=tuple(light for light in lights if isinstance(light, SphereLight)),
         sun=None if sun is None else _read_sun(sun, "sun"),
-        sky=None if sky is None else _read_sky(sky, "sky"),
+        sky=None if sky is None else _read_sky(sky, "sky", base),
         settings=settings,
     )
 
@@ -725,8 +737,24 @@ def _read_sun(table: dict[str, Any], where: str) -> Sun:
     )
 
 
-def _read_sky(table: dict[str, Any], where: str) -> Sky:
-    kind = read_str(table, "type", where, choices=["constant", "gradient"])
+def _read_environment(table: dict[str, Any], where: str, base: Path) -> Environment:
+    check_keys(table, where, ["type", "image", "intensity", "rotation"])
+    intensity = float(read_number(table, "intensity", where, NON_NEGATIVE, default=1.0))
+    rotation = float(read_number(table, "rotation", where, default=0.0))
+    path = _read_file_path(table, "image", where, base, "image")
+    try:
+        pixels = read_environment_image(path)
+    except EnvironmentImageError as error:
+        fail(key_path(where, "image"), str(error))
+    return Environment(path, (pixels * np.float32(intensity)).astype(np.float32), intensity,
+                       rotation)
+
+
+def _read_sky(table: dict[str, Any], where: str, base: Path) -> Sky:
+    kind = read_str(table, "type", where, choices=["constant", "gradient", "environment"])
+    if kind == "environment":
+        zero = np.zeros(3, np.float32)
+        return Sky(kind, zero, zero.copy(), zero.copy(), _read_environment(table, where, base))
     if kind == "constant":
         check_keys(table, where, ["type", "radiance"])
         radiance = read_vector(table, "radiance", where, bounds=NON_NEGATIVE)

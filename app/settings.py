@@ -66,6 +66,10 @@ class RenderSettings:
     height: int = _setting(256, "image height in pixels", bounds=_SIZE, key="size")
     spp: int = _setting(1, "lighting samples per pixel per frame", bounds=Bounds(1))
     bounces: int = _setting(1, "diffuse bounces", bounds=Bounds(0, 4))
+    environment_sampling: str = _setting("mis", "an environment sky's light: mis, sampled by "
+                                         "importance and combined with the hemisphere rays "
+                                         "(power heuristic); hemisphere, found by those rays "
+                                         "alone", choices=("mis", "hemisphere"))
     seed: int = _setting(0, "random seed (same seed, same image); the shaders hash it as "
                          "a uint", bounds=Bounds(0, 2**32 - 1))
     frames: int = _setting(1, "frames to render; the last is written", bounds=Bounds(1))

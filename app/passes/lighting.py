@@ -7,6 +7,7 @@ import math
 import moderngl
 import numpy as np
 
+from app.environment import irradiance_bound
 from app.gl.shaders import ProgramCache
 from app.gpu_scene import GpuScene
 from app.passes.base import (
@@ -27,15 +28,18 @@ from app.tmath import LUMA
 def auto_exposure(scene: Scene) -> float:
     """Pre-exposure that maps the brightest irradiance the scene can deliver to about 1.
 
-    Bounds per source: a sun gives its irradiance, a sky of radiance L at most pi*L, an
-    area light of radiance L at most pi*L (when it fills the hemisphere). Stored T is then
+    Bounds per source: a sun gives its irradiance, a sky of radiance L at most pi*L (an
+    environment: app/environment.py irradiance_bound), an area light of radiance L at most
+    pi*L (when it fills the hemisphere). Stored T is then
     of order 1 and a sun of 1e5 does not overflow fp16 (65504).
     """
     bounds = [float(np.dot(LUMA, light.radiance)) * math.pi
               for light in (*scene.quad_lights, *scene.sphere_lights)]
     if scene.sun is not None:
         bounds.append(float(np.dot(LUMA, scene.sun.irradiance)))
-    if scene.sky is not None:
+    if scene.sky is not None and scene.sky.environment is not None:
+        bounds.append(irradiance_bound(scene.sky.environment.radiance))
+    elif scene.sky is not None:
         brightest = max(float(np.dot(LUMA, c))
                         for c in (scene.sky.zenith, scene.sky.horizon, scene.sky.ground))
         bounds.append(brightest * math.pi)
@@ -101,9 +105,14 @@ class LightingPass(Pass):
                                   u_sun_irradiance=tuple(sun.irradiance),
                                   u_sun_cos_radius=math.cos(math.radians(sun.angular_radius_deg)))
         self._uniforms.update(scene.sky_uniforms())
-        # Not a pool texture: the scene's albedo textures, for bounce hits.
+        # Not pool textures: the scene's albedo textures, for bounce hits; the environment.
         self.scene_textures = ({"u_albedo_layers": scene.albedo_layers()}
                                 if defines.get("BOUNCE_TEXTURES") else {})
+        if defines.get("HAS_ENVIRONMENT"):
+            self.scene_textures = {**self.scene_textures,
+                                   "u_environment": scene.environment_texture()}
+        self.environment_cdf = (scene.environment_cdf(programs)
+                                if defines.get("ENVIRONMENT_NEE") else None)
 
     def _use_program(self, chunked: bool) -> None:
         """The program for one dispatch per frame, or for several that sum in fp32."""
@@ -146,8 +155,10 @@ class LightingPass(Pass):
         buffers = {"BVH_NODES": self.scene.bvh_nodes, "BVH_TRIANGLES": self.scene.bvh_triangles,
                    "MATERIALS": self.scene.materials, "LIGHTS": self.scene.lights,
                    "RAY_COUNTER": self.counter, "TRUNCATED": self.truncated}
-        if self.scene_textures:
+        if "u_albedo_layers" in self.scene_textures:
             buffers["TRIANGLE_UVS"] = self.scene.bvh_uvs
+        if self.environment_cdf is not None:
+            buffers["ENVIRONMENT_CDF"] = self.environment_cdf
         for name, buffer in buffers.items():
             buffer.bind_to_storage_buffer(SSBO_BINDINGS[name])
         for chunk in range(chunks):

@@ -44,9 +44,11 @@ class ResolvePass(Pass):
         running_mean: beauty and irradiance are the mean of every frame's (--accumulate),
         each frame's projected on its own G-buffer."""
         self.ctx = ctx
+        environment = scene.scene.sky is not None and scene.scene.sky.environment is not None
         self.shader = programs.compute("resolve/resolve.comp", {
             **signal_defines(settings.encoding, source_precision, settings.projection),
             "STOCHASTIC": int(t_source is not None), "HAS_SKY": int(scene.scene.sky is not None),
+            "HAS_ENVIRONMENT": int(environment),
             "RUNNING_MEAN": int(running_mean)})
         self.running_mean = running_mean
         self.frames = 0
@@ -58,6 +60,8 @@ class ResolvePass(Pass):
             samplers |= signal_uniforms("in", t_source, settings.encoding)
         self.declare_reads(samplers, inputs)
         self._uniforms = {"u_inverse_exposure": 1.0 / exposure, **scene.sky_uniforms()}
+        # Not a pool texture: background pixels show the environment.
+        self.scene_textures = {"u_environment": scene.environment_texture()} if environment else {}
 
     def on_resize(self) -> None:
         self.frames = 0  # the running mean starts over in the new textures

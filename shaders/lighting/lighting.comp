@@ -4,6 +4,8 @@
 // (ALGORITHM.md section 2, step 1). Effects compile in only when the scene has them:
 // NUM_AREA_LIGHTS (NUM_QUAD_LIGHTS of them quads), HAS_SUN, HAS_SKY, BOUNCES,
 // HAS_EMISSIVE_MESHES; HEMISPHERE_RAYS is on when any of the last three needs rays;
+// HAS_ENVIRONMENT: the sky is an image, ENVIRONMENT_NEE: sampled by importance at every
+// vertex and combined with the hemisphere rays by MIS (docs/environment.md);
 // BOUNCE_TEXTURES where bounce hits read albedo textures. GRADIENT_SAMPLES (A-SVGF,
 // app/passes/gradient.py): every pixel also writes the luma of its samples, and one pixel
 // per GRADIENT_STRATUM^2 stratum takes its samples with the random numbers that the pixel
@@ -20,6 +22,9 @@ layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 #endif
 #if HAS_SKY
 #include "include/sky.glsl"
+#endif
+#if ENVIRONMENT_NEE
+#include "include/environment_sampling.glsl"
 #endif
 
 uniform sampler2D gb_position;  // units set by name (app/passes/base.py bind)
@@ -130,7 +135,37 @@ bool sun_sample(vec3 origin, vec3 ng, inout Rng rng, out vec3 dir, out vec3 valu
 #endif
 
 #if HEMISPHERE_RAYS
-// Irradiance at a path vertex from next-event estimation (lights and sun).
+// The pdf of shade()'s hemisphere rays at dir (cosine-weighted), which the environment's
+// MIS weighs its own samples against.
+float primary_hemisphere_pdf(vec3 dir, vec3 ng) {
+    return max(dot(dir, ng), 0.0) * (1.0 / PI);
+}
+#endif
+
+#if ENVIRONMENT_NEE
+// MIS by the power heuristic (Veach 1997, beta = 2): the weight of a sample drawn with pdf a
+// where the other strategy would have drawn it with pdf b (the two weights sum to 1).
+float mis_weight(float a, float b) {
+    float a2 = a * a, sum = a2 + b * b;
+    return sum > 0.0 ? a2 / sum : 0.0;
+}
+
+// The environment as a light: a direction by its CDFs, its pdf and radiance; false below
+// n's horizon, where the environment is black, or where the scene occludes it.
+bool environment_sample(vec3 origin, vec3 n, inout Rng rng, out vec3 dir, out vec3 radiance,
+                        out float pdf) {
+    if (!sample_environment(vec2(rng_next(rng), rng_next(rng)), dir) || dot(dir, n) <= 0.0) {
+        return false;
+    }
+    pdf = environment_pdf(dir);
+    radiance = environment_radiance(dir);
+    return pdf > 0.0 && !occluded(origin, dir, RAY_FAR);
+}
+#endif
+
+#if HEMISPHERE_RAYS
+// Irradiance at a path vertex from next-event estimation (lights, sun and environment); the
+// bounce ray leaving it is cosine-sampled, which the environment's MIS weight counts on.
 vec3 direct_irradiance(vec3 origin, vec3 n, inout Rng rng) {
     vec3 irradiance = vec3(0.0);
     vec3 dir, value;
@@ -140,23 +175,34 @@ vec3 direct_irradiance(vec3 origin, vec3 n, inout Rng rng) {
 #if HAS_SUN
     if (sun_sample(origin, n, rng, dir, value)) irradiance += value * dot(dir, n);
 #endif
+#if ENVIRONMENT_NEE
+    float pdf;
+    if (environment_sample(origin, n, rng, dir, value, pdf)) {
+        float cos_theta = dot(dir, n);
+        irradiance += value * (mis_weight(pdf, cos_theta * (1.0 / PI)) / pdf) * cos_theta;
+    }
+#endif
     return irradiance;
 }
 
 // Radiance arriving along a ray: sky on a miss, mesh emission on a hit, and up to BOUNCES
-// diffuse bounces with next-event estimation at each.
+// diffuse bounces with next-event estimation at each. dir_pdf: the pdf dir was drawn with at
+// the vertex it leaves (and each bounce's after it), for the environment's MIS weight.
 // Area lights are geometry in the BVH (GpuScene.world_triangles): a ray that hits one stops
 // there, and adds nothing. Their emission is counted by next-event estimation alone, at the
 // vertex the ray left from (the pixel, or the previous bounce); adding it here too would
 // count it twice. So the path ends there, and the light's body shadows what lies behind it.
-vec3 incident_radiance(vec3 origin, vec3 dir, inout Rng rng) {
+vec3 incident_radiance(vec3 origin, vec3 dir, float dir_pdf, inout Rng rng) {
     vec3 radiance = vec3(0.0);
     vec3 throughput = vec3(1.0);
     for (int bounce = 0; ; ++bounce) {
         Hit hit;
         ++ray_count;
         if (!trace_closest(origin, dir, RAY_FAR, hit)) {
-#if HAS_SKY
+#if ENVIRONMENT_NEE
+            // the vertex sampled the environment too: this ray is one of two strategies
+            radiance += throughput * sky_radiance(dir) * mis_weight(dir_pdf, environment_pdf(dir));
+#elif HAS_SKY
             radiance += throughput * sky_radiance(dir);
 #endif
             break;
@@ -173,6 +219,7 @@ vec3 incident_radiance(vec3 origin, vec3 dir, inout Rng rng) {
         throughput *= hit_albedo(material, hit);  // Lambert, cosine-sampled: f cos / pdf = albedo
         radiance += throughput * direct_irradiance(origin, n, rng) * (1.0 / PI);
         dir = sample_cosine(n, vec2(rng_next(rng), rng_next(rng)));
+        dir_pdf = max(dot(dir, n), 0.0) * (1.0 / PI);
     }
     return radiance;
 }
@@ -247,11 +294,19 @@ bool shade(inout T accum, vec3 origin, vec3 ng, Rng rng) {
 #if HAS_SUN
             if (sun_sample(origin, ng, rng, dir, value)) add_sample(accum, value, dir);
 #endif
+#if ENVIRONMENT_NEE
+            float pdf;
+            if (environment_sample(origin, ng, rng, dir, value, pdf)) {
+                add_sample(accum, value * (mis_weight(pdf, primary_hemisphere_pdf(dir, ng))
+                                           / pdf), dir);
+            }
+#endif
 #if HEMISPHERE_RAYS
             dir = sample_cosine(ng, vec2(rng_next(rng), rng_next(rng)));
             float cos_theta = dot(dir, ng);
             if (cos_theta > 1e-6) {
-                add_sample(accum, incident_radiance(origin, dir, rng) * (PI / cos_theta), dir);
+                add_sample(accum, incident_radiance(origin, dir, primary_hemisphere_pdf(dir, ng),
+                                                    rng) * (PI / cos_theta), dir);
             }
 #endif
         }
