@@ -128,6 +128,34 @@ def irradiance_bound(radiance: np.ndarray) -> float:
     return min(math.pi * float(luma.max()), integral)
 
 
+def radiance_at(radiance: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The texture's bilinear lookup (environment_radiance): texel centres at (i + 0.5) / W,
+    wrapping in u, clamped in v."""
+    height, width, _ = radiance.shape
+    x, y = np.asarray(u) * width - 0.5, np.asarray(v) * height - 0.5
+    x0, y0 = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
+    fx, fy = (x - x0)[..., None], (y - y0)[..., None]
+    xa, xb = x0 % width, (x0 + 1) % width
+    ya, yb = np.clip(y0, 0, height - 1), np.clip(y0 + 1, 0, height - 1)
+    pixels = radiance.astype(np.float64)
+    return ((pixels[ya, xa] * (1 - fx) + pixels[ya, xb] * fx) * (1 - fy)
+            + (pixels[yb, xa] * (1 - fx) + pixels[yb, xb] * fx) * fy)
+
+
+def irradiance(radiance: np.ndarray, normal: np.ndarray, rotation_deg: float,
+               refine: int = 4) -> np.ndarray:
+    """RGB irradiance on an unoccluded surface of unit `normal`: the integral of the
+    bilinear radiance x max(cos, 0) by the midpoint rule on a grid `refine` times finer than
+    the pixels (d omega = 2 pi^2 sin(theta) du dv)."""
+    height, width, _ = radiance.shape
+    u = (np.arange(refine * width) + 0.5) / (refine * width)
+    v = (np.arange(refine * height) + 0.5) / (refine * height)
+    v, u = np.meshgrid(v, u, indexing="ij")
+    cos = np.maximum(uv_to_direction(u, v, rotation_deg) @ np.asarray(normal, np.float64), 0.0)
+    d_omega = 2.0 * math.pi ** 2 * np.sin(math.pi * v) / (refine * refine * width * height)
+    return (radiance_at(radiance, u, v) * (cos * d_omega)[..., None]).sum(axis=(0, 1))
+
+
 # --- importance sampling (mirrors environment_cdf.comp and environment_sampling.glsl)
 
 
@@ -169,10 +197,11 @@ def pdf(dirs: np.ndarray, marginal: np.ndarray, conditional: np.ndarray,
 
 
 def sample(xi: np.ndarray, marginal: np.ndarray, conditional: np.ndarray,
-           rotation_deg: float) -> np.ndarray:
-    """Directions (n, 3) for uniform numbers xi (n, 2): a row by the marginal CDF, a column
-    by that row's conditional CDF, each the first bin whose prefix exceeds xi x total, and
-    uniform within the pixel."""
+           rotation_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    """Directions (n, 3) for uniform numbers xi (n, 2), and their pdf: a row by the marginal
+    CDF, a column by that row's conditional CDF, each the first bin whose prefix exceeds
+    xi x total, and uniform within the pixel. The pdf is the drawn pixel's (pdf() of the
+    direction may round into a neighbour on a pixel's edge)."""
     height, width = conditional.shape
     x = xi[:, 0] * float(marginal[-1])
     j = np.minimum(np.searchsorted(marginal, x, side="right"), height - 1)
@@ -184,4 +213,7 @@ def sample(xi: np.ndarray, marginal: np.ndarray, conditional: np.ndarray,
                    width - 1)
     left = np.where(i > 0, row[np.arange(len(i)), np.maximum(i - 1, 0)], 0.0)
     du = (y - left) / (row[np.arange(len(i)), i] - left)
-    return uv_to_direction((i + du) / width, (j + dv) / height, rotation_deg)
+    v = (j + dv) / height
+    p_uv = bin_probabilities(marginal, conditional)[j, i] * width * height
+    return (uv_to_direction((i + du) / width, v, rotation_deg),
+            p_uv / (2.0 * math.pi ** 2 * np.sin(math.pi * v)))

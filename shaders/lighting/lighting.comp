@@ -154,12 +154,12 @@ float mis_weight(float a, float b) {
 // n's horizon, where the environment is black, or where the scene occludes it.
 bool environment_sample(vec3 origin, vec3 n, inout Rng rng, out vec3 dir, out vec3 radiance,
                         out float pdf) {
-    if (!sample_environment(vec2(rng_next(rng), rng_next(rng)), dir) || dot(dir, n) <= 0.0) {
+    if (!sample_environment(vec2(rng_next(rng), rng_next(rng)), dir, pdf)
+        || dot(dir, n) <= 0.0) {
         return false;
     }
-    pdf = environment_pdf(dir);
     radiance = environment_radiance(dir);
-    return pdf > 0.0 && !occluded(origin, dir, RAY_FAR);
+    return !occluded(origin, dir, RAY_FAR);
 }
 #endif
 
