@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+from pathlib import Path
 
 import moderngl
 import pytest
@@ -19,7 +20,9 @@ from app.scene import load_scene
 from app.shared import ENCODINGS, PRECISIONS, PROJECTIONS, VARIANCE_SOURCES
 from app.viewer.display import VIEWS, Display
 
-SCENES = sorted(SCENE_DIR.glob("*.toml"))
+# and the test scene with an environment sky (its own permutations: HAS_ENVIRONMENT)
+SCENES = [*sorted(SCENE_DIR.glob("*.toml")),
+          Path(__file__).parents[1] / "data" / "scenes" / "environment.toml"]
 # GL_SAMPLER_2D, and GL_SAMPLER_2D_ARRAY (the lighting pass's albedo textures for bounces):
 # the sampler types the shaders declare
 SAMPLER_TYPES = {0x8B5E, 0x8DC1}

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import moderngl
 import numpy as np
@@ -17,6 +18,7 @@ from app.settings import RenderSettings
 from tests.helpers import render_layers, write_scene
 
 CORNELL = SCENE_DIR / "cornell.toml"
+TEST_SCENES = Path(__file__).parents[1] / "data" / "scenes"
 
 
 def test_same_seed_same_image_other_seed_other_image(ctx) -> None:
@@ -121,7 +123,10 @@ REACHES = {
     "atrous_max_spacing": (16, {("atrous", "u_step")}),
     "poison": (0.5, {("lighting", "POISON"), ("lighting", "u_poison")}),
     "temporal": ("asvgf", {("temporal", "ADAPTIVE_ALPHA"), ("lighting", "GRADIENT_SAMPLES")}),
+    "environment_sampling": ("hemisphere", {("lighting", "ENVIRONMENT_NEE")}),
 }
+# Settings that act only on a scene with what they are for (the rest: normalmap.toml).
+REACH_SCENES = {"environment_sampling": TEST_SCENES / "environment.toml"}
 
 
 def test_every_field_is_accounted_for() -> None:
@@ -154,7 +159,7 @@ def test_every_setting_reaches_the_shaders(ctx, name: str) -> None:
     """No setting is parsed and then ignored (Falcor's unused VarianceEpsilon): changing
     it changes a define or a uniform value that the programs of each pass it is meant for
     actually have."""
-    scene = load_scene(SCENE_DIR / "normalmap.toml")
+    scene = load_scene(REACH_SCENES.get(name, SCENE_DIR / "normalmap.toml"))
     value, places = REACHES[name]
     base = dataclasses.replace(scene.settings, width=8, height=8)
     assert getattr(base, name) != value
