@@ -358,7 +358,8 @@ def test_importance_sampling_converges_to_the_hemisphere_rays_image(ctx) -> None
     """tests/data/scenes/environment.toml (a sphere on a plane in St Fagans' interior, with
     bright windows; one bounce): MIS with the environment's CDF and the cosine rays alone
     converge to the same image, on the plane and on the sphere; one frame of MIS is far
-    less noisy (measured at 4 spp: 1.2 against 9.9, the std of one pixel's green)."""
+    less noisy (measured at 4 spp, the std of two seeds' difference in green: 2.0 against
+    9.9)."""
     settings = {"accumulate": True, "jitter": False, "frames": 48, "spp": 4}
     mis = render_layers(ctx, TEST_SCENE, environment_sampling="mis", seed=1, **settings)
     cosine = render_layers(ctx, TEST_SCENE, environment_sampling="hemisphere", seed=2,
