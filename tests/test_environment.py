@@ -6,6 +6,7 @@ and rendered images: a constant environment is the constant sky, and importance 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -16,6 +17,7 @@ import OpenImageIO as oiio
 import pytest
 
 from app import environment as env
+from app.features import plan_frame
 from app.gl.shaders import ProgramCache
 from app.gpu_scene import GpuScene
 from app.passes.lighting import auto_exposure
@@ -220,6 +222,29 @@ def test_gpu_pdf_integrates_to_one(ctx, structured) -> None:
     close = np.isclose(gpu_pdf, expected, rtol=1e-4, atol=1e-7)
     assert close.mean() > 0.999, close.mean()
     assert (gpu_pdf[expected == 0.0] == 0.0).mean() > 0.99
+    # the lookup (rotation included) is the mirror's bilinear one, to the texture unit's
+    # sub-texel precision (hardware filters with as few as 8 bits of weight)
+    radiance = env.radiance_at(scene.sky.environment.radiance, *env.direction_to_uv(dirs, 30.0))
+    assert np.isclose(out[:, 2, :3], radiance, rtol=0.02, atol=1e-3).all(axis=1).mean() > 0.99
+
+
+def test_plan_compiles_the_environment_only_where_the_sky_is_one(tmp_path) -> None:
+    """features.plan_frame: an environment sky sets HAS_ENVIRONMENT and, unless
+    environment_sampling is hemisphere, ENVIRONMENT_NEE; a constant sky sets neither."""
+    scene = load_scene(TEST_SCENE)
+    def flags(scene, **overrides) -> tuple[int, int, int]:
+        defines = plan_frame(scene, dataclasses.replace(scene.settings, **overrides)
+                             ).lighting_defines
+        return defines["HAS_SKY"], defines["HAS_ENVIRONMENT"], defines["ENVIRONMENT_NEE"]
+
+    scene = load_scene(TEST_SCENE)
+    assert flags(scene) == (1, 1, 1)
+    assert flags(scene, environment_sampling="hemisphere") == (1, 1, 0)
+    reason = plan_frame(scene, scene.settings).effect("sky").reason
+    assert "st_fagans_interior_512.exr: importance-sampled" in reason
+    constant = load_scene(write_scene(tmp_path, SCENE.format(
+        sky='type = "constant"\nradiance = [1, 1, 1]')))
+    assert flags(constant) == (1, 0, 0)
 
 
 def test_gpu_samples_follow_the_pdf(ctx, structured) -> None:
