@@ -111,7 +111,7 @@ def direction_to_uv(dirs: np.ndarray, rotation_deg: float) -> tuple[np.ndarray, 
 
 
 def uv_to_direction(u: np.ndarray, v: np.ndarray, rotation_deg: float) -> np.ndarray:
-    """Unit directions (..., 3) of image coordinates (environment_direction)."""
+    """Unit directions (..., 3) of image coordinates (as sample_environment makes them)."""
     phi = 2.0 * math.pi * (np.asarray(u, np.float64) - rotation_deg / 360.0)
     theta = math.pi * np.asarray(v, np.float64)
     return np.stack([-np.sin(theta) * np.sin(phi), np.cos(theta), np.sin(theta) * np.cos(phi)],
@@ -119,8 +119,9 @@ def uv_to_direction(u: np.ndarray, v: np.ndarray, rotation_deg: float) -> np.nda
 
 
 def irradiance_bound(radiance: np.ndarray) -> float:
-    """The most luma irradiance the environment can give a surface: pi x its brightest
-    pixel, and at most its whole integral over the sphere (cos <= 1), whichever is less."""
+    """The most luma irradiance the environment can give a surface, for the pre-exposure:
+    pi x its brightest pixel, or its integral over the whole sphere (cos <= 1; the pixels'
+    midpoint rule), whichever is less."""
     luma = radiance @ np.asarray(LUMA)
     height, width = luma.shape
     sin_theta = np.sin(math.pi * (np.arange(height) + 0.5) / height)
