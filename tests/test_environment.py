@@ -318,8 +318,10 @@ def _converged_difference(a: np.ndarray, b: np.ndarray, tolerance: float) -> Non
 
 
 def test_constant_environment_is_the_constant_sky(ctx, tmp_path) -> None:
-    """An image of one colour L is the constant sky of radiance L: background pixels equal
-    to float rounding, lit pixels within noise (independent seeds), and the same exposure."""
+    """An image of one colour L is the constant sky of radiance L: with the cosine rays
+    alone (the same random numbers, the same paths) the image is the same to float
+    rounding; with MIS, background pixels are equal to float rounding, lit pixels within
+    noise (independent seeds); the exposure is the same."""
     _write_exr(tmp_path / "flat.exr", np.full((8, 16, 3), CONSTANT_L))
     constant = f'type = "constant"\nradiance = [{CONSTANT_L}, {CONSTANT_L}, {CONSTANT_L}]'
     environment = 'type = "environment"\nimage = "flat.exr"\nrotation = 45.0'
@@ -334,6 +336,9 @@ def test_constant_environment_is_the_constant_sky(ctx, tmp_path) -> None:
     np.testing.assert_allclose(b["beauty"][background], a["beauty"][background], rtol=1e-6)
     lit = ~background
     _converged_difference(b["irradiance"][lit][:, 1], a["irradiance"][lit][:, 1], 0.002)
+    same_paths = render_layers(ctx, env_scene, seed=1, environment_sampling="hemisphere",
+                               **settings)
+    np.testing.assert_allclose(same_paths["beauty"], a["beauty"], rtol=1e-5, atol=1e-6)
 
 
 def test_open_plane_converges_to_the_integral(ctx, tmp_path) -> None:
