@@ -128,7 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"tlight {__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
     render = commands.add_parser("render", help="render a scene to EXR + PNG")
-    render.add_argument("scene", type=Path, help="scene TOML file")
+    render.add_argument("scene", type=Path, help="scene TOML file, or a glTF file (.gltf, .glb)")
     render.add_argument("-o", "--output", type=Path,
                         help="output EXR; the tonemapped PNG is written beside it, both with "
                              "one render id, the PNG renamed first and the EXR last")
@@ -170,7 +170,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="headless GL: EGL, OSMesa, or auto (EGL, else OSMesa; default)")
 
     view = commands.add_parser("view", help="the same pipeline in a window (glfw)")
-    view.add_argument("scene", type=Path, help="scene TOML file")
+    view.add_argument("scene", type=Path, help="scene TOML file, or a glTF file (.gltf, .glb)")
     view.add_argument("--size", type=_size, help="window WxH (default: the scene's size)")
     view.add_argument("--scale", type=float, default=1.0,
                       help="render at this fraction of the window and upscale (default 1)")
@@ -227,9 +227,11 @@ def _scene_inputs(scene: Scene) -> set[Path]:
     """The files a scene reads that an output must not replace."""
     paths = {scene.path}
     for material in scene.materials:
-        paths.add(material.albedo_texture)
+        textures = [material.albedo_texture]
         if material.normal_map is not None:
-            paths.add(getattr(material.normal_map, "texture", None))
+            textures.append(material.normal_map.texture)
+        # An image decoded from a glTF file came from the file it names.
+        paths.update(getattr(texture, "source", texture) for texture in textures)
     return {p.resolve() for p in paths if p is not None}
 
 

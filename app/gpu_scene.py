@@ -4,6 +4,7 @@ as storage buffers for ray tracing (world space, rebuilt only when something mov
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import moderngl
@@ -12,7 +13,7 @@ from PIL import Image
 
 from app.bvh import build_bvh
 from app.images import rgba8_image
-from app.scene import Material, Mesh, QuadLight, Scene, SceneError, SphereLight
+from app.scene import Material, Mesh, QuadLight, Scene, SceneError, SphereLight, TextureImage
 from app.shared import BOUNCE_TEXTURE_MAX_SIZE, MATERIAL_KINDS
 from app.tmath import LUMA
 
@@ -57,7 +58,9 @@ def _luma(rgb: np.ndarray) -> float:
     return float(np.dot(LUMA, rgb))
 
 
-def _read_image(path) -> Image.Image:
+def _read_image(path: Path | TextureImage) -> Image.Image:
+    if isinstance(path, TextureImage):  # decoded already (a glTF file's image)
+        return path.image
     try:
         return rgba8_image(path)  # 16-bit and float images scaled, not clipped
     except OSError as exc:

@@ -52,7 +52,7 @@ logging.getLogger("trimesh").setLevel(logging.ERROR)
 
 __all__ = [
     "Camera", "Keyframe", "Material", "Mesh", "NormalMap", "QuadLight", "Scene", "SceneError",
-    "Sky", "SphereLight", "Sun", "Transform", "load_scene",
+    "Sky", "SphereLight", "Sun", "TextureImage", "Transform", "load_scene",
 ]
 
 # Dataclasses holding arrays use eq=False: numpy arrays make field-wise == and hashing
@@ -60,11 +60,21 @@ __all__ = [
 
 
 @dataclass(frozen=True, eq=False)
+class TextureImage:
+    """A texture decoded in memory: a glTF file's image (app/gltf.py), which may live
+    inside the file or be derived from two of its images."""
+
+    name: str
+    image: Image.Image  # RGBA, 8 bits per channel
+    source: Path  # the file it was read from (the glTF file for embedded images)
+
+
+@dataclass(frozen=True, eq=False)
 class NormalMap:
     kind: str  # "bumps" (procedural) or "texture" (tangent-space RGB normal map)
     strength: float  # >= 0
     frequency: float  # bumps per world unit (bumps only, > 0; 0.0 for textures)
-    texture: Path | None  # texture only: an existing, Pillow-loadable image
+    texture: Path | TextureImage | None  # texture only: a Pillow-loadable image
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,7 +82,7 @@ class Material:
     name: str
     albedo: np.ndarray  # (3,) linear RGB in [0, 1]
     emission: np.ndarray  # (3,) linear radiance >= 0
-    albedo_texture: Path | None  # sRGB image (Pillow-loadable); multiplies albedo
+    albedo_texture: Path | TextureImage | None  # sRGB image; multiplies albedo
     normal_map: NormalMap | None
 
 
@@ -296,8 +306,15 @@ class Scene:
 
 
 def load_scene(path: str | Path) -> Scene:
+    """A TOML scene, or a glTF file (.gltf, .glb) on its own (app/gltf.py gltf_scene)."""
+    from app import gltf  # it imports this module
+
     path = Path(path)
     try:
+        if path.suffix.lower() in gltf.GLTF_SUFFIXES:
+            if not path.exists():
+                raise SceneError("scene file not found")
+            return gltf.gltf_scene(path.resolve(), settings_from_table({}, "render"))
         document = _read_toml(path)
         return _scene_from_document(document, path.resolve())
     except SceneError as error:
@@ -331,15 +348,17 @@ def _scene_from_document(document: dict[str, Any], path: Path) -> Scene:
               for i, table in enumerate(read_tables(document, "lights", ""))]
     sun = read_table(document, "sun", "")
     sky = read_table(document, "sky", "")
-    materials = _read_materials(read_table(document, "materials", "") or {}, base)
+    materials = list(_read_materials(read_table(document, "materials", "") or {}, base))
     material_index = {material.name: i for i, material in enumerate(materials)}
-    mesh_tables = read_tables(document, "meshes", "", required=True)
+    meshes: list[Mesh] = []
+    for i, table in enumerate(read_tables(document, "meshes", "", required=True)):
+        meshes.extend(_read_mesh(table, key_path("meshes", i), base, material_index,
+                                 materials))
     return Scene(
         path=path,
         camera=camera,
-        materials=materials,
-        meshes=tuple(_read_mesh(table, key_path("meshes", i), base, material_index)
-                     for i, table in enumerate(mesh_tables)),
+        materials=tuple(materials),
+        meshes=tuple(meshes),
         quad_lights=tuple(light for light in lights if isinstance(light, QuadLight)),
         sphere_lights=tuple(light for light in lights if isinstance(light, SphereLight)),
         sun=None if sun is None else _read_sun(sun, "sun"),
@@ -643,8 +662,13 @@ def _geometry_from_file(path: Path, where: str) -> Geometry:
     )
 
 
-def _read_mesh(table: dict[str, Any], where: str, base: Path,
-               material_index: dict[str, int]) -> Mesh:
+def _read_mesh(table: dict[str, Any], where: str, base: Path, material_index: dict[str, int],
+               materials: list[Material]) -> tuple[Mesh, ...]:
+    """The table's mesh; a glTF file's meshes, each placed by its node transforms and then
+    by the table's transform, with the file's materials (appended to `materials`) unless
+    the table names one."""
+    from app import gltf  # it imports this module
+
     if ("file" in table) == ("primitive" in table):
         fail(where, "expected exactly one of the keys file and primitive")
     common = ["material", *_TRANSFORM_KEYS, "keyframes"]
@@ -654,20 +678,30 @@ def _read_mesh(table: dict[str, Any], where: str, base: Path,
     else:
         kind = read_str(table, "primitive", where, choices=list(_PRIMITIVE_KEYS))
         check_keys(table, where, ["primitive", *common, *_PRIMITIVE_KEYS[kind]])
-    material = read_str(table, "material", where)
-    if material not in material_index:
-        defined = ", ".join(material_index) or "none"
-        fail(key_path(where, "material"),
-             f'unknown material "{material}"; defined materials: {defined}')
+    is_gltf = kind is None and read_str(table, "file", where).lower().endswith(
+        gltf.GLTF_SUFFIXES)
+    material = None
+    if "material" in table or not is_gltf:  # a glTF file brings its own materials
+        material = read_str(table, "material", where)
+        if material not in material_index:
+            defined = ", ".join(material_index) or "none"
+            fail(key_path(where, "material"),
+                 f'unknown material "{material}"; defined materials: {defined}')
     transform = _read_transform(table, where)
     # The geometry last: a mesh file is the slow part, so every other mistake comes first.
+    if is_gltf:
+        path = _read_file_path(table, "file", where, base, "mesh")
+        return gltf.toml_meshes(path, key_path(where, "file"), transform,
+                                None if material is None else material_index[material],
+                                materials)
     if kind is None:
         path = _read_file_path(table, "file", where, base, "mesh")
         name, geometry = path.stem, _geometry_from_file(path, key_path(where, "file"))
     else:
         name, geometry = kind, _read_primitive(table, where, kind)
-    return Mesh(name=name, **geometry._asdict(), material=material_index[material],
-                transform=transform)
+    assert material is not None  # required above for everything but glTF files
+    return (Mesh(name=name, **geometry._asdict(), material=material_index[material],
+                 transform=transform),)
 
 
 # --- lights, sun and sky
