@@ -19,7 +19,8 @@ SCENE_DIR = ASSET_DIR / "scenes"
 # The scenes shipped in assets/scenes (README "Shipped scenes" describes each); the bench,
 # the scripts and the tests iterate this, and tests/test_scene.py checks it matches the
 # folder.
-SHIPPED_SCENES = ("cornell", "sponza", "normalmap", "animated", "dynamic")
+SHIPPED_SCENES = ("cornell", "sponza", "normalmap", "animated", "dynamic", "helmet", "truck",
+                  "spot")
 
 
 def shipped_scene(name: str) -> Path:

@@ -12,6 +12,7 @@ import pytest
 
 from app.cli import main
 from app.output import read_exr
+from app.paths import shipped_scene
 from app.scene import SceneError, load_scene
 from app.shared import srgb_to_linear
 from tests.gltf_files import GltfFile, png_bytes
@@ -315,3 +316,17 @@ def test_render_a_bad_glb_is_one_line(capsys, tmp_path) -> None:
     assert main(["render", str(path), "-o", str(tmp_path / "x.exr")]) == 2
     (line,) = capsys.readouterr().err.strip().splitlines()
     assert line.startswith("tlight: error: ") and "lines.glb" in line and "LINES" in line
+
+
+def test_shipped_gltf_scenes_keep_their_materials() -> None:
+    """helmet and truck take their materials from the glTF files (textures, the helmet's
+    normal map and emission); spot is an OBJ with a TOML texture."""
+    helmet = load_scene(shipped_scene("helmet"))
+    assert helmet.has_albedo_textures and helmet.has_normal_maps
+    assert helmet.has_emissive_meshes
+    truck = load_scene(shipped_scene("truck"))
+    assert [m.name for m in truck.materials] == ["ground", "truck", "glass", "window_trim",
+                                                 "wheels"]
+    assert len(truck.meshes) == 1 + 5  # the ground, the body's 3 primitives, 2 wheel pairs
+    spot = load_scene(shipped_scene("spot"))
+    assert spot.has_albedo_textures and spot.quad_lights

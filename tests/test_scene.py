@@ -485,10 +485,12 @@ def test_gltf_scene_is_flattened_with_node_transforms(tmp_path: Path) -> None:
     (tmp_path / "two_boxes.glb").write_bytes(gltf.export(file_type="glb"))
     document = base_document()
     document["meshes"][0] = {"file": "two_boxes.glb", "material": "white"}
-    mesh = load_scene(write_scene(tmp_path, document)).meshes[0]
-    assert len(mesh.indices) == 24
-    np.testing.assert_allclose(mesh.positions.min(axis=0), [-0.5, -0.5, -10.5])
-    np.testing.assert_allclose(mesh.positions.max(axis=0), [10.5, 0.5, 0.5])
+    meshes = [mesh for mesh in load_scene(write_scene(tmp_path, document)).meshes
+              if mesh.name.startswith("two_boxes/")]  # one per placed box
+    assert [len(mesh.indices) for mesh in meshes] == [12, 12]
+    positions = np.concatenate([mesh.positions for mesh in meshes])
+    np.testing.assert_allclose(positions.min(axis=0), [-0.5, -0.5, -10.5])
+    np.testing.assert_allclose(positions.max(axis=0), [10.5, 0.5, 0.5])
 
 
 def _textured_document(tmp_path: Path) -> dict[str, Any]:
