@@ -116,6 +116,7 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
     # Indirect light needs something to bounce.
     direct_sources = n_quads + n_spheres > 0 or sun or sky or emissive
     bounce_textures = scene.has_albedo_textures and bounces > 0 and direct_sources
+    alpha_masks = scene.has_alpha_masks and direct_sources
     effects = (
         Effect("area lights", n_quads + n_spheres > 0,
                f"{_count(n_quads, 'quad light')}, {_count(n_spheres, 'sphere light')}: "
@@ -135,6 +136,11 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
                "(normal maps are not applied there)"
                if bounce_textures else "no albedo texture" if not scene.has_albedo_textures
                else "no bounce hits to read albedo textures at"),
+        Effect("alpha masks", alpha_masks,
+               "a material is alpha-masked (glTF alphaMode MASK): the G-buffer discards its "
+               "holes and rays pass through them" if alpha_masks
+               else "no alpha-masked material" if not scene.has_alpha_masks
+               else "no rays to pass through its holes (the G-buffer still discards them)"),
         Effect("normal maps", scene.has_normal_maps, "a material has a normal map: detail "
                "normals in the G-buffer" if scene.has_normal_maps else "no normal maps"),
         Effect("motion vectors", scene.animated or interactive,
@@ -152,6 +158,7 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
         "HAS_EMISSIVE_MESHES": int(emissive),
         "BOUNCES": bounces if direct_sources else 0,
         "BOUNCE_TEXTURES": int(bounce_textures),
+        "ALPHA_MASK": int(alpha_masks),
         "HEMISPHERE_RAYS": int(hemisphere and direct_sources),
         "SPP": settings.spp,
         # the gradient samples' luma is the temporal pass's (signal_luma): it projects

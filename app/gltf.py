@@ -11,8 +11,9 @@ and lights from it itself. Every problem is one SceneError line naming the glTF 
 
 What a diffuse-only renderer does with the metallic-roughness model (assets/README.md
 "glTF scenes"): albedo = baseColor x (1 - metallic) (a metal reflects no diffuse light);
-roughness, occlusion, alphaMode (all opaque) and doubleSided (every surface is two-sided)
-are ignored; emission = emissiveFactor (x KHR_materials_emissive_strength) x the mean of the
+alphaMode MASK cuts holes where the base colour's alpha is below alphaCutoff (BLEND is
+drawn opaque); roughness, occlusion and doubleSided (every surface is two-sided) are
+ignored; emission = emissiveFactor (x KHR_materials_emissive_strength) x the mean of the
 emissiveTexture (emissive meshes emit one radiance per material: lighting.comp's hits read
 the material row); spot lights are refused.
 """
@@ -297,8 +298,9 @@ def _without_metal(albedo: TextureImage | None, metal_roughness: TextureImage,
               else np.ones((size[1], size[0], 3)))
     srgb = linear_to_srgb(colour * (1.0 - metallic * metal))
     pixels = Image.fromarray((np.clip(srgb, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8), "RGB")
+    pixels.putalpha(albedo.image.resize(size).getchannel("A") if albedo is not None else 255)
     name = f"{albedo.name if albedo else 'white'} x (1 - metal of {metal_roughness.name})"
-    return TextureImage(name=name, image=pixels.convert("RGBA"), source=metal_roughness.source)
+    return TextureImage(name=name, image=pixels, source=metal_roughness.source)
 
 
 def _factor(table: dict[str, Any], key: str, default: list[float], where: str) -> np.ndarray:
@@ -307,6 +309,24 @@ def _factor(table: dict[str, Any], key: str, default: list[float], where: str) -
         _fail(f"{where}.{key}", f"expected {len(default)} non-negative numbers, "
               f"got {table.get(key)}")
     return value
+
+
+def _alpha_cutoff(material: dict[str, Any], alpha: float, textured: bool,
+                  where: str) -> float | None:
+    """The Material.alpha_cutoff of alphaMode MASK, with the base colour factor's alpha
+    folded in (texel alpha x alpha < cutoff <=> texel alpha < cutoff / alpha); None where
+    nothing is cut. Without a base colour texture the whole surface is kept or cut: 2.0
+    cuts it (no alpha reaches it; load_gltf drops such a surface where it has no texture
+    at all)."""
+    mode = material.get("alphaMode", "OPAQUE")
+    if mode not in ("OPAQUE", "MASK", "BLEND"):
+        _fail(f"{where}.alphaMode", f"expected OPAQUE, MASK or BLEND, got {mode!r}")
+    if mode != "MASK":
+        return None
+    cutoff = float(material.get("alphaCutoff", 0.5))
+    if (alpha < cutoff and not textured) or alpha == 0.0:
+        return 2.0
+    return cutoff / alpha if textured else None
 
 
 def _material(header: dict[str, Any], index: int | None, images: _Images) -> Material:
@@ -347,6 +367,8 @@ def _material(header: dict[str, Any], index: int | None, images: _Images) -> Mat
         emission=emission.astype(np.float32),
         albedo_texture=albedo_texture,
         normal_map=normal_map,
+        alpha_cutoff=_alpha_cutoff(material, float(base[3]), "baseColorTexture" in infos,
+                                   where),
     )
 
 
@@ -559,6 +581,9 @@ def load_gltf(path: Path) -> GltfContent:
         if material_index not in material_slot:
             material_slot[material_index] = len(materials)
             materials.append(_material(header, material_index, images))
+        material = materials[material_slot[material_index]]
+        if material.alpha_cutoff is not None and material.albedo_texture is None:
+            continue  # alphaMode MASK cuts all of it (_alpha_cutoff)
         mapping = _primitive_uv_mapping(header, primitive)
         uvs = getattr(geometry.visual, "uv", None)
         if uvs is not None and mapping is not None:

@@ -107,11 +107,12 @@ def _light_meshes(scene: Scene) -> list[tuple[np.ndarray, np.ndarray, np.ndarray
     return out
 
 
-def _slot_uvs(uvs: np.ndarray, order: np.ndarray) -> bytes:
-    """Per BVH slot two vec4: (uv0, uv1), (uv2, 0, 0) of triangle order[slot]
-    (lighting.comp triangle_uv)."""
+def _slot_uvs(uvs: np.ndarray, alpha_cutoffs: np.ndarray, order: np.ndarray) -> bytes:
+    """Per BVH slot two vec4: (uv0, uv1), (uv2, alpha cutoff, 0) of triangle order[slot]
+    (lighting.comp triangle_uv, alpha_cut; cutoff 0: opaque)."""
     packed = np.zeros((len(order), 8), np.float32)
     packed[:, :6] = uvs[order].reshape(-1, 6)
+    packed[:, 6] = alpha_cutoffs[order]
     return packed.tobytes()
 
 
@@ -294,6 +295,14 @@ class GpuScene:
                 for _, _, indices, _, _ in self._light_geometry]
         return np.concatenate(uvs).astype(np.float32) if uvs else np.zeros((0, 3, 2), np.float32)
 
+    def triangle_alpha_cutoffs(self) -> np.ndarray:
+        """(F,) Material.alpha_cutoff of world_triangles' triangles, 0 where opaque."""
+        cutoffs = [np.full(len(mesh.indices), self.scene.materials[mesh.material].alpha_cutoff
+                           or 0.0, np.float32) for mesh in self.scene.meshes]
+        cutoffs += [np.zeros(len(indices), np.float32)
+                    for _, _, indices, _, _ in self._light_geometry]
+        return np.concatenate(cutoffs) if cutoffs else np.zeros(0, np.float32)
+
     def update_lights(self, time: float) -> None:
         """The lights buffer and the lights' material rows at `time`, where lights have
         keyframes (written only when the time changed)."""
@@ -318,7 +327,8 @@ class GpuScene:
         self.bvh_nodes = self.ctx.buffer(bvh.node_buffer())
         self.bvh_triangles = self.ctx.buffer(bvh.triangle_buffer(materials))
         if self.albedo_layer:
-            self.bvh_uvs = self.ctx.buffer(_slot_uvs(self.triangle_uvs(), bvh.order))
+            self.bvh_uvs = self.ctx.buffer(_slot_uvs(self.triangle_uvs(),
+                                                     self.triangle_alpha_cutoffs(), bvh.order))
         self._bvh_time = time
 
     def release(self) -> None:

@@ -84,6 +84,9 @@ class Material:
     emission: np.ndarray  # (3,) linear radiance >= 0
     albedo_texture: Path | TextureImage | None  # sRGB image; multiplies albedo
     normal_map: NormalMap | None
+    # glTF alphaMode MASK (app/gltf.py): where the albedo texture's alpha is below this,
+    # the surface is a hole, to the camera and to rays; None: opaque.
+    alpha_cutoff: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -281,6 +284,10 @@ class Scene:
     @property
     def has_albedo_textures(self) -> bool:
         return any(m.albedo_texture is not None for m in self._mesh_materials())
+
+    @property
+    def has_alpha_masks(self) -> bool:
+        return any(m.alpha_cutoff is not None for m in self._mesh_materials())
 
     @property
     def has_normal_maps(self) -> bool:

@@ -236,6 +236,61 @@ def test_emissive_material_lights_its_neighbour(ctx, tmp_path) -> None:
     assert dark == 0.0 and lit > 0.1, (lit, dark)
 
 
+# A camera straight above looks down through a glTF quad at y = 1 onto a floor; the sun is
+# straight above too. The quad's base colour texture is transparent on its left half.
+MASKED = """
+[render]
+size = [32, 32]
+bounces = 0
+encoding = "rgb"
+[camera]
+position = [0.0, 3.0, 0.001]
+target = [0.0, 0.0, 0.0]
+fov = 40.0
+[materials.floor]
+albedo = [0.5, 0.5, 0.5]
+[[meshes]]
+primitive = "plane"
+size = [6.0, 6.0]
+material = "floor"
+[[meshes]]
+file = "masked.glb"
+translate = [0.0, 1.0, 0.0]
+[sun]
+direction = [0.0, 1.0, 0.0]
+irradiance = [1.0, 1.0, 1.0]
+"""
+
+
+@pytest.mark.parametrize("mode", ["MASK", "OPAQUE"])
+def test_alpha_mask_cut_out_lets_light_through(ctx, tmp_path, mode) -> None:
+    """alphaMode MASK: where the texture's alpha (0.2 x the factor's 1) is below the
+    cutoff 0.5, the camera sees the floor (the G-buffer discards the quad there) and
+    sunlight reaches it there (its shadow ray passes through the hole: blocked, the
+    irradiance would be 0). OPAQUE, the same file: no hole anywhere."""
+    gltf = GltfFile()
+    pixels = np.full((8, 8, 4), 255, np.uint8)
+    pixels[:, :4, 3] = 51  # alpha 0.2
+    material = gltf.material(alphaMode=mode, alphaCutoff=0.5, pbrMetallicRoughness={
+        "baseColorTexture": {"index": gltf.texture(pixels)}, "metallicFactor": 0.0})
+    gltf.node(mesh=gltf.quad(1.6, material))
+    gltf.write(tmp_path / "masked.glb")
+    layers = render_layers(ctx, write_scene(tmp_path, MASKED), accumulate=True, frames=4)
+    mesh_id, x = layers["mesh_id"][..., 0], layers["position"][..., 0]
+    on_floor = mesh_id == 0
+    # Floor pixels under the quad (which spans |x|, |z| < 0.8), away from its edges.
+    z = layers["position"][..., 2]
+    under = on_floor & (np.abs(x) < 0.7) & (np.abs(x) > 0.1) & (np.abs(z) < 0.7)
+    hole, solid = under & (x < 0), under & (x > 0)
+    irradiance = layers["irradiance"][..., 1]
+    if mode == "MASK":
+        assert hole.sum() > 20 and not solid.any()  # seen through the hole only
+        np.testing.assert_allclose(irradiance[hole], 1.0, rtol=0.02)
+        assert (mesh_id[np.abs(x) < 0.7] >= 0).all()
+    else:
+        assert not under.any()  # the quad hides the floor under it
+
+
 # --- bad files: one line naming the file and the key
 
 

@@ -53,7 +53,9 @@ class GBufferPass(Pass):
         normal_map = mesh.material.normal_map
         return {"MOTION_VECTORS": int(self.motion_vectors),
                 **enum_define("NORMAL_MAP", normal_map.kind if normal_map else "none"),
-                "ALBEDO_TEXTURE": int(mesh.albedo_texture is not None)}
+                "ALBEDO_TEXTURE": int(mesh.albedo_texture is not None),
+                "ALPHA_MASK": int(mesh.albedo_texture is not None
+                                  and mesh.material.alpha_cutoff is not None)}
 
     def _framebuffer_for(self, pool: TexturePool) -> moderngl.Framebuffer:
         targets = [pool[name] for name in self._COLOR_TARGETS]
@@ -98,6 +100,8 @@ class GBufferPass(Pass):
         if material.normal_map is not None:
             values |= {"u_normal_strength": material.normal_map.strength,
                        "u_bump_frequency": material.normal_map.frequency}
+        if self._defines(mesh)["ALPHA_MASK"]:
+            values["u_alpha_cutoff"] = material.alpha_cutoff
         return values
 
     @staticmethod

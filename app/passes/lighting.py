@@ -103,7 +103,8 @@ class LightingPass(Pass):
         self._uniforms.update(scene.sky_uniforms())
         # Not a pool texture: the scene's albedo textures, for bounce hits.
         self.scene_textures = ({"u_albedo_layers": scene.albedo_layers()}
-                                if defines.get("BOUNCE_TEXTURES") else {})
+                                if defines.get("BOUNCE_TEXTURES") or defines.get("ALPHA_MASK")
+                                else {})
 
     def _use_program(self, chunked: bool) -> None:
         """The program for one dispatch per frame, or for several that sum in fp32."""

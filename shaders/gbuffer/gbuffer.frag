@@ -2,6 +2,8 @@
 // G-buffer raster pass. Geometric normals come from screen-space derivatives of the world
 // position (exact for flat triangles), flipped to face the camera: geometry is two-sided.
 // NORMAL_MAP: none, procedural bumps or a tangent-space texture. ALBEDO_TEXTURE: 0/1.
+// ALPHA_MASK (with ALBEDO_TEXTURE): glTF alphaMode MASK, texels whose alpha is below
+// u_alpha_cutoff are holes (app/gltf.py).
 #include "include/color.glsl"
 
 in vec3 v_world;
@@ -22,6 +24,9 @@ uniform float u_mesh_id;
 uniform vec2 u_viewport;
 #if ALBEDO_TEXTURE
 uniform sampler2D u_albedo_texture;
+#endif
+#if ALPHA_MASK
+uniform float u_alpha_cutoff;
 #endif
 #if NORMAL_MAP != NORMAL_MAP_NONE
 uniform float u_normal_strength;
@@ -80,7 +85,12 @@ void main() {
 
     vec3 albedo = u_albedo;
 #if ALBEDO_TEXTURE
-    albedo *= srgb_to_linear(texture(u_albedo_texture, v_uv).rgb);
+    vec4 texel = texture(u_albedo_texture, v_uv);
+    albedo *= srgb_to_linear(texel.rgb);
+#endif
+#if ALPHA_MASK
+    // After every derivative above: they need this fragment's neighbours in the quad.
+    if (texel.a < u_alpha_cutoff) discard;
 #endif
     bool emits = !u_one_sided_emitter || gl_FrontFacing;
 

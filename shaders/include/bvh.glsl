@@ -51,6 +51,16 @@ void bvh_triangle_edges(int slot, out vec3 v0, out vec3 e1, out vec3 e2) {
 
 struct Hit { float t; int triangle; vec2 barycentric; };  // triangle = BVH slot
 
+// Alpha-masked triangles (glTF alphaMode MASK): an includer that defines BVH_ALPHA_MASK
+// gives bvh_alpha_cut(slot, barycentric), true where the hit falls in a hole; both
+// traversals then pass through it.
+#ifdef BVH_ALPHA_MASK
+bool bvh_alpha_cut(int slot, vec2 barycentric);
+#define BVH_HOLE(slot, uv) bvh_alpha_cut(slot, uv)
+#else
+#define BVH_HOLE(slot, uv) false
+#endif
+
 const float BVH_MISS = 1e38;           // box entry distance of a box that is missed
 // Box exits are widened by 2 * gamma(3) (Ize 2013), so float rounding in the slab test
 // never culls a box that a triangle hit lies in.
@@ -143,7 +153,9 @@ bool trace_closest(vec3 origin, vec3 dir, float t_max, out Hit hit) {
         if (slot < slot_end) {
             float t;
             vec2 uv;
-            if (bvh_hit_triangle(slot, origin, dir, hit.t, t, uv)) hit = Hit(t, slot, uv);
+            if (bvh_hit_triangle(slot, origin, dir, hit.t, t, uv) && !BVH_HOLE(slot, uv)) {
+                hit = Hit(t, slot, uv);
+            }
             ++slot;
         }
         if (pop) {
@@ -186,7 +198,9 @@ bool trace_any(vec3 origin, vec3 dir, float t_max) {
         if (slot < slot_end) {
             float t;
             vec2 uv;
-            if (bvh_hit_triangle(slot, origin, dir, t_max, t, uv)) return true;
+            if (bvh_hit_triangle(slot, origin, dir, t_max, t, uv) && !BVH_HOLE(slot, uv)) {
+                return true;
+            }
             ++slot;
         }
         if (pop) links = sp > 0 ? stack_links[--sp] : BVH_DONE;

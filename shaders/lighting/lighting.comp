@@ -4,7 +4,8 @@
 // (ALGORITHM.md section 2, step 1). Effects compile in only when the scene has them:
 // NUM_AREA_LIGHTS (NUM_QUAD_LIGHTS of them quads), HAS_SUN, HAS_SKY, BOUNCES,
 // HAS_EMISSIVE_MESHES; HEMISPHERE_RAYS is on when any of the last three needs rays;
-// BOUNCE_TEXTURES where bounce hits read albedo textures. GRADIENT_SAMPLES (A-SVGF,
+// BOUNCE_TEXTURES where bounce hits read albedo textures; ALPHA_MASK where rays pass through
+// alpha-masked holes (glTF alphaMode MASK). GRADIENT_SAMPLES (A-SVGF,
 // app/passes/gradient.py): every pixel also writes the luma of its samples, and one pixel
 // per GRADIENT_STRATUM^2 stratum takes its samples with the random numbers that the pixel
 // it reprojects to used last frame (its samples this frame are the re-shade).
@@ -14,6 +15,9 @@ layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 #include "include/signal.glsl"
 #include "include/rng.glsl"
 #include "include/sampling.glsl"
+#if ALPHA_MASK
+#define BVH_ALPHA_MASK
+#endif
 #include "include/bvh.glsl"
 #if NUM_AREA_LIGHTS > 0
 #include "include/lights.glsl"
@@ -42,10 +46,10 @@ layout(T_COCG_FORMAT) writeonly uniform image2D out_CoCg;
 struct Material { vec4 albedo; vec4 emission; };
 bool is_light(Material material) { return int(material.albedo.w) == MATERIAL_KIND_LIGHT; }
 
-#if BOUNCE_TEXTURES
+#if BOUNCE_TEXTURES || ALPHA_MASK
 #include "include/color.glsl"
 // Every albedo texture at one size (app/gpu_scene.py albedo_layers), and per BVH slot its
-// triangle's UVs: (uv0, uv1), (uv2, 0, 0).
+// triangle's UVs and alpha cutoff: (uv0, uv1), (uv2, cutoff, 0).
 uniform sampler2DArray u_albedo_layers;
 layout(std430, binding = TRIANGLE_UVS_BINDING) readonly buffer TriangleUvs {
     vec4 triangle_uvs[];
@@ -73,6 +77,17 @@ vec3 hit_albedo(Material material, Hit hit) {
     return material.albedo.rgb;
 }
 layout(std430, binding = MATERIALS_BINDING) readonly buffer Materials { Material materials[]; };
+
+#if ALPHA_MASK
+// A hit in a hole: the albedo texture's alpha below the triangle's cutoff (0: opaque).
+bool bvh_alpha_cut(int slot, vec2 barycentric) {
+    float cutoff = triangle_uvs[2 * slot + 1].z;
+    if (cutoff <= 0.0) return false;
+    float layer = materials[triangle_material(slot)].emission.w;
+    vec2 uv = triangle_uv(Hit(0.0, slot, barycentric));
+    return textureLod(u_albedo_layers, vec3(uv, layer), 0.0).a < cutoff;
+}
+#endif
 layout(std430, binding = RAY_COUNTER_BINDING) buffer RayCounter { uint rays_traced; };
 // Invocations whose sample loop ended before its count (app/passes/lighting.py reads it).
 layout(std430, binding = TRUNCATED_BINDING) buffer Truncated { uint truncated_invocations; };
