@@ -227,7 +227,7 @@ def _scene_inputs(scene: Scene) -> set[Path]:
     """The files a scene reads that an output must not replace."""
     paths = {scene.path}
     for material in scene.materials:
-        textures = [material.albedo_texture]
+        textures = [material.albedo_texture, material.emission_texture]
         if material.normal_map is not None:
             textures.append(material.normal_map.texture)
         # An image decoded from a glTF file came from the file it names.

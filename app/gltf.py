@@ -13,9 +13,10 @@ What a diffuse-only renderer does with the metallic-roughness model (assets/READ
 "glTF scenes"): albedo = baseColor x (1 - metallic) (a metal reflects no diffuse light);
 alphaMode MASK cuts holes where the base colour's alpha is below alphaCutoff (BLEND is
 drawn opaque); roughness, occlusion and doubleSided (every surface is two-sided) are
-ignored; emission = emissiveFactor (x KHR_materials_emissive_strength) x the mean of the
-emissiveTexture (emissive meshes emit one radiance per material: lighting.comp's hits read
-the material row); spot lights are refused.
+ignored; emission = emissiveFactor (x KHR_materials_emissive_strength) x the
+emissiveTexture, which the camera sees and whose mean colour rays see (emissive meshes
+emit one radiance per material: lighting.comp's hits read the material row); spot lights
+are refused.
 """
 
 from __future__ import annotations
@@ -353,9 +354,6 @@ def _material(header: dict[str, Any], index: int | None, images: _Images) -> Mat
     emission = _factor(material, "emissiveFactor", [0.0, 0.0, 0.0], where)
     strength = material.get("extensions", {}).get("KHR_materials_emissive_strength", {})
     emission = emission * float(strength.get("emissiveStrength", 1.0))
-    if "emissiveTexture" in infos and emission.any():
-        emission = emission * _linear(images.texture(*infos["emissiveTexture"]).image).mean(
-            axis=(0, 1))
     normal_map = None
     if "normalTexture" in infos:
         info, info_where = infos["normalTexture"]
@@ -369,6 +367,8 @@ def _material(header: dict[str, Any], index: int | None, images: _Images) -> Mat
         normal_map=normal_map,
         alpha_cutoff=_alpha_cutoff(material, float(base[3]), "baseColorTexture" in infos,
                                    where),
+        emission_texture=(images.texture(*infos["emissiveTexture"])
+                          if "emissiveTexture" in infos and emission.any() else None),
     )
 
 

@@ -14,7 +14,7 @@ from PIL import Image
 from app.bvh import build_bvh
 from app.images import rgba8_image
 from app.scene import Material, Mesh, QuadLight, Scene, SceneError, SphereLight, TextureImage
-from app.shared import BOUNCE_TEXTURE_MAX_SIZE, MATERIAL_KINDS
+from app.shared import BOUNCE_TEXTURE_MAX_SIZE, MATERIAL_KINDS, srgb_to_linear
 from app.tmath import LUMA
 
 if TYPE_CHECKING:
@@ -35,6 +35,7 @@ class GpuMesh:
     one_sided_emitter: bool      # quad lights emit only on their front face
     albedo_texture: moderngl.Texture | None = None
     normal_texture: moderngl.Texture | None = None
+    emission_texture: moderngl.Texture | None = None
     light: QuadLight | SphereLight | None = None  # the area light this geometry draws
 
     def model_at(self, time: float) -> np.ndarray:
@@ -65,6 +66,16 @@ def _read_image(path: Path | TextureImage) -> Image.Image:
         return rgba8_image(path)  # 16-bit and float images scaled, not clipped
     except OSError as exc:
         raise SceneError(f"{path}: cannot read image ({exc})") from None
+
+
+def _ray_emission(material: Material) -> np.ndarray:
+    """The radiance rays see on the material: its emission, times its emission texture's
+    mean linear colour (the material row holds one radiance; the G-buffer draws the
+    texture)."""
+    if material.emission_texture is None:
+        return material.emission
+    texels = np.asarray(_read_image(material.emission_texture), np.float64)[..., :3] / 255.0
+    return material.emission * srgb_to_linear(texels).mean(axis=(0, 1))
 
 
 def _gl_rows(image: Image.Image) -> np.ndarray:
@@ -157,13 +168,14 @@ class GpuScene:
         material = self.scene.materials[mesh.material]
         gpu = GpuMesh(index, material, *self._buffers(mesh.positions, mesh.normals, mesh.uvs,
                                                       mesh.indices), mesh, False)
-        needs_uv = material.albedo_texture is not None or (
+        needs_uv = material.albedo_texture is not None or material.emission_texture is not None or (
             material.normal_map is not None and material.normal_map.kind == "texture")
         if needs_uv and mesh.uvs is None:
             raise SceneError(f"{self.scene.path}: meshes[{index}]: material {material.name!r} "
                              "uses a texture but the mesh has no UVs")
         gpu.albedo_texture = self._textures.get((mesh.material, "albedo"))
         gpu.normal_texture = self._textures.get((mesh.material, "normal"))
+        gpu.emission_texture = self._textures.get((mesh.material, "emission"))
         return gpu
 
     def _load_material_textures(self, index: int) -> None:
@@ -172,6 +184,8 @@ class GpuScene:
             self._textures[index, "albedo"] = _load_texture(self.ctx, material.albedo_texture)
         if material.normal_map is not None and material.normal_map.kind == "texture":
             self._textures[index, "normal"] = _load_texture(self.ctx, material.normal_map.texture)
+        if material.emission_texture is not None:
+            self._textures[index, "emission"] = _load_texture(self.ctx, material.emission_texture)
 
     def albedo_layers(self) -> moderngl.TextureArray:
         """Every albedo texture, resized to one size, as one sRGB-encoded RGBA8 texture
@@ -218,7 +232,7 @@ class GpuScene:
         surface = float(MATERIAL_KINDS.index("surface"))
         light = float(MATERIAL_KINDS.index("light"))
         rows = [np.concatenate([[*m.albedo, surface],
-                                [*m.emission, float(self.albedo_layer.get(i, -1))]])
+                                [*_ray_emission(m), float(self.albedo_layer.get(i, -1))]])
                 for i, m in enumerate(self.scene.materials)]
         rows += [np.concatenate([[0.0, 0.0, 0.0, light], [*area.radiance_at(time), -1.0]])
                  for *_, area in self._light_geometry]

@@ -87,6 +87,9 @@ class Material:
     # glTF alphaMode MASK (app/gltf.py): where the albedo texture's alpha is below this,
     # the surface is a hole, to the camera and to rays; None: opaque.
     alpha_cutoff: float | None = None
+    # sRGB image multiplying emission (glTF emissiveTexture): drawn by the G-buffer; rays
+    # that hit the mesh see emission x its mean colour (app/gpu_scene.py).
+    emission_texture: Path | TextureImage | None = None
 
 
 @dataclass(frozen=True, eq=False)

@@ -210,30 +210,45 @@ def _emitter(tmp_path, gltf: GltfFile, **material) -> None:
     gltf.write(tmp_path / "emitter.glb")
 
 
-def _floor_irradiance(ctx, tmp_path) -> float:
-    """Converged irradiance (green) on the floor, in view around the emitter."""
+def _render_emitter(ctx, tmp_path) -> tuple[float, dict[str, np.ndarray]]:
+    """Converged irradiance (green) on the floor in view, and the layers."""
     layers = render_layers(ctx, write_scene(tmp_path, EMITTER), accumulate=True, frames=16,
-                           spp=4)
+                           spp=4, jitter=False)
     floor = layers["mesh_id"][..., 0] == 0
-    return float(layers["irradiance"][..., 1][floor].mean())
+    return float(layers["irradiance"][..., 1][floor].mean()), layers
 
 
 def test_emissive_material_lights_its_neighbour(ctx, tmp_path) -> None:
-    """An emissive glTF quad lights the floor below through the emissive-mesh path; the
-    same quad not emitting leaves it black. emissiveFactor x emissive_strength 4 x an
-    emissiveTexture half white, half black (mean 0.5) is radiance 2."""
+    """An emissive glTF quad lights the floor below through the emissive-mesh path; not
+    emitting, it leaves the floor black. emissiveFactor 1 x emissive_strength 4 x an
+    emissiveTexture white on its left half (u < 0.5: x < 0), black on its right: the
+    camera sees 4 and 0 (the quad's albedo is 0: metallic by default), and rays see the
+    texture's mean, so the floor gets what a uniform emission of 2 gives it."""
     gltf = GltfFile()
     halves = np.zeros((4, 4, 3), np.uint8)
     halves[:, :2] = 255
     texture = gltf.texture(halves)
     _emitter(tmp_path, gltf, emissiveFactor=[1.0, 1.0, 1.0], emissiveTexture={"index": texture},
              extensions={"KHR_materials_emissive_strength": {"emissiveStrength": 4.0}})
-    gltf_emits = load_scene(write_scene(tmp_path, EMITTER)).materials[1].emission
-    np.testing.assert_allclose(gltf_emits, 2.0, rtol=1e-6)
-    lit = _floor_irradiance(ctx, tmp_path)
+    material = load_scene(write_scene(tmp_path, EMITTER)).materials[1]
+    np.testing.assert_allclose(material.emission, 4.0)
+    assert material.emission_texture is not None
+    textured, layers = _render_emitter(ctx, tmp_path)
+    emitter, x = layers["mesh_id"][..., 0] == 1, layers["position"][..., 0]
+    beauty = layers["beauty"][..., 1]
+    # Between texel centres of one colour (u 0.125..0.375 white, 0.625..0.875 black):
+    # elsewhere filtering blends the 4 x 4 texture's columns, the edges wrapping around.
+    white = emitter & (x > -0.36) & (x < -0.14)
+    black = emitter & (x > 0.14) & (x < 0.36)
+    assert white.sum() >= 8 and black.sum() >= 8
+    np.testing.assert_allclose(beauty[white], 4.0, rtol=0.02)
+    np.testing.assert_allclose(beauty[black], 0.0, atol=0.02)
+    _emitter(tmp_path, GltfFile(), emissiveFactor=[2.0, 2.0, 2.0])
+    uniform, _ = _render_emitter(ctx, tmp_path)
     _emitter(tmp_path, GltfFile(), emissiveFactor=[0.0, 0.0, 0.0])
-    dark = _floor_irradiance(ctx, tmp_path)
-    assert dark == 0.0 and lit > 0.1, (lit, dark)
+    dark, _ = _render_emitter(ctx, tmp_path)
+    assert dark == 0.0 and textured > 0.1, (textured, dark)
+    np.testing.assert_allclose(textured, uniform, rtol=1e-3)
 
 
 # A camera straight above looks down through a glTF quad at y = 1 onto a floor; the sun is

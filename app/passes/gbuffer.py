@@ -54,6 +54,7 @@ class GBufferPass(Pass):
         return {"MOTION_VECTORS": int(self.motion_vectors),
                 **enum_define("NORMAL_MAP", normal_map.kind if normal_map else "none"),
                 "ALBEDO_TEXTURE": int(mesh.albedo_texture is not None),
+                "EMISSION_TEXTURE": int(mesh.emission_texture is not None),
                 "ALPHA_MASK": int(mesh.albedo_texture is not None
                                   and mesh.material.alpha_cutoff is not None)}
 
@@ -108,7 +109,8 @@ class GBufferPass(Pass):
     def _mesh_textures(mesh: GpuMesh) -> dict[str, moderngl.Texture]:
         """Sampler uniform -> the mesh's own texture (the G-buffer reads no pool texture)."""
         textures = {"u_albedo_texture": mesh.albedo_texture,
-                    "u_normal_texture": mesh.normal_texture}
+                    "u_normal_texture": mesh.normal_texture,
+                    "u_emission_texture": mesh.emission_texture}
         return {name: texture for name, texture in textures.items() if texture is not None}
 
     def sampled(self) -> list[tuple[moderngl.Program, set[str]]]:

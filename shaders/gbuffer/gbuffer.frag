@@ -3,7 +3,8 @@
 // position (exact for flat triangles), flipped to face the camera: geometry is two-sided.
 // NORMAL_MAP: none, procedural bumps or a tangent-space texture. ALBEDO_TEXTURE: 0/1.
 // ALPHA_MASK (with ALBEDO_TEXTURE): glTF alphaMode MASK, texels whose alpha is below
-// u_alpha_cutoff are holes (app/gltf.py).
+// u_alpha_cutoff are holes (app/gltf.py). EMISSION_TEXTURE: 0/1, an sRGB texture
+// multiplying u_emission.
 #include "include/color.glsl"
 
 in vec3 v_world;
@@ -27,6 +28,9 @@ uniform sampler2D u_albedo_texture;
 #endif
 #if ALPHA_MASK
 uniform float u_alpha_cutoff;
+#endif
+#if EMISSION_TEXTURE
+uniform sampler2D u_emission_texture;
 #endif
 #if NORMAL_MAP != NORMAL_MAP_NONE
 uniform float u_normal_strength;
@@ -93,12 +97,16 @@ void main() {
     if (texel.a < u_alpha_cutoff) discard;
 #endif
     bool emits = !u_one_sided_emitter || gl_FrontFacing;
+    vec3 emission = u_emission;
+#if EMISSION_TEXTURE
+    emission *= srgb_to_linear(texture(u_emission_texture, v_uv).rgb);
+#endif
 
     out_position = vec4(v_world, u_mesh_id + 1.0);
     out_normal_geometric = vec4(ng, 0.0);
     out_normal_shading = vec4(ns, 0.0);
     out_albedo = vec4(albedo, 1.0);
-    out_emission = vec4(emits ? u_emission : vec3(0.0), 1.0);
+    out_emission = vec4(emits ? emission : vec3(0.0), 1.0);
     out_linear_depth = vec2(v_view_depth, max(abs(dFdx(v_view_depth)), abs(dFdy(v_view_depth))));
 #if MOTION_VECTORS
     vec2 ndc = v_clip.xy / v_clip.w;
