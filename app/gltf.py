@@ -29,7 +29,7 @@ import math
 import struct
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, NoReturn
 from urllib.parse import unquote
 
 import numpy as np
@@ -53,6 +53,9 @@ from app.scene import (
 from app.settings import RenderSettings
 from app.shared import linear_to_srgb, srgb_to_linear
 from app.toml_read import fail
+
+if TYPE_CHECKING:  # imported on use: trimesh is 0.5 s of start-up (app/scene.py)
+    import trimesh
 
 GLTF_SUFFIXES = (".gltf", ".glb")
 
@@ -85,7 +88,7 @@ class GltfContent:
     sphere_lights: tuple[SphereLight, ...]
 
 
-def _fail(where: str, problem: str) -> None:
+def _fail(where: str, problem: str) -> NoReturn:
     raise SceneError(f"{where}: {problem}" if where else problem)
 
 
@@ -127,7 +130,7 @@ def _parse_json(data: bytes) -> dict[str, Any]:
     return header
 
 
-def _read_header(path: Path) -> tuple[dict[str, Any], bytes | None]:
+def read_header(path: Path) -> tuple[dict[str, Any], bytes | None]:
     try:
         data = path.read_bytes()
     except OSError as error:
@@ -137,7 +140,7 @@ def _read_header(path: Path) -> tuple[dict[str, Any], bytes | None]:
     return _parse_json(data), None
 
 
-def _uri_bytes(uri: str, base: Path, where: str) -> bytes:
+def uri_bytes(uri: str, base: Path, where: str) -> bytes:
     """A data URI's bytes, or those of the file it names relative to the glTF file."""
     if uri.startswith("data:"):
         head, _, payload = uri.partition(",")
@@ -153,12 +156,12 @@ def _uri_bytes(uri: str, base: Path, where: str) -> bytes:
     return path.read_bytes()
 
 
-def _read_buffers(header: dict[str, Any], binary: bytes | None, base: Path) -> list[bytes]:
+def read_buffers(header: dict[str, Any], binary: bytes | None, base: Path) -> list[bytes]:
     buffers = []
     for i, buffer in enumerate(_list(header, "buffers")):
         where = f"buffers[{i}]"
         if "uri" in buffer:
-            data = _uri_bytes(buffer["uri"], base, where)
+            data = uri_bytes(buffer["uri"], base, where)
         elif i == 0 and binary is not None:
             data = binary
         else:
@@ -206,7 +209,7 @@ class _Images:
         where = f"images[{index}]"
         image = _item(self.header, "images", index, where)
         if "uri" in image:
-            data, name = _uri_bytes(image["uri"], self.path.parent, where), image["uri"]
+            data, name = uri_bytes(image["uri"], self.path.parent, where), image["uri"]
         elif "bufferView" in image:
             view_index = image["bufferView"]
             view = _item(self.header, "bufferViews", view_index, f"{where}.bufferView")
@@ -272,7 +275,7 @@ def _uv_mapping(info: dict[str, Any]) -> tuple[int, tuple[float, ...]]:
             (*map(float, offset), float(transform.get("rotation", 0.0)), *map(float, scale)))
 
 
-def material_uv_mapping(material: dict[str, Any], where: str
+def _material_uv_mapping(material: dict[str, Any], where: str
                         ) -> tuple[int, tuple[float, ...]] | None:
     """The one UV mapping all of a material's textures use (None: no texture). tlight
     keeps one UV set per mesh, so textures mapped differently are refused."""
@@ -390,7 +393,7 @@ def _local_matrix(node: dict[str, Any]) -> np.ndarray:
     return matrix
 
 
-def node_world_matrices(header: dict[str, Any]) -> list[tuple[int, np.ndarray]]:
+def _node_world_matrices(header: dict[str, Any]) -> list[tuple[int, np.ndarray]]:
     """(node index, world matrix) of every node of the default scene, depth first."""
     scenes = _list(header, "scenes")
     if not scenes:
@@ -509,7 +512,7 @@ def _primitive_uv_mapping(header: dict[str, Any], primitive: dict[str, Any]
     if index is None:
         return None
     where = f"materials[{index}]"
-    return material_uv_mapping(_item(header, "materials", index, where), where)
+    return _material_uv_mapping(_item(header, "materials", index, where), where)
 
 
 def _transform_uvs(uvs: np.ndarray, transform: tuple[float, ...]) -> np.ndarray:
@@ -521,7 +524,7 @@ def _transform_uvs(uvs: np.ndarray, transform: tuple[float, ...]) -> np.ndarray:
     return np.stack([c * u + s * v + ox, 1.0 - (-s * u + c * v + oy)], axis=1).astype(np.float32)
 
 
-def _decode(header: dict[str, Any], buffers: list[bytes]):
+def _decode(header: dict[str, Any], buffers: list[bytes]) -> trimesh.Scene:
     """trimesh's Scene of the file's geometry (see _decoder_header)."""
     import trimesh
 
@@ -536,8 +539,8 @@ def _decode(header: dict[str, Any], buffers: list[bytes]):
               + (f": {text}" if text else ""))
 
 
-def _world_mesh(name: str, geometry, matrix: np.ndarray, uvs: np.ndarray | None,
-                material: int, where: str) -> Mesh | None:
+def _world_mesh(name: str, geometry: trimesh.Trimesh, matrix: np.ndarray,
+                uvs: np.ndarray | None, material: int, where: str) -> Mesh | None:
     """One placed primitive in world space; None when every face has zero area."""
     positions = np.asarray(geometry.vertices, np.float64) @ matrix[:3, :3].T + matrix[:3, 3]
     normals = np.asarray(geometry.vertex_normals, np.float64) @ np.linalg.inv(matrix[:3, :3])
@@ -563,9 +566,9 @@ def _world_mesh(name: str, geometry, matrix: np.ndarray, uvs: np.ndarray | None,
 def load_gltf(path: Path) -> GltfContent:
     """The file's content; SceneError with one line '<glTF key>: <problem>' otherwise
     (the caller names the file)."""
-    header, binary = _read_header(path)
+    header, binary = read_header(path)
     _check(header)
-    buffers = _read_buffers(header, binary, path.parent)
+    buffers = read_buffers(header, binary, path.parent)
     images = _Images(header, buffers, path)
     decoded = _decode(header, buffers)
     materials: list[Material] = []
@@ -595,8 +598,8 @@ def load_gltf(path: Path) -> GltfContent:
             meshes.append(mesh)
     if not meshes:
         _fail("meshes", "the file's default scene places no triangles")
-    nodes = node_world_matrices(header)
-    sun, spheres = _lights(header, nodes, bounds_diagonal(meshes))
+    nodes = _node_world_matrices(header)
+    sun, spheres = _lights(header, nodes, _bounds_diagonal(meshes))
     return GltfContent(tuple(materials), tuple(meshes), _camera(header, nodes), sun,
                        tuple(spheres))
 
@@ -604,7 +607,7 @@ def load_gltf(path: Path) -> GltfContent:
 # --- a scene without a TOML -----------------------------------------------------------
 
 
-def bounds_diagonal(meshes: tuple[Mesh, ...] | list[Mesh]) -> float:
+def _bounds_diagonal(meshes: tuple[Mesh, ...] | list[Mesh]) -> float:
     low, high = _bounds(meshes)
     return float(np.linalg.norm(high - low))
 

@@ -17,12 +17,12 @@ from pathlib import Path
 
 from PIL import Image
 
-from app.gltf import _read_buffers, _read_header, _uri_bytes
+from app.gltf import read_buffers, read_header, uri_bytes
 
 
 def shrink(source: Path, folder: Path, max_size: int) -> Path:
-    header, binary = _read_header(source)
-    buffers = _read_buffers(header, binary, source.parent)
+    header, binary = read_header(source)
+    buffers = read_buffers(header, binary, source.parent)
     if len(buffers) != 1:
         raise SystemExit(f"{source}: expected one buffer, got {len(buffers)}")
     folder.mkdir(parents=True, exist_ok=True)
@@ -30,7 +30,7 @@ def shrink(source: Path, folder: Path, max_size: int) -> Path:
     header["buffers"] = [{"byteLength": len(buffers[0]), "uri": f"{source.stem}.bin"}]
     for i, image in enumerate(header.get("images", [])):
         if "uri" in image:
-            data, name = _uri_bytes(image["uri"], source.parent, f"images[{i}]"), image["uri"]
+            data, name = uri_bytes(image["uri"], source.parent, f"images[{i}]"), image["uri"]
         else:
             view = header["bufferViews"][image.pop("bufferView")]
             start = view.get("byteOffset", 0)
