@@ -563,9 +563,10 @@ def _world_mesh(name: str, geometry: trimesh.Trimesh, matrix: np.ndarray,
                                     np.ones(3, np.float32)))
 
 
-def load_gltf(path: Path) -> GltfContent:
-    """The file's content; SceneError with one line '<glTF key>: <problem>' otherwise
-    (the caller names the file)."""
+def load_gltf(path: Path, camera_and_lights: bool = True) -> GltfContent:
+    """The file's content (without camera and lights unless `camera_and_lights`);
+    SceneError with one line '<glTF key>: <problem>' otherwise (the caller names the
+    file)."""
     header, binary = read_header(path)
     _check(header)
     buffers = read_buffers(header, binary, path.parent)
@@ -598,6 +599,8 @@ def load_gltf(path: Path) -> GltfContent:
             meshes.append(mesh)
     if not meshes:
         _fail("meshes", "the file's default scene places no triangles")
+    if not camera_and_lights:
+        return GltfContent(tuple(materials), tuple(meshes), None, None, ())
     nodes = _node_world_matrices(header)
     sun, spheres = _lights(header, nodes, _bounds_diagonal(meshes))
     return GltfContent(tuple(materials), tuple(meshes), _camera(header, nodes), sun,
@@ -653,10 +656,10 @@ def toml_meshes(path: Path, where: str, transform: Transform, material: int | No
                 materials: list[Material]) -> tuple[Mesh, ...]:
     """A TOML [[meshes]] table's glTF file: its meshes placed by `transform` after their
     node transforms, with TOML material `material`, or with the file's own materials
-    (appended to `materials`) where None. The file's cameras and lights are the TOML's
-    business and are not read."""
+    (appended to `materials`) where None. The file's cameras and lights are not read:
+    the TOML's are the scene's."""
     try:
-        content = load_gltf(path)
+        content = load_gltf(path, camera_and_lights=False)
     except SceneError as error:
         fail(where, f"{path.name}: {error}")
     offset = len(materials)

@@ -165,6 +165,9 @@ def test_lights_punctual(tmp_path) -> None:
     with pytest.raises(SceneError, match=r"lights\.glb: KHR_lights_punctual\.lights\[2\]: "
                                          r"a spot light"):
         load_scene(gltf.write(tmp_path / "lights.glb"))
+    # As a TOML mesh the file's lights are not read: the TOML's are the scene's.
+    in_toml = load_scene(write_scene(tmp_path, TOP_DOWN.format(file="lights.glb")))
+    assert not in_toml.sphere_lights and in_toml.sun.irradiance.tolist() == [1.0, 1.0, 1.0]
 
 
 def test_toml_material_overrides_the_file_and_a_file_alone_has_camera_and_sky(tmp_path):
