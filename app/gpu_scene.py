@@ -4,6 +4,7 @@ as storage buffers for ray tracing (world space, rebuilt only when something mov
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import moderngl
@@ -13,8 +14,8 @@ from PIL import Image
 from app.bvh import build_bvh
 from app.gl.shaders import ProgramCache
 from app.images import rgba8_image
-from app.scene import Material, Mesh, QuadLight, Scene, SceneError, SphereLight
-from app.shared import BOUNCE_TEXTURE_MAX_SIZE, MATERIAL_KINDS, SSBO_BINDINGS
+from app.scene import Material, Mesh, QuadLight, Scene, SceneError, SphereLight, TextureImage
+from app.shared import BOUNCE_TEXTURE_MAX_SIZE, MATERIAL_KINDS, SSBO_BINDINGS, srgb_to_linear
 from app.tmath import LUMA
 
 if TYPE_CHECKING:
@@ -35,6 +36,7 @@ class GpuMesh:
     one_sided_emitter: bool      # quad lights emit only on their front face
     albedo_texture: moderngl.Texture | None = None
     normal_texture: moderngl.Texture | None = None
+    emission_texture: moderngl.Texture | None = None
     light: QuadLight | SphereLight | None = None  # the area light this geometry draws
 
     def model_at(self, time: float) -> np.ndarray:
@@ -58,11 +60,23 @@ def _luma(rgb: np.ndarray) -> float:
     return float(np.dot(LUMA, rgb))
 
 
-def _read_image(path) -> Image.Image:
+def _read_image(path: Path | TextureImage) -> Image.Image:
+    if isinstance(path, TextureImage):  # decoded already (a glTF file's image)
+        return path.image
     try:
         return rgba8_image(path)  # 16-bit and float images scaled, not clipped
     except OSError as exc:
         raise SceneError(f"{path}: cannot read image ({exc})") from None
+
+
+def _ray_emission(material: Material) -> np.ndarray:
+    """The radiance rays see on the material: its emission, times its emission texture's
+    mean linear colour (the material row holds one radiance; the G-buffer draws the
+    texture)."""
+    if material.emission_texture is None:
+        return material.emission
+    texels = np.asarray(_read_image(material.emission_texture), np.float64)[..., :3] / 255.0
+    return material.emission * srgb_to_linear(texels).mean(axis=(0, 1))
 
 
 def _gl_rows(image: Image.Image) -> np.ndarray:
@@ -105,11 +119,12 @@ def _light_meshes(scene: Scene) -> list[tuple[np.ndarray, np.ndarray, np.ndarray
     return out
 
 
-def _slot_uvs(uvs: np.ndarray, order: np.ndarray) -> bytes:
-    """Per BVH slot two vec4: (uv0, uv1), (uv2, 0, 0) of triangle order[slot]
-    (lighting.comp triangle_uv)."""
+def _slot_uvs(uvs: np.ndarray, alpha_cutoffs: np.ndarray, order: np.ndarray) -> bytes:
+    """Per BVH slot two vec4: (uv0, uv1), (uv2, alpha cutoff, 0) of triangle order[slot]
+    (lighting.comp triangle_uv, alpha_cut; cutoff 0: opaque)."""
     packed = np.zeros((len(order), 8), np.float32)
     packed[:, :6] = uvs[order].reshape(-1, 6)
+    packed[:, 6] = alpha_cutoffs[order]
     return packed.tobytes()
 
 
@@ -156,13 +171,14 @@ class GpuScene:
         material = self.scene.materials[mesh.material]
         gpu = GpuMesh(index, material, *self._buffers(mesh.positions, mesh.normals, mesh.uvs,
                                                       mesh.indices), mesh, False)
-        needs_uv = material.albedo_texture is not None or (
+        needs_uv = material.albedo_texture is not None or material.emission_texture is not None or (
             material.normal_map is not None and material.normal_map.kind == "texture")
         if needs_uv and mesh.uvs is None:
             raise SceneError(f"{self.scene.path}: meshes[{index}]: material {material.name!r} "
                              "uses a texture but the mesh has no UVs")
         gpu.albedo_texture = self._textures.get((mesh.material, "albedo"))
         gpu.normal_texture = self._textures.get((mesh.material, "normal"))
+        gpu.emission_texture = self._textures.get((mesh.material, "emission"))
         return gpu
 
     def _load_material_textures(self, index: int) -> None:
@@ -171,6 +187,8 @@ class GpuScene:
             self._textures[index, "albedo"] = _load_texture(self.ctx, material.albedo_texture)
         if material.normal_map is not None and material.normal_map.kind == "texture":
             self._textures[index, "normal"] = _load_texture(self.ctx, material.normal_map.texture)
+        if material.emission_texture is not None:
+            self._textures[index, "emission"] = _load_texture(self.ctx, material.emission_texture)
 
     def albedo_layers(self) -> moderngl.TextureArray:
         """Every albedo texture, resized to one size, as one sRGB-encoded RGBA8 texture
@@ -251,7 +269,7 @@ class GpuScene:
         surface = float(MATERIAL_KINDS.index("surface"))
         light = float(MATERIAL_KINDS.index("light"))
         rows = [np.concatenate([[*m.albedo, surface],
-                                [*m.emission, float(self.albedo_layer.get(i, -1))]])
+                                [*_ray_emission(m), float(self.albedo_layer.get(i, -1))]])
                 for i, m in enumerate(self.scene.materials)]
         rows += [np.concatenate([[0.0, 0.0, 0.0, light], [*area.radiance_at(time), -1.0]])
                  for *_, area in self._light_geometry]
@@ -328,6 +346,14 @@ class GpuScene:
                 for _, _, indices, _, _ in self._light_geometry]
         return np.concatenate(uvs).astype(np.float32) if uvs else np.zeros((0, 3, 2), np.float32)
 
+    def triangle_alpha_cutoffs(self) -> np.ndarray:
+        """(F,) Material.alpha_cutoff of world_triangles' triangles, 0 where opaque."""
+        cutoffs = [np.full(len(mesh.indices), self.scene.materials[mesh.material].alpha_cutoff
+                           or 0.0, np.float32) for mesh in self.scene.meshes]
+        cutoffs += [np.zeros(len(indices), np.float32)
+                    for _, _, indices, _, _ in self._light_geometry]
+        return np.concatenate(cutoffs) if cutoffs else np.zeros(0, np.float32)
+
     def update_lights(self, time: float) -> None:
         """The lights buffer and the lights' material rows at `time`, where lights have
         keyframes (written only when the time changed)."""
@@ -352,7 +378,8 @@ class GpuScene:
         self.bvh_nodes = self.ctx.buffer(bvh.node_buffer())
         self.bvh_triangles = self.ctx.buffer(bvh.triangle_buffer(materials))
         if self.albedo_layer:
-            self.bvh_uvs = self.ctx.buffer(_slot_uvs(self.triangle_uvs(), bvh.order))
+            self.bvh_uvs = self.ctx.buffer(_slot_uvs(self.triangle_uvs(),
+                                                     self.triangle_alpha_cutoffs(), bvh.order))
         self._bvh_time = time
 
     def release(self) -> None:

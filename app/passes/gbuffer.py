@@ -53,7 +53,10 @@ class GBufferPass(Pass):
         normal_map = mesh.material.normal_map
         return {"MOTION_VECTORS": int(self.motion_vectors),
                 **enum_define("NORMAL_MAP", normal_map.kind if normal_map else "none"),
-                "ALBEDO_TEXTURE": int(mesh.albedo_texture is not None)}
+                "ALBEDO_TEXTURE": int(mesh.albedo_texture is not None),
+                "EMISSION_TEXTURE": int(mesh.emission_texture is not None),
+                "ALPHA_MASK": int(mesh.albedo_texture is not None
+                                  and mesh.material.alpha_cutoff is not None)}
 
     def _framebuffer_for(self, pool: TexturePool) -> moderngl.Framebuffer:
         targets = [pool[name] for name in self._COLOR_TARGETS]
@@ -98,13 +101,16 @@ class GBufferPass(Pass):
         if material.normal_map is not None:
             values |= {"u_normal_strength": material.normal_map.strength,
                        "u_bump_frequency": material.normal_map.frequency}
+        if self._defines(mesh)["ALPHA_MASK"]:
+            values["u_alpha_cutoff"] = material.alpha_cutoff
         return values
 
     @staticmethod
     def _mesh_textures(mesh: GpuMesh) -> dict[str, moderngl.Texture]:
         """Sampler uniform -> the mesh's own texture (the G-buffer reads no pool texture)."""
         textures = {"u_albedo_texture": mesh.albedo_texture,
-                    "u_normal_texture": mesh.normal_texture}
+                    "u_normal_texture": mesh.normal_texture,
+                    "u_emission_texture": mesh.emission_texture}
         return {name: texture for name, texture in textures.items() if texture is not None}
 
     def sampled(self) -> list[tuple[moderngl.Program, set[str]]]:

@@ -107,7 +107,8 @@ class LightingPass(Pass):
         self._uniforms.update(scene.sky_uniforms())
         # Not pool textures: the scene's albedo textures, for bounce hits; the environment.
         self.scene_textures = ({"u_albedo_layers": scene.albedo_layers()}
-                                if defines.get("BOUNCE_TEXTURES") else {})
+                                if defines.get("BOUNCE_TEXTURES") or defines.get("ALPHA_MASK")
+                                else {})
         if defines.get("HAS_ENVIRONMENT"):
             self.scene_textures = {**self.scene_textures,
                                    "u_environment": scene.environment_texture()}
