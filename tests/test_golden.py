@@ -32,6 +32,9 @@ CASES = {
     "sponza": ("sponza", True, 0.0, 0.02, 0.03),
     "normalmap": ("normalmap", True, 0.0, 0.01, 0.02),
     "animated": ("animated", True, 1.0, 0.01, 0.02),
+    "helmet": ("helmet", True, 0.0, 0.01, 0.02),
+    "truck": ("truck", True, 0.0, 0.01, 0.02),
+    "spot": ("spot", True, 0.0, 0.01, 0.02),
     "cornell_svgf": ("cornell", False, 0.0, 0.01, 0.02),
     "normalmap_svgf": ("normalmap", False, 0.0, 0.01, 0.02),
 }
