@@ -27,11 +27,13 @@ EXPECTED = {
     # only lights and a mesh move (the camera is static): motion vectors all the same
     "dynamic": ({"area lights", "sky", "motion vectors"},
                 {"NUM_AREA_LIGHTS": 2, "NUM_QUAD_LIGHTS": 1, "HAS_SUN": 0, "BOUNCES": 0}),
-    # glTF materials: textures, the helmet's normal map and (mean) emissive texture
-    "helmet": ({"sun", "sky", "emissive meshes", "indirect bounces", "bounce textures",
-                "normal maps"}, {"HAS_EMISSIVE_MESHES": 1, "BOUNCE_TEXTURES": 1}),
+    # glTF materials: textures, the helmet's normal map and (mean) emissive texture; an
+    # environment sky alone (helmet), or with a sun (truck)
+    "helmet": ({"sky", "emissive meshes", "indirect bounces", "bounce textures",
+                "normal maps"}, {"HAS_EMISSIVE_MESHES": 1, "BOUNCE_TEXTURES": 1, "HAS_SUN": 0,
+                                 "HAS_ENVIRONMENT": 1, "ENVIRONMENT_NEE": 1}),
     "truck": ({"sun", "sky", "indirect bounces", "bounce textures"},
-              {"NUM_AREA_LIGHTS": 0, "BOUNCES": 1, "BOUNCE_TEXTURES": 1}),
+              {"NUM_AREA_LIGHTS": 0, "BOUNCES": 1, "BOUNCE_TEXTURES": 1, "HAS_ENVIRONMENT": 1}),
     "spot": ({"area lights", "indirect bounces", "bounce textures"},
              {"NUM_QUAD_LIGHTS": 1, "HAS_SKY": 0, "BOUNCES": 2}),
 }
