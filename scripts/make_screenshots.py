@@ -93,9 +93,13 @@ def projection_screenshot(ctx, size: dict[str, int]) -> None:
     """document | default projection | rgb, converged, where the document's is furthest off."""
     scene = load_scene(shipped_scene("cornell"))
     converged = {"accumulate": True, "bounces": 1, "spp": 16, "precision": "fp32", **size}
-    tiles = [render(ctx, scene, 64, encoding=encoding, projection=projection, **converged)
-             for encoding, projection in (("t", "document"), ("t", default("projection")),
-                                          ("rgb", default("projection")))]
+    # the document's T as written (its chroma too), the defaults, and rgb
+    tiles = [render(ctx, scene, 64, encoding=encoding, projection=projection, chroma=chroma,
+                    **converged)
+             for encoding, projection, chroma in (
+                 ("t", "document", "document"),
+                 ("t", default("projection"), default("chroma")),
+                 ("rgb", default("projection"), default("chroma")))]
     write_png(OUT / "projections_cornell.png",
               np.concatenate([tonemap(t["beauty"]) for t in tiles], axis=1))
     print(f"wrote screenshots/projections_cornell.png (document | {default('projection')} | "

@@ -87,7 +87,8 @@ def truth_lines(truth: Reference, rows: list[dict]) -> list[str]:
     ratios = {k: v / max(truth.noise(k), 1e-30) for k, v in smallest.items()}
     met = min(ratios.values()) >= NOISE_MARGIN
     return [f"Ground truth: {truth.spp} samples per pixel in each of two independent rgb "
-            f"halves (and in t's accumulation for the biases). Its own noise (relMSE of the "
+            f"halves (and in t's two accumulations for the biases, on the first half's "
+            f"samples). Its own noise (relMSE of the "
             f"halves' difference / 4): final image {truth.noise('beauty'):.2e}, lighting "
             f"{truth.noise('irradiance'):.2e}. The smallest errors reported are "
             f"{smallest['beauty']:.2e} (final, {ratios['beauty']:.0f}x the noise) and "

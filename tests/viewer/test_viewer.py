@@ -33,7 +33,7 @@ def _script(env: dict, tmp_path: Path, scene: str, actions: list, *args: str) ->
     _view(env, scene, "--script", str(path), *args)
 
 
-@pytest.mark.parametrize("scene", ["cornell", "animated"])
+@pytest.mark.parametrize("scene", ["cornell", "animated", "helmet", "truck"])
 def test_viewer_frame_equals_render(viewer_env, tmp_path, scene: str) -> None:
     """Same scene, frames and settings: the window's final view and `tlight render`'s PNG
     agree within 1/255 per channel (the same passes; the tonemap runs in GLSL in the viewer
