@@ -166,6 +166,10 @@ def build_parser() -> argparse.ArgumentParser:
                             "below the smallest error (default 4096; 256 with --quick)")
     bench.add_argument("--readme", type=Path,
                        help="also rewrite this README's bench section with the headline table")
+    bench.add_argument("--peers", action="store_true",
+                       help="instead: SVGF against OIDN, tlight's rays against Embree's, and "
+                            "the time to the first pixel, in interleaved rounds: peers.json "
+                            "and peers.md (app/bench/peers.py defines each figure)")
     bench.add_argument("--backend", choices=("egl", "osmesa", "auto"), default="auto",
                        help="headless GL: EGL, OSMesa, or auto (EGL, else OSMesa; default)")
 
@@ -494,6 +498,9 @@ def command_bench(args: argparse.Namespace, argv: list[str] | None) -> int:
     from app.paths import SHIPPED_SCENES, shipped_scene
     from app.scene import load_scene
 
+    command = "tlight bench " + " ".join(argv if argv is not None else sys.argv[2:])
+    if args.peers:
+        return _bench_peers(args, command.strip())
     scenes = [_scene_path(p) for p in args.scenes] or (
         [shipped_scene("cornell")] if args.quick else [shipped_scene(n)
                                                         for n in SHIPPED_SCENES])
@@ -502,10 +509,30 @@ def command_bench(args: argparse.Namespace, argv: list[str] | None) -> int:
     size = (64, 64) if args.quick and "--size" not in (argv or sys.argv) else args.size
     _check_writable(args.out / "report.md")
     ctx = create_context(args.backend)
-    command = "tlight bench " + " ".join(argv if argv is not None else sys.argv[2:])
     report = run_bench(ctx, scenes, size, args.out, args.quick, command.strip(), args.readme,
                        args.reference_spp, args.max_reference_spp)
     print(f"wrote {report}, {args.out / 'results.csv'} and one plot per scene", file=sys.stderr)
+    return 0
+
+
+def _bench_peers(args: argparse.Namespace, command: str) -> int:
+    """`tlight bench --peers`: its own scenes and sizes, so the accuracy bench's are refused."""
+    from app.bench.peers import run_peers
+    from app.gl.context import create_context
+
+    for flag, given in (("scenes", args.scenes), ("--size", args.size != (256, 256)),
+                        ("--readme", args.readme), ("--reference-spp", args.reference_spp),
+                        ("--max-reference-spp", args.max_reference_spp)):
+        if given:
+            raise UsageError(f"--peers: {flag} is not used by the peer benchmark (its scenes "
+                             "and sizes are fixed: app/bench/peers.py)")
+    _check_writable(args.out / "peers.json")
+    ctx = create_context(args.backend)
+    try:
+        report = run_peers(ctx, args.out, args.quick, command)
+    finally:
+        ctx.release()
+    print(f"wrote {report} and {args.out / 'peers.json'}", file=sys.stderr)
     return 0
 
 

@@ -19,26 +19,22 @@ from pathlib import Path
 
 import moderngl
 import numpy as np
-import trimesh
 
+from app.bench.rays import (
+    SPONZA_PATH,
+    Tracer,
+    closest_rays,
+    load_triangles,
+    pack_rays,
+    shadow_rays,
+)
 from app.bvh import Bvh, build_bvh, bvh_stats
 from app.gl.context import create_context, describe
-from app.gl.shaders import ProgramCache
 from app.paths import ASSET_DIR
-from app.shared import SSBO_BINDINGS
 
-SPONZA_PATH = ASSET_DIR / "meshes/sponza/sponza.obj"
 BUNNY_PATH = ASSET_DIR / "meshes/bunny/stanford-bunny.obj"
-COURTYARD = (np.array([-10.0, 0.0, -2.5]), np.array([10.0, 8.0, 2.5]))  # origins, in Sponza
-LIGHT = np.array([0.0, 14.0, 0.0])  # above the open roof of the courtyard
 BUILDS = 3
 TIMED_DISPATCHES = 3
-RESULT_BYTES = 48  # TraceResult in bvh_trace.comp
-
-
-def load_triangles(path: Path) -> np.ndarray:
-    mesh = trimesh.load(path, force="mesh", process=False)
-    return np.asarray(mesh.vertices, np.float32)[np.asarray(mesh.faces)]
 
 
 def bunny_in_courtyard(bunny: np.ndarray) -> np.ndarray:
@@ -57,92 +53,15 @@ def time_builds(triangles: np.ndarray) -> tuple[list[float], Bvh]:
     return times, bvh
 
 
-def random_directions(rng: np.random.Generator, n: int) -> np.ndarray:
-    v = rng.normal(size=(n, 3))
-    return v / np.linalg.norm(v, axis=1, keepdims=True)
-
-
-def pack_rays(origins: np.ndarray, dirs: np.ndarray, t_max: np.ndarray) -> bytes:
-    rays = np.zeros((len(origins), 2, 4), np.float32)
-    rays[:, 0, :3], rays[:, 0, 3], rays[:, 1, :3] = origins, t_max, dirs
-    return rays.tobytes()
-
-
-class Tracer:
-    """The test kernel with a BVH bound, timing one query kind per dispatch."""
-
-    def __init__(self, ctx: moderngl.Context, bvh: Bvh) -> None:
-        self.ctx = ctx
-        self.programs = ProgramCache(ctx)
-        self.buffers = [ctx.buffer(bvh.order.tobytes()), ctx.buffer(bvh.node_buffer()),
-                        ctx.buffer(bvh.triangle_buffer(np.zeros(len(bvh.order), np.int32)))]
-        bindings = (2, SSBO_BINDINGS["BVH_NODES"], SSBO_BINDINGS["BVH_TRIANGLES"])
-        for binding, buffer in zip(bindings, self.buffers, strict=True):
-            buffer.bind_to_storage_buffer(binding)
-
-    def run(self, rays: bytes, closest: bool) -> tuple[dict, np.ndarray]:
-        """Median seconds of a dispatch over TIMED_DISPATCHES, and the results (n, 12 floats)."""
-        n = len(rays) // 32
-        ray_buffer, results = self.ctx.buffer(rays), self.ctx.buffer(reserve=n * RESULT_BYTES)
-        ray_buffer.bind_to_storage_buffer(0)
-        results.bind_to_storage_buffer(1)
-        shader = self.programs.compute("tests/bvh_trace.comp",
-                                       {"TRACE_CLOSEST": closest, "TRACE_ANY": not closest})
-        shader["count"] = n
-        shader.run((n + 63) // 64)  # warm-up: the first dispatch also compiles
-        self.ctx.finish()
-        query_s, wall_s, cpu_s = [], [], []
-        for _ in range(TIMED_DISPATCHES):
-            query = self.ctx.query(time=True)
-            start, start_cpu = time.perf_counter(), time.process_time()
-            with query:
-                shader.run((n + 63) // 64)
-            self.ctx.finish()
-            wall_s.append(time.perf_counter() - start)
-            cpu_s.append(time.process_time() - start_cpu)
-            query_s.append(query.elapsed * 1e-9)
-        out = np.frombuffer(results.read(), np.float32).reshape(n, RESULT_BYTES // 4).copy()
-        ray_buffer.release()
-        results.release()
-        timing = pick_timing(statistics.median(query_s), statistics.median(wall_s))
-        # On llvmpipe: CPU seconds of all its threads, which other load on the machine barely
-        # changes, unlike wall-clock time.
-        timing["process_cpu_s"] = statistics.median(cpu_s)
-        return timing, out
-
-    def release(self) -> None:
-        for buffer in self.buffers:
-            buffer.release()
-        self.programs.release()
-
-
-def pick_timing(query_s: float, wall_s: float) -> dict:
-    """The timer query's time unless it is implausibly short: llvmpipe runs a compute dispatch
-    inside the API call and reports ~1 ns for it, so there the wall clock (with finish) counts."""
-    trusted = query_s >= 0.01 * wall_s
-    return {"seconds": query_s if trusted else wall_s,
-            "source": "gl_timer_query" if trusted else "wall_clock",
-            "timer_query_s": query_s, "wall_clock_s": wall_s}
-
-
-def shadow_rays(origins: np.ndarray, dirs: np.ndarray, t: np.ndarray) -> bytes:
-    """From each closest hit (slightly before it; the origin on a miss) towards LIGHT."""
-    start = origins + dirs * np.where(np.isfinite(t), t * 0.999, 0.0)[:, None]
-    to_light = LIGHT - start
-    distance = np.linalg.norm(to_light, axis=1)
-    return pack_rays(start, to_light / distance[:, None], distance)
-
-
 def traversal(ctx: moderngl.Context, sponza_bvh: Bvh, side: int) -> dict:
-    rng = np.random.default_rng(1)
     n = side * side
-    origins = rng.uniform(*COURTYARD, (n, 3))
-    dirs = random_directions(rng, n)
+    origins, dirs = closest_rays(n)
     tracer = Tracer(ctx, sponza_bvh)
     closest_time, closest = tracer.run(pack_rays(origins, dirs, np.full(n, np.inf)),
-                                       closest=True)
+                                       closest=True, dispatches=TIMED_DISPATCHES)
     t = closest[:, 0]
-    shadow_time, shadow = tracer.run(shadow_rays(origins, dirs, t), closest=False)
+    shadow_time, shadow = tracer.run(pack_rays(*shadow_rays(origins, dirs, t)), closest=False,
+                                     dispatches=TIMED_DISPATCHES)
     tracer.release()
     return {
         "rays": n,

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import csv
+import json
 import math
 import re
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -141,3 +143,51 @@ def test_axes_and_defaults_come_from_the_settings_declarations() -> None:
         else:
             assert all(option.setting.bounds.contains(v) for v in values), name
         assert DEFAULTS[name] in values, name
+
+
+def _peers(out: Path, capsys) -> tuple[dict, str, str]:
+    assert main(["bench", "--peers", "--quick", "--out", str(out)]) == 0
+    return (json.loads((out / "peers.json").read_text()), (out / "peers.md").read_text(),
+            capsys.readouterr().err)
+
+
+def test_peers_quick_measures_every_key_in_one_run(tmp_path, capsys) -> None:
+    from app.bench.peers import KEYS
+
+    report, table, err = _peers(tmp_path, capsys)
+    assert report["rounds"] == len(report["per_round"]) == 1
+    for key in KEYS:
+        if report[key] is None:  # an optional peer that is not installed: said why
+            assert key in report["skipped"] and f"{key} skipped: " in err
+            assert f"| {key} | - |" in table
+            continue
+        assert math.isfinite(report[key]) and report[key] > 0, key
+        measured = report["per_round"][0][key]
+        assert measured["value"] == report[key] and measured["load"] >= 0
+        assert f"| {key} | {report[key]:.3g} |" in table
+    # The rays are Sponza's, most of them hit, and some shadow rays are blocked.
+    assert 0.5 < report["closest_hit_fraction"] < 1.0
+    assert 0.0 < report["shadow_blocked_fraction"] < 1.0
+    if report["embree_agreement"] is not None:
+        assert min(report["embree_agreement"].values()) >= 0.99, report["embree_agreement"]
+    assert "tlight bench --peers --quick" in table
+
+
+def test_peers_without_the_optional_peers_skips_them_with_the_reason(tmp_path, capsys,
+                                                                     monkeypatch) -> None:
+    monkeypatch.setitem(sys.modules, "pyoidn", None)  # `import pyoidn` raises ImportError
+    monkeypatch.setitem(sys.modules, "embreex", None)
+    report, table, err = _peers(tmp_path, capsys)
+    skipped = {"oidn_ms", "embree_closest_mrays", "embree_shadow_mrays"}
+    assert set(report["skipped"]) == skipped
+    for key in skipped:
+        module = "pyoidn" if key == "oidn_ms" else "embreex"
+        assert report[key] is None and f"{key} skipped: {module} not installed" in err
+        assert f"| {key} | - | " in table and "not installed" in table
+    assert report["svgf_ms"] > 0 and report["closest_mrays"] > 0
+    assert report["embree_agreement"] is None
+
+
+def test_peers_refuses_the_accuracy_bench_options(capsys) -> None:
+    assert main(["bench", "--peers", "--size", "32x32"]) == 2
+    assert "--peers: --size is not used by the peer benchmark" in capsys.readouterr().err
