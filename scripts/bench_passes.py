@@ -8,6 +8,7 @@ does not depend on the lighting; zero bounces keeps the run short), with the rat
 and t/sh of denoiser time and its growth with pixel count.
 
     .venv/bin/python scripts/bench_passes.py [--out docs/bench] [--frames 4]
+        [--sizes 256 512] [--denoiser-only]
 
 Prints the tables and writes passes.md and passes.json to --out. Timings on a software
 rasterizer are noisy: compare ratios measured in one run.
@@ -95,12 +96,14 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("docs/bench"))
     parser.add_argument("--frames", type=int, default=4, help="timed frames per config")
     parser.add_argument("--sizes", type=int, nargs="+", default=[256, 512])
+    parser.add_argument("--denoiser-only", action="store_true",
+                        help="part 2 only (prints its tables; writes no files)")
     args = parser.parse_args()
     ctx = create_context("auto")
     device = describe(ctx)
     print(device)
     scenes = {}
-    for name in SHIPPED_SCENES:
+    for name in () if args.denoiser_only else SHIPPED_SCENES:
         start = time.perf_counter()
         scene = load_scene(shipped_scene(name))
         load_s = time.perf_counter() - start
@@ -116,6 +119,9 @@ def main() -> None:
                 denoise[key] = measure(ctx, cornell, args.frames, width=size, height=size,
                                        bounces=0, encoding=encoding, precision=precision)
                 print(key, f"denoiser {denoiser_ms(denoise[key]['passes_ms']):.2f} ms")
+    if args.denoiser_only:
+        print("\n".join([*denoiser_table(denoise), "", *ratios(denoise, args.sizes)]))
+        return
     report = [f"# Per-pass GPU time ({device})", "",
               "Made by `.venv/bin/python scripts/bench_passes.py`: GL timer queries, median "
               f"of {args.frames} frames after a warm-up frame, milliseconds.", "",
