@@ -81,8 +81,10 @@ MATERIAL_KINDS = ("surface", "light")
 # Storage buffer bindings of the lighting pass (shaders/include/bvh.glsl, lights.glsl,
 # lighting.comp); app/passes/lighting.py binds the buffers by these.
 # TRIANGLE_UVS: per BVH slot, its three UVs, for bounce rays that read albedo textures.
+# TEMPORAL_FALLBACK: the temporal pass's list of pixels for its 3x3 search (temporal.py).
 SSBO_BINDINGS = {"BVH_NODES": 4, "BVH_TRIANGLES": 5, "MATERIALS": 6, "LIGHTS": 7,
-                 "RAY_COUNTER": 8, "TRIANGLE_UVS": 9, "TRUNCATED": 10}
+                 "RAY_COUNTER": 8, "TRIANGLE_UVS": 9, "TRUNCATED": 10,
+                 "TEMPORAL_FALLBACK": 11}
 # The albedo textures bounce rays read are resized to one size to make one texture array:
 # the largest width and height among them, each at most this.
 BOUNCE_TEXTURE_MAX_SIZE = 2048

@@ -143,6 +143,13 @@ def temporal_accumulate(cur: dict[str, np.ndarray], prev: dict[str, np.ndarray],
 B3 = np.array([1 / 16, 1 / 4, 3 / 8, 1 / 4, 1 / 16])
 
 
+def pack_edges(gbuffer: dict[str, np.ndarray]) -> np.ndarray:
+    """include/edges.glsl's pack_edge per pixel, (H, W, 4): the linear depth (-1 where no
+    surface) and the geometric normal."""
+    depth = np.where(gbuffer["position"][..., 3] > 0, gbuffer["linear_depth"][..., 0], -1.0)
+    return np.concatenate([depth[..., None], gbuffer["normal_geometric"][..., :3]], -1)
+
+
 def atrous_step(v_I: np.ndarray, CoCg: np.ndarray, variance: np.ndarray,
                 gbuffer: dict[str, np.ndarray], step: int, sigma_z: float, sigma_n: float,
                 sigma_l: float, encoding: str = "t", projection: str = DEFAULT_PROJECTION,

@@ -9,6 +9,11 @@ from app.passes.base import FrameState, Pass, Resource, TexturePool, groups, set
 from app.passes.signal import signal_defines, signal_inputs, signal_outputs, signal_uniforms
 from app.settings import RenderSettings
 
+# Steps of at most this spacing stage their taps in shared memory: the tile is the workgroup
+# plus 2 spacings on each side, 48 bytes a texel (16 KiB at spacing 2 with 8x8 groups); wider
+# ones would stage more texels than their pixels read.
+MAX_TILED_STEP = 2
+
 
 class AtrousStep(Pass):
     def __init__(self, ctx: moderngl.Context, programs: ProgramCache, settings: RenderSettings,
@@ -18,7 +23,9 @@ class AtrousStep(Pass):
         self.name = f"atrous[{iteration}]"
         self.source, self.target = source, target
         self.variance_source, self.variance_target = variance_source, variance_target
-        gbuffer = {"linear_depth": "rg32f", "normal_geometric": "rgba16f", "position": "rgba32f"}
+        # The taps' depth, normal and mesh in one texel (the temporal pass's `edges`); the
+        # depth derivative only at the centre.
+        gbuffer = {"linear_depth": "rg32f", "edges": "rgba32f"}
         self.inputs = {**signal_inputs(source, enc, prec), variance_source: "r32f", **gbuffer}
         self.samplers = {**signal_uniforms("in", source, enc), "in_variance": variance_source,
                          **{f"gb_{name}": name for name in gbuffer}}
@@ -26,9 +33,11 @@ class AtrousStep(Pass):
         self.outputs = {**signal_outputs(target, enc, prec, f"after a-trous step {iteration}"),
                         variance_target: Resource("r32f", "variance filtered with the signal")}
         self.ctx = ctx
+        step = min(1 << iteration, settings.atrous_max_spacing)
         self.shader = programs.compute("atrous/atrous_step.comp",
-                                       signal_defines(enc, prec, settings.projection))
-        self._uniforms = {"u_step": min(1 << iteration, settings.atrous_max_spacing),
+                                       {**signal_defines(enc, prec, settings.projection),
+                                        "ATROUS_TILE": step if step <= MAX_TILED_STEP else 0})
+        self._uniforms = {"u_step": step,
                           "u_sigma_z": settings.sigma_z, "u_sigma_n": settings.sigma_n,
                           "u_sigma_l": settings.sigma_l}
 

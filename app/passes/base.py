@@ -104,11 +104,13 @@ class Pass:
         read = set(self.samplers.values())
         self.inputs = {t: fmt for t, fmt in inputs.items() if t in read}
 
-    def bind(self, pool: TexturePool) -> None:
-        """This pass's declared textures, bound by uniform name to self.shader."""
-        bind_samplers(self.shader, {**{u: pool[t] for u, t in self.samplers.items()},
-                                    **self.scene_textures})
-        bind_images(self.shader, {u: pool[t] for u, t in self.images.items()})
+    def bind(self, pool: TexturePool, program: GlProgram | None = None) -> None:
+        """This pass's declared textures, bound by uniform name to `program` (default
+        self.shader; a pass with two dispatches of one shader's permutations binds both)."""
+        program = program or self.shader
+        bind_samplers(program, {**{u: pool[t] for u, t in self.samplers.items()},
+                                **self.scene_textures})
+        bind_images(program, {u: pool[t] for u, t in self.images.items()})
 
     def begin_frame(self, pool: TexturePool, reset: bool) -> None:
         """Before any pass runs: turn last frame's outputs into history (swap references)."""

@@ -3,11 +3,21 @@
 from __future__ import annotations
 
 import moderngl
+import numpy as np
 
 from app.gl.shaders import ProgramCache
-from app.passes.base import FrameState, Pass, Resource, TexturePool, groups, set_uniforms
+from app.passes.base import (
+    WORKGROUP,
+    FrameState,
+    Pass,
+    Resource,
+    TexturePool,
+    groups,
+    set_uniforms,
+)
 from app.passes.signal import signal_defines, signal_inputs, signal_outputs, signal_uniforms
 from app.settings import RenderSettings
+from app.shared import SSBO_BINDINGS
 
 # G-buffer targets the reprojection compares with their previous-frame versions.
 _GBUFFER_HISTORY = {"linear_depth": "rg32f", "normal_geometric": "rgba16f",
@@ -29,6 +39,9 @@ class TemporalPass(Pass):
             **signal_outputs(target, enc, prec, "temporally accumulated signal"),
             "moments": Resource("rg32f", "E[l] and E[l^2]: l^2 of bright light overflows fp16"),
             "history_length": Resource("r32f", "frames of history per pixel"),
+            "edges": Resource("rgba32f", "what the a-trous taps' edge stops read, in one "
+                              "fetch instead of three (include/edges.glsl): fp32 depth (-1: "
+                              "no surface), the geometric normal"),
         }
         self.history = {
             **signal_outputs("T_history", enc, prec, "last frame's filtered signal"),
@@ -44,7 +57,7 @@ class TemporalPass(Pass):
                          **{f"gb_{name}": name for name in (*_GBUFFER_HISTORY, "motion")},
                          **{f"previous_{name}": f"previous_{name}" for name in _GBUFFER_HISTORY}}
         self.images = {**signal_uniforms("out", target, enc), "out_moments": "moments",
-                       "out_history_length": "history_length"}
+                       "out_history_length": "history_length", "out_edges": "edges"}
         self.feedback = feedback
         self.ctx = ctx
         # A-SVGF (--temporal asvgf): the blend floor is the gradient pass's per-pixel alpha.
@@ -52,9 +65,14 @@ class TemporalPass(Pass):
         if adaptive:
             self.inputs = {**self.inputs, "asvgf_alpha": "r32f"}
             self.samplers = {**self.samplers, "adaptive_alpha": "asvgf_alpha"}
+        defines = {**signal_defines(enc, prec, settings.projection),
+                   "ADAPTIVE_ALPHA": int(adaptive), "FALLBACK_GROUP": WORKGROUP ** 2}
         self.shader = programs.compute("temporal/temporal_accumulate.comp",
-                                       {**signal_defines(enc, prec, settings.projection),
-                                        "ADAPTIVE_ALPHA": int(adaptive)})
+                                       {**defines, "TEMPORAL_FALLBACK": 0})
+        # The 3x3 search, over only the pixels the main dispatch lists (indirect dispatch).
+        self.fallback = programs.compute("temporal/temporal_accumulate.comp",
+                                         {**defines, "TEMPORAL_FALLBACK": 1})
+        self._fallback_pixels: moderngl.Buffer | None = None
         self._uniforms = {"u_alpha": settings.alpha, "u_alpha_moments": settings.alpha_moments,
                           "u_history_clamp": settings.history_clamp,
                           "u_firefly_clamp": settings.firefly_clamp,
@@ -72,8 +90,32 @@ class TemporalPass(Pass):
         for a, b in pairs:
             pool.swap(a, b)
 
+    def sampled(self) -> list[tuple[moderngl.ComputeShader, set[str]]]:
+        return [(program, set(self.samplers)) for program in (self.shader, self.fallback)]
+
+    def on_resize(self) -> None:
+        self.release()  # the list is sized for the old pixel count
+
+    def release(self) -> None:
+        if self._fallback_pixels is not None:
+            self._fallback_pixels.release()
+            self._fallback_pixels = None
+
+    def _pixel_list(self, size: tuple[int, int]) -> moderngl.Buffer:
+        """(groups x, y, z, count) and room for every pixel, groups and count zeroed."""
+        if self._fallback_pixels is None:
+            self._fallback_pixels = self.ctx.buffer(reserve=16 + 4 * size[0] * size[1])
+        self._fallback_pixels.write(np.array([0, 1, 1, 0], np.uint32).tobytes())
+        return self._fallback_pixels
+
     def run(self, pool: TexturePool, frame: FrameState) -> None:
-        set_uniforms(self.shader, {**self._uniforms, "u_reset": self._reset})
+        pixels = self._pixel_list(pool.size)
+        pixels.bind_to_storage_buffer(SSBO_BINDINGS["TEMPORAL_FALLBACK"])
+        for shader in (self.shader, self.fallback):
+            set_uniforms(shader, {**self._uniforms, "u_reset": self._reset})
         self.bind(pool)
         self.shader.run(*groups(pool.size))
+        self.ctx.memory_barrier()
+        self.bind(pool, self.fallback)
+        self.fallback.run_indirect(pixels)
         self.ctx.memory_barrier()

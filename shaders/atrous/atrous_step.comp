@@ -1,25 +1,30 @@
 #version 430
 // One a-trous wavelet step of SVGF (section 4.3): 5x5 B3-spline taps at spacing u_step,
 // weighted by edge_stopping_weight with the 3x3-blurred variance at the centre. All signal
-// channels (v_I and CoCg) share the weights: non-negative weights keep |v| <= Y.
+// channels (v_I and CoCg) share the weights: non-negative weights keep |v| <= Y. The taps'
+// depth, normal and mesh come packed in one texel (include/edges.glsl, the temporal pass's).
+// ATROUS_TILE > 0 (the step's spacing, small): the workgroup first stages its pixels and a
+// halo of 2 spacings in shared memory, each texel with its luma (the projection), so a
+// pixel's 25 taps and 9 variances read that instead of textures, and each luma is
+// computed once instead of up to 25 times. 0: every tap reads the textures.
 layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 #include "include/t_storage.glsl"
 #include "include/signal_io.glsl"
 #include "include/edge_stopping.glsl"
+#include "include/edges.glsl"
 
 uniform sampler2D in_v_I;
 uniform sampler2D in_CoCg;
 uniform sampler2D in_variance;
-uniform sampler2D gb_linear_depth;
-uniform sampler2D gb_normal_geometric;
-uniform sampler2D gb_position;
+uniform sampler2D gb_linear_depth;  // the centre's depth derivative (.y)
+uniform sampler2D gb_edges;
 layout(T_VI_FORMAT) writeonly uniform image2D out_v_I;
 #if SIGNAL_HAS_COCG
 layout(T_COCG_FORMAT) writeonly uniform image2D out_CoCg;
 #endif
 layout(r32f) writeonly uniform image2D out_variance;
 
-uniform int u_step;
+uniform int u_step;  // equal to ATROUS_TILE where that is > 0
 uniform float u_sigma_z;
 uniform float u_sigma_n;
 uniform float u_sigma_l;
@@ -30,6 +35,73 @@ bool inside(ivec2 q, ivec2 size) {
     return all(greaterThanEqual(q, ivec2(0))) && all(lessThan(q, size));
 }
 
+// What a tap reads at pixel q (inside the image): its signal, edge-stop inputs, luma and
+// variance.
+struct Tap {
+    T signal;
+    Edge edge;
+    float luma;      // signal_luma on the tap's geometric normal (0 where no surface)
+    float variance;
+};
+
+Tap read_tap(ivec2 q) {
+    Tap tap;
+    tap.signal = fetch_signal(in_v_I, in_CoCg, q);
+    tap.edge = fetch_edge(gb_edges, q);
+    tap.luma = tap.edge.depth > 0.0 ? signal_luma(tap.signal, tap.edge.normal) : 0.0;
+    tap.variance = texelFetch(in_variance, q, 0).x;
+    return tap;
+}
+
+#if ATROUS_TILE
+const int HALO = 2 * ATROUS_TILE;
+const int TILE = WORKGROUP_SIZE + 2 * HALO;
+shared vec4 tile_v_I[TILE * TILE];
+#if SIGNAL_HAS_COCG
+shared vec2 tile_CoCg[TILE * TILE];
+#endif
+shared vec4 tile_edge[TILE * TILE];
+shared vec2 tile_luma_variance[TILE * TILE];
+
+// The workgroup's pixels and their halo (texels outside the image are never read).
+void stage_tile(ivec2 size) {
+    ivec2 origin = ivec2(gl_WorkGroupID.xy) * WORKGROUP_SIZE - HALO;
+    for (int i = int(gl_LocalInvocationIndex); i < TILE * TILE;
+         i += WORKGROUP_SIZE * WORKGROUP_SIZE) {
+        ivec2 q = origin + ivec2(i % TILE, i / TILE);
+        if (!inside(q, size)) continue;
+        Tap tap = read_tap(q);
+        tile_v_I[i] = tap.signal.v_I;
+#if SIGNAL_HAS_COCG
+        tile_CoCg[i] = tap.signal.CoCg;
+#endif
+        tile_edge[i] = vec4(tap.edge.depth, tap.edge.normal);
+        tile_luma_variance[i] = vec2(tap.luma, tap.variance);
+    }
+    barrier();
+}
+
+Tap tap_at(ivec2 q) {
+    ivec2 t = q - ivec2(gl_WorkGroupID.xy) * WORKGROUP_SIZE + HALO;
+    int i = t.y * TILE + t.x;
+#if SIGNAL_HAS_COCG
+    T signal = T(tile_v_I[i], tile_CoCg[i]);
+#else
+    T signal = T(tile_v_I[i], vec2(0.0));
+#endif
+    vec4 e = tile_edge[i];
+    return Tap(signal, Edge(e.x, e.yzw), tile_luma_variance[i].x, tile_luma_variance[i].y);
+}
+
+float variance_at(ivec2 q) {
+    ivec2 t = q - ivec2(gl_WorkGroupID.xy) * WORKGROUP_SIZE + HALO;
+    return tile_luma_variance[t.y * TILE + t.x].y;
+}
+#else
+Tap tap_at(ivec2 q) { return read_tap(q); }
+float variance_at(ivec2 q) { return texelFetch(in_variance, q, 0).x; }
+#endif
+
 // 3x3 Gaussian of the variance: a steadier guide than one noisy value (SVGF 4.3).
 float blurred_variance(ivec2 pixel, ivec2 size) {
     const float k[2] = float[2](1.0 / 4.0, 1.0 / 8.0);
@@ -39,7 +111,7 @@ float blurred_variance(ivec2 pixel, ivec2 size) {
             ivec2 q = pixel + ivec2(dx, dy);
             if (!inside(q, size)) continue;
             float w = k[abs(dx)] * k[abs(dy)];
-            sum += w * texelFetch(in_variance, q, 0).x;
+            sum += w * variance_at(q);
             weight_sum += w;
         }
     return sum / weight_sum;
@@ -48,37 +120,35 @@ float blurred_variance(ivec2 pixel, ivec2 size) {
 void main() {
     ivec2 pixel = ivec2(gl_GlobalInvocationID.xy);
     ivec2 size = imageSize(out_v_I);
+#if ATROUS_TILE
+    stage_tile(size);  // before any invocation leaves: all of them reach its barrier
+#endif
     if (any(greaterThanEqual(pixel, size))) return;
-    T centre = fetch_signal(in_v_I, in_CoCg, pixel);
-    float centre_variance = texelFetch(in_variance, pixel, 0).x;
-    float mesh = texelFetch(gb_position, pixel, 0).w;
-    T result = centre;
-    float variance = centre_variance;
-    if (mesh > 0.0) {
-        vec2 depth = texelFetch(gb_linear_depth, pixel, 0).xy;
-        vec3 ng = texelFetch(gb_normal_geometric, pixel, 0).xyz;
-        float luma_p = signal_luma(centre, ng);
+    Tap p = tap_at(pixel);
+    T result = p.signal;
+    float variance = p.variance;
+    if (p.edge.depth > 0.0) {
+        float depth_derivative = texelFetch(gb_linear_depth, pixel, 0).y;
         float phi_luma = u_sigma_l * sqrt(max(blurred_variance(pixel, size), 0.0) + 1e-10);
-        float phi_depth = max(depth.y, 1e-8) * u_sigma_z * float(u_step);
+        float phi_depth = max(depth_derivative, 1e-8) * u_sigma_z * float(u_step);
         T sum = init_T();
         float weight_sum = 0.0, variance_sum = 0.0;
         for (int dy = -2; dy <= 2; ++dy)
             for (int dx = -2; dx <= 2; ++dx) {
                 ivec2 q = pixel + ivec2(dx, dy) * u_step;
-                if (!inside(q, size) || texelFetch(gb_position, q, 0).w <= 0.0) continue;
-                T tap = fetch_signal(in_v_I, in_CoCg, q);
+                if (!inside(q, size)) continue;
+                Tap tap = tap_at(q);
+                if (tap.edge.depth <= 0.0) continue;
                 float kernel = B3[abs(dx)] * B3[abs(dy)];
                 float w = kernel;
-                if (dx != 0 || dy != 0) {
-                    vec3 ng_q = texelFetch(gb_normal_geometric, q, 0).xyz;
-                    w *= edge_stopping_weight(depth.x, texelFetch(gb_linear_depth, q, 0).x,
-                                              phi_depth * length(vec2(dx, dy)), ng, ng_q,
-                                              u_sigma_n, luma_p, signal_luma(tap, ng_q),
+                if (dx != 0 || dy != 0)
+                    w *= edge_stopping_weight(p.edge.depth, tap.edge.depth,
+                                              phi_depth * length(vec2(dx, dy)), p.edge.normal,
+                                              tap.edge.normal, u_sigma_n, p.luma, tap.luma,
                                               phi_luma);
-                }
-                accumulate_T(sum, tap, w);
+                accumulate_T(sum, tap.signal, w);
                 weight_sum += w;
-                variance_sum += w * w * texelFetch(in_variance, q, 0).x;
+                variance_sum += w * w * tap.variance;
             }
         result = scaleT(sum, 1.0 / weight_sum);  // the centre's weight keeps this > 0
         variance = variance_sum / (weight_sum * weight_sum);

@@ -3,6 +3,9 @@
 // V_out = (1/n) T(V) of the document (ALGORITHM.md section 2, step 2) as a running blend.
 // The history is reprojected with motion vectors through the 2x2 bilinear taps that pass
 // the depth / normal / mesh tests (a 3x3 search if none does); alpha = max(1/n, alpha_min).
+// The search runs in a dispatch of its own (TEMPORAL_FALLBACK = 1) over only the pixels the
+// main one (0) listed: llvmpipe runs a branch's body for every SIMD batch, taken or not,
+// and the search was about 40% of the pass on a static frame that never takes it.
 // Weights are never negative, so |v| <= Y survives the blend.
 // Before the blend (include/rectify.glsl, both off at 0): the history is clamped to the
 // current 3x3 neighbourhood's linear luma mean +- u_history_clamp standard deviations, and
@@ -11,10 +14,15 @@
 // The moments come from the valid tap of largest bilinear weight (u_moments_nearest): a
 // bilinear mix of moments across a lighting edge is variance w (1 - w) (l_a - l_b)^2 that
 // no sample has, and it opens the a-trous luminance stop along the edge (docs/denoiser.md).
+#if TEMPORAL_FALLBACK
+layout(local_size_x = FALLBACK_GROUP) in;  // WORKGROUP_SIZE^2, as a literal
+#else
 layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
+#endif
 #include "include/t_storage.glsl"
 #include "include/signal_io.glsl"
 #include "include/rectify.glsl"
+#include "include/edges.glsl"
 
 uniform sampler2D current_v_I;
 uniform sampler2D current_CoCg;
@@ -36,6 +44,8 @@ layout(T_COCG_FORMAT) writeonly uniform image2D out_CoCg;
 #endif
 layout(rg32f) writeonly uniform image2D out_moments;
 layout(r32f) writeonly uniform image2D out_history_length;
+// The a-trous steps' edge-stop inputs, packed here where they are read anyway.
+layout(rgba32f) writeonly uniform image2D out_edges;
 
 uniform float u_alpha;
 uniform float u_alpha_moments;
@@ -43,6 +53,14 @@ uniform bool u_reset;          // camera cut or resize: every pixel starts over
 uniform float u_history_clamp; // k of mean +- k sigma (0: off)
 uniform float u_firefly_clamp; // c of the sample's luma <= c x reference (0: off)
 uniform bool u_moments_nearest;
+// The pixels whose bilinear taps all failed, for the search's dispatch; the main dispatch
+// appends them and counts its workgroups (the indirect dispatch's arguments): the pass
+// zeroes count and groups.x (groups.yz = 1) before it.
+layout(std430, binding = TEMPORAL_FALLBACK_BINDING) buffer FallbackPixels {
+    uvec3 fallback_groups;
+    uint fallback_count;
+    uint fallback_pixels[];  // x | y << 16
+};
 #if ADAPTIVE_ALPHA
 // A-SVGF (app/passes/gradient.py): per GRADIENT_STRATUM^2 stratum, the blend floor from the
 // temporal gradient, in [ASVGF_ALPHA_MIN, 1]; -1 where it has no sample (then u_alpha).
@@ -60,10 +78,7 @@ bool history_valid(ivec2 q, float depth, float depth_derivative, vec3 normal, fl
     return dot(normal, texelFetch(previous_normal_geometric, q, 0).xyz) > 0.9;
 }
 
-void main() {
-    ivec2 pixel = ivec2(gl_GlobalInvocationID.xy);
-    ivec2 size = imageSize(out_v_I);
-    if (any(greaterThanEqual(pixel, size))) return;
+void temporal(ivec2 pixel, ivec2 size) {
     T current = fetch_signal(current_v_I, current_CoCg, pixel);
     vec3 ng = texelFetch(gb_normal_geometric, pixel, 0).xyz;
     float l = signal_luma(current, ng);
@@ -89,6 +104,7 @@ void main() {
                 neighbours += 1.0;
             }
     vec2 depth = texelFetch(gb_linear_depth, pixel, 0).xy;
+    imageStore(out_edges, pixel, pack_edge(depth.x, ng, mesh));
     T history = init_T();
     vec2 moments = vec2(0.0);
     float length_sum = 0.0, weight_sum = 0.0, largest = 0.0;
@@ -110,6 +126,7 @@ void main() {
             length_sum += w * texelFetch(history_length_in, q, 0).x;
             weight_sum += w;
         }
+#if TEMPORAL_FALLBACK
         if (weight_sum < 1e-3) {  // no bilinear tap fits: search the 3x3 around it
             ivec2 nearest = ivec2(floor(previous));
             history = init_T(); moments = vec2(0.0); length_sum = weight_sum = 0.0;
@@ -123,6 +140,14 @@ void main() {
                     weight_sum += 1.0;
                 }
         }
+#else
+        if (weight_sum < 1e-3) {  // written as no history here, then by the search's dispatch
+            uint slot = atomicAdd(fallback_count, 1u);
+            fallback_pixels[slot] = uint(pixel.x) | uint(pixel.y) << 16;
+            if (slot % uint(FALLBACK_GROUP) == 0u)
+                atomicAdd(fallback_groups.x, 1u);
+        }
+#endif
     }
     float history_length = 1.0;
     T blended = current;
@@ -174,4 +199,18 @@ void main() {
     bool finite = !any(isnan(sample_moments)) && !any(isinf(sample_moments));
     imageStore(out_moments, pixel, vec4(finite ? sample_moments : vec2(0.0), 0.0, 0.0));
     imageStore(out_history_length, pixel, vec4(history_length));
+}
+
+void main() {
+    ivec2 size = imageSize(out_v_I);
+#if TEMPORAL_FALLBACK
+    uint index = gl_GlobalInvocationID.x;
+    if (index >= fallback_count) return;
+    uint xy = fallback_pixels[index];
+    temporal(ivec2(xy & 0xFFFFu, xy >> 16), size);
+#else
+    ivec2 pixel = ivec2(gl_GlobalInvocationID.xy);
+    if (any(greaterThanEqual(pixel, size))) return;
+    temporal(pixel, size);
+#endif
 }

@@ -51,8 +51,12 @@ def test_atrous_step_matches_numpy(ctx, encoding: str, projection: str, step: in
     iteration = step.bit_length() - 1
     atrous = AtrousStep(ctx, ProgramCache(ctx), s, iteration, "in", "out", "var_in", "var_out")
     pool = harness.allocate(ctx, SIZE, atrous)
+    # The taps' depth, normal and mesh come packed (the temporal pass's edges); the centre's
+    # depth derivative from the G-buffer.
+    assert set(atrous.inputs) == {"in.v_I", "in.CoCg", "var_in", "linear_depth", "edges"}
     harness.run(pool, atrous, {"in.v_I": v_I, "in.CoCg": CoCg, "var_in": variance[..., None],
-                               **gbuffer})
+                               "linear_depth": gbuffer["linear_depth"],
+                               "edges": reference.pack_edges(gbuffer)})
     ref_v, ref_c, ref_var = reference.atrous_step(v_I, CoCg, variance, gbuffer, step, 1.0,
                                                   128.0, 4.0, encoding, projection)
     # llvmpipe's pow() goes through approximate exp2/log2, and sigma_n = 128 amplifies that

@@ -65,6 +65,7 @@ def _run(ctx, current: dict, previous: dict, reset: bool = False, **settings):
     out = {name: harness.read(pool, f"T_temporal.{name}") for name in ("v_I", "CoCg")}
     out["moments"] = harness.read(pool, "moments")[..., :2]
     out["history_length"] = harness.read(pool, "history_length")[..., 0]
+    out["edges"] = harness.read(pool, "edges")
     pool.release()
     return out
 
@@ -88,6 +89,21 @@ def test_temporal_blend_matches_numpy(ctx, reset: bool, history_clamp: float,
         assert np.abs(plain["v_I"] - ref["v_I"]).max() > 1e-2
     for key in ("v_I", "CoCg", "moments", "history_length"):
         np.testing.assert_allclose(gpu[key], ref[key], rtol=1e-5, atol=1e-5, err_msg=key)
+
+
+def test_edges_pack_what_the_atrous_taps_read(ctx) -> None:
+    """The temporal pass writes the a-trous steps' packed depth, normal and mesh id."""
+    current, previous = _scene_images(np.random.default_rng(4))
+    rng = np.random.default_rng(5)
+    normal = rng.normal(size=current["normal_geometric"].shape)
+    normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
+    # in their storage formats (rgba16f, rg32f): the packing copies them exactly
+    current["normal_geometric"] = normal.astype(np.float16).astype(np.float64)
+    current["linear_depth"][..., 0] = rng.uniform(0.5, 5.0, SIZE[::-1]).astype(np.float32)
+    current["position"][0, :3, 3] = 0.0  # no surface
+    gpu = _run(ctx, current, previous)
+    np.testing.assert_array_equal(gpu["edges"], reference.pack_edges(current))
+    assert (gpu["edges"][0, :3, 0] == -1).all() and (gpu["edges"][1:, :, 0] > 0).all()
 
 
 def test_disocclusion_restarts_history(ctx) -> None:
