@@ -23,6 +23,7 @@ import numpy as np
 from PIL import Image
 
 from app import primitives
+from app.mesh_cache import cached_geometry
 from app.primitives import Geometry
 from app.settings import RenderSettings, settings_from_table
 from app.toml_read import (
@@ -663,7 +664,9 @@ def _read_mesh(table: dict[str, Any], where: str, base: Path,
     # The geometry last: a mesh file is the slow part, so every other mistake comes first.
     if kind is None:
         path = _read_file_path(table, "file", where, base, "mesh")
-        name, geometry = path.stem, _geometry_from_file(path, key_path(where, "file"))
+        # app/mesh_cache.py: a file loaded before needs no trimesh import this time
+        name, geometry = path.stem, cached_geometry(
+            path, partial(_geometry_from_file, path, key_path(where, "file")))
     else:
         name, geometry = kind, _read_primitive(table, where, kind)
     return Mesh(name=name, **geometry._asdict(), material=material_index[material],

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import moderngl
 import pytest
 
@@ -14,6 +16,20 @@ def pytest_addoption(parser: pytest.Parser) -> None:
                      help="GL backend for the suite (default egl)")
     parser.addoption("--regenerate-goldens", action="store_true",
                      help="rewrite tests/golden/*.exr from the current renderer")
+
+
+@pytest.fixture(scope="session", autouse=True)
+def mesh_cache(tmp_path_factory: pytest.TempPathFactory) -> None:
+    """The session's own mesh cache (app/mesh_cache.py), empty at its start: no test sees
+    entries of earlier runs, and subprocesses (tlight render) inherit it."""
+    folder = tmp_path_factory.mktemp("mesh_cache")
+    previous = os.environ.get("TLIGHT_MESH_CACHE")
+    os.environ["TLIGHT_MESH_CACHE"] = str(folder)
+    yield
+    if previous is None:
+        del os.environ["TLIGHT_MESH_CACHE"]
+    else:
+        os.environ["TLIGHT_MESH_CACHE"] = previous
 
 
 @pytest.fixture(scope="session")
