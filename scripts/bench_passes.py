@@ -11,7 +11,9 @@ and t/sh of denoiser time and its growth with pixel count.
         [--sizes 256 512] [--denoiser-only]
 
 Prints the tables and writes passes.md and passes.json to --out. Timings on a software
-rasterizer are noisy: compare ratios measured in one run.
+rasterizer are noisy: compare ratios measured in one run. The denoiser table also gives each
+pass's process CPU time (llvmpipe's threads included), which load from other processes
+changes far less than the timer queries' wall time.
 """
 
 from __future__ import annotations
@@ -19,6 +21,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
+import statistics
 import time
 from pathlib import Path
 
@@ -31,9 +35,26 @@ from app.shared import ENCODINGS, PRECISIONS
 DENOISER = ("temporal", "variance")
 
 
+def _time_cpu(ctx, renderer: Renderer) -> dict[str, list[float]]:
+    """Each pass's process CPU ms per frame (with glFinish on both sides): on llvmpipe the
+    CPU seconds of all its threads, which other load on the machine changes far less than
+    the timer queries' wall time."""
+    cpu: dict[str, list[float]] = {}
+    for p in renderer.passes:
+        def timed(pool, frame, run=p.run, name=p.name) -> None:
+            ctx.finish()
+            start = time.process_time()
+            run(pool, frame)
+            ctx.finish()
+            cpu.setdefault(name, []).append((time.process_time() - start) * 1e3)
+        p.run = timed
+    return cpu
+
+
 def measure(ctx, scene, frames: int, **changes) -> dict:
     settings = dataclasses.replace(scene.settings, **changes)
     renderer = Renderer(ctx, scene, settings)
+    cpu = _time_cpu(ctx, renderer)
     try:
         renderer.run(frames + 1)  # the first frame (JIT compile, uploads) is left out
         per_pass = renderer.timers.median_ms()
@@ -42,6 +63,7 @@ def measure(ctx, scene, frames: int, **changes) -> dict:
     finally:
         renderer.release()
     return {"passes_ms": per_pass, "frame_gpu_ms": sum(per_pass.values()), "wall_ms": wall,
+            "cpu_ms": {k: statistics.median(v[1:]) for k, v in cpu.items()},
             "rays_per_frame": rays,
             "mrays_per_s": rays / per_pass["lighting"] / 1e3 if per_pass.get("lighting") else 0}
 
@@ -64,13 +86,16 @@ def scene_table(results: dict) -> list[str]:
 
 def denoiser_table(results: dict) -> list[str]:
     lines = ["| size | encoding | precision | temporal | variance | a-trous (5 steps) | "
-             "denoiser total |", "|---|---|---|---|---|---|---|"]
+             "denoiser total | CPU ms: temporal | variance | a-trous | total |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for key, r in results.items():
         size, encoding, precision = key.split("/")
-        p = r["passes_ms"]
-        atrous = sum(v for k, v in p.items() if k.startswith("atrous"))
-        lines.append(f"| {size} | {encoding} | {precision} | {p['temporal']:.2f} | "
-                     f"{p['variance']:.2f} | {atrous:.2f} | {denoiser_ms(p):.2f} |")
+        cells = []
+        for p in (r["passes_ms"], r["cpu_ms"]):
+            atrous = sum(v for k, v in p.items() if k.startswith("atrous"))
+            cells += [p["temporal"], p["variance"], atrous, denoiser_ms(p)]
+        lines.append(f"| {size} | {encoding} | {precision} | "
+                     + " | ".join(f"{c:.2f}" for c in cells) + " |")
     return lines
 
 
@@ -124,7 +149,9 @@ def main() -> None:
         return
     report = [f"# Per-pass GPU time ({device})", "",
               "Made by `.venv/bin/python scripts/bench_passes.py`: GL timer queries, median "
-              f"of {args.frames} frames after a warm-up frame, milliseconds.", "",
+              f"of {args.frames} frames after a warm-up frame, milliseconds; the denoiser "
+              "table also gives the passes' process CPU ms (llvmpipe's threads included; "
+              f"1-minute load average at the end: {os.getloadavg()[0]:.2f}).", "",
               "## Shipped scenes at 256x256, their own settings, SVGF on", "",
               *scene_table(scenes), "",
               "## Denoiser passes on the Cornell box (bounces = 0)", "",
