@@ -56,12 +56,11 @@ Tap read_tap(ivec2 q) {
 #if ATROUS_TILE
 const int HALO = 2 * ATROUS_TILE;
 const int TILE = WORKGROUP_SIZE + 2 * HALO;
+// Three vec4 per texel: llvmpipe loads shared memory at a per-lane address lane by lane, at
+// a cost per load that hardly depends on its width, so fewer, wider arrays read faster.
 shared vec4 tile_v_I[TILE * TILE];
-#if SIGNAL_HAS_COCG
-shared vec2 tile_CoCg[TILE * TILE];
-#endif
+shared vec4 tile_CoCg_luma_variance[TILE * TILE];
 shared vec4 tile_edge[TILE * TILE];
-shared vec2 tile_luma_variance[TILE * TILE];
 
 // The workgroup's pixels and their halo (texels outside the image are never read).
 void stage_tile(ivec2 size) {
@@ -72,11 +71,8 @@ void stage_tile(ivec2 size) {
         if (!inside(q, size)) continue;
         Tap tap = read_tap(q);
         tile_v_I[i] = tap.signal.v_I;
-#if SIGNAL_HAS_COCG
-        tile_CoCg[i] = tap.signal.CoCg;
-#endif
+        tile_CoCg_luma_variance[i] = vec4(tap.signal.CoCg, tap.luma, tap.variance);
         tile_edge[i] = vec4(tap.edge.depth, tap.edge.normal);
-        tile_luma_variance[i] = vec2(tap.luma, tap.variance);
     }
     barrier();
 }
@@ -84,18 +80,13 @@ void stage_tile(ivec2 size) {
 Tap tap_at(ivec2 q) {
     ivec2 t = q - ivec2(gl_WorkGroupID.xy) * WORKGROUP_SIZE + HALO;
     int i = t.y * TILE + t.x;
-#if SIGNAL_HAS_COCG
-    T signal = T(tile_v_I[i], tile_CoCg[i]);
-#else
-    T signal = T(tile_v_I[i], vec2(0.0));
-#endif
-    vec4 e = tile_edge[i];
-    return Tap(signal, Edge(e.x, e.yzw), tile_luma_variance[i].x, tile_luma_variance[i].y);
+    vec4 c = tile_CoCg_luma_variance[i], e = tile_edge[i];
+    return Tap(T(tile_v_I[i], c.xy), Edge(e.x, e.yzw), c.z, c.w);  // CoCg 0 without CoCg
 }
 
 float variance_at(ivec2 q) {
     ivec2 t = q - ivec2(gl_WorkGroupID.xy) * WORKGROUP_SIZE + HALO;
-    return tile_luma_variance[t.y * TILE + t.x].y;
+    return tile_CoCg_luma_variance[t.y * TILE + t.x].w;
 }
 #else
 Tap tap_at(ivec2 q) { return read_tap(q); }
