@@ -165,7 +165,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="the most it may be refined to, doubling, until its noise is 10x "
                             "below the smallest error (default 4096; 256 with --quick)")
     bench.add_argument("--readme", type=Path,
-                       help="also rewrite this README's bench section with the headline table")
+                       help="also rewrite this README's bench section with the headline table "
+                            "(with --peers: its peers section with the peers' table)")
     bench.add_argument("--peers", action="store_true",
                        help="instead: SVGF against OIDN, tlight's rays against Embree's, and "
                             "the time to the first pixel, in interleaved rounds: peers.json "
@@ -521,15 +522,18 @@ def _bench_peers(args: argparse.Namespace, command: str) -> int:
     from app.gl.context import create_context
 
     for flag, given in (("scenes", args.scenes), ("--size", args.size != (256, 256)),
-                        ("--readme", args.readme), ("--reference-spp", args.reference_spp),
+                        ("--reference-spp", args.reference_spp),
                         ("--max-reference-spp", args.max_reference_spp)):
         if given:
             raise UsageError(f"--peers: {flag} is not used by the peer benchmark (its scenes "
                              "and sizes are fixed: app/bench/peers.py)")
     _check_writable(args.out / "peers.json")
+    if args.readme is not None and "<!-- peers:begin -->" not in args.readme.read_text():
+        raise UsageError(f"--readme {args.readme}: no <!-- peers:begin --> ... "
+                         "<!-- peers:end --> section to update")
     ctx = create_context(args.backend)
     try:
-        report = run_peers(ctx, args.out, args.quick, command)
+        report = run_peers(ctx, args.out, args.quick, command, args.readme)
     finally:
         ctx.release()
     print(f"wrote {report} and {args.out / 'peers.json'}", file=sys.stderr)

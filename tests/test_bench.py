@@ -145,8 +145,8 @@ def test_axes_and_defaults_come_from_the_settings_declarations() -> None:
         assert DEFAULTS[name] in values, name
 
 
-def _peers(out: Path, capsys) -> tuple[dict, str, str]:
-    assert main(["bench", "--peers", "--quick", "--out", str(out)]) == 0
+def _peers(out: Path, capsys, *flags: str) -> tuple[dict, str, str]:
+    assert main(["bench", "--peers", "--quick", "--out", str(out), *flags]) == 0
     return (json.loads((out / "peers.json").read_text()), (out / "peers.md").read_text(),
             capsys.readouterr().err)
 
@@ -154,7 +154,9 @@ def _peers(out: Path, capsys) -> tuple[dict, str, str]:
 def test_peers_quick_measures_every_key_in_one_run(tmp_path, capsys) -> None:
     from app.bench.peers import KEYS
 
-    report, table, err = _peers(tmp_path, capsys)
+    readme = tmp_path / "README.md"
+    readme.write_text("intro\n<!-- peers:begin -->\nold\n<!-- peers:end -->\nrest\n")
+    report, table, err = _peers(tmp_path, capsys, "--readme", str(readme))
     assert report["rounds"] == len(report["per_round"]) == 1
     for key in KEYS:
         if report[key] is None:  # an optional peer that is not installed: said why
@@ -171,6 +173,11 @@ def test_peers_quick_measures_every_key_in_one_run(tmp_path, capsys) -> None:
     if report["embree_agreement"] is not None:
         assert min(report["embree_agreement"].values()) >= 0.99, report["embree_agreement"]
     assert "tlight bench --peers --quick" in table
+    # The README's peers section is the table (without its title), between the markers.
+    text = readme.read_text()
+    assert text.startswith("intro\n<!-- peers:begin -->") and text.endswith("rest\n")
+    assert "old" not in text and "| key | median | unit |" in text
+    assert all(line in text for line in table.splitlines()[2:] if line)
 
 
 def test_peers_without_the_optional_peers_skips_them_with_the_reason(tmp_path, capsys,
@@ -188,6 +195,10 @@ def test_peers_without_the_optional_peers_skips_them_with_the_reason(tmp_path, c
     assert report["embree_agreement"] is None
 
 
-def test_peers_refuses_the_accuracy_bench_options(capsys) -> None:
+def test_peers_refuses_the_accuracy_bench_options(tmp_path, capsys) -> None:
     assert main(["bench", "--peers", "--size", "32x32"]) == 2
     assert "--peers: --size is not used by the peer benchmark" in capsys.readouterr().err
+    readme = tmp_path / "README.md"
+    readme.write_text("<!-- bench:begin -->\n<!-- bench:end -->\n")
+    assert main(["bench", "--peers", "--out", str(tmp_path), "--readme", str(readme)]) == 2
+    assert "no <!-- peers:begin --> ... <!-- peers:end --> section" in capsys.readouterr().err

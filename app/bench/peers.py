@@ -47,6 +47,7 @@ from app.bench.rays import (
     pack_rays,
     shadow_rays,
 )
+from app.bench.report import update_readme
 from app.bvh import build_bvh
 from app.gl.context import describe
 from app.paths import shipped_scene
@@ -169,8 +170,9 @@ def _first_pixel(work: Path) -> float:
     return seconds
 
 
-def run_peers(ctx, out: Path, quick: bool, command: str) -> Path:
-    """Measures KEYS, writes out/peers.json and out/peers.md; returns the latter."""
+def run_peers(ctx, out: Path, quick: bool, command: str, readme: Path | None = None) -> Path:
+    """Measures KEYS, writes out/peers.json and out/peers.md (and the table into readme's
+    peers section); returns peers.md."""
     plan = PeerPlan.of(quick)
     skipped = {key: why for keys, why in (
         (("oidn_ms",), _missing("pyoidn")),
@@ -250,7 +252,10 @@ def run_peers(ctx, out: Path, quick: bool, command: str) -> Path:
     }
     out.mkdir(parents=True, exist_ok=True)
     (out / "peers.json").write_text(json.dumps(report, indent=1) + "\n")
-    (out / "peers.md").write_text("\n".join(peers_table(report)) + "\n")
+    table = peers_table(report)
+    (out / "peers.md").write_text("\n".join(table) + "\n")
+    if readme is not None:
+        update_readme(readme, table[2:], command, section="peers")  # no title line
     return out / "peers.md"
 
 

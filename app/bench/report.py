@@ -190,9 +190,10 @@ def write_report(out: Path, results: dict[str, list[dict]], truths: dict[str, Re
     return head
 
 
-def update_readme(readme: Path, head: list[str], command: str) -> None:
-    """Replace the README's section between the bench markers with the headline table."""
-    begin, end = "<!-- bench:begin -->", "<!-- bench:end -->"
+def update_readme(readme: Path, head: list[str], command: str, section: str = "bench") -> None:
+    """Replace the README's section between the `section` markers (bench: the headline
+    table; peers: `tlight bench --peers`'s) with `head`."""
+    begin, end = f"<!-- {section}:begin -->", f"<!-- {section}:end -->"
     text = readme.read_text()
     if begin not in text or end not in text:
         raise ValueError(f"{readme}: no {begin} ... {end} section to update")
