@@ -143,11 +143,50 @@ def temporal_accumulate(cur: dict[str, np.ndarray], prev: dict[str, np.ndarray],
 B3 = np.array([1 / 16, 1 / 4, 3 / 8, 1 / 4, 1 / 16])
 
 
+EDGE_BIT = np.uint32(0x40000000)
+
+
 def pack_edges(gbuffer: dict[str, np.ndarray]) -> np.ndarray:
-    """include/edges.glsl's pack_edge per pixel, (H, W, 4): the linear depth (-1 where no
-    surface) and the geometric normal."""
-    depth = np.where(gbuffer["position"][..., 3] > 0, gbuffer["linear_depth"][..., 0], -1.0)
-    return np.concatenate([depth[..., None], gbuffer["normal_geometric"][..., :3]], -1)
+    """include/edges.glsl's pack_edge per pixel, (H, W, 4) float32: the linear depth, the
+    geometric normal's fp16 bits (x | y << 16 and z << 16, each with bit 30 flipped) as
+    float bits, the mesh id."""
+    half = np.ascontiguousarray(gbuffer["normal_geometric"][..., :3], np.float16)
+    bits = half.view(np.uint16).astype(np.uint32)
+    words = np.stack([bits[..., 0] | bits[..., 1] << 16, bits[..., 2] << 16], -1) ^ EDGE_BIT
+    return np.concatenate([gbuffer["linear_depth"][..., :1].astype(np.float32),
+                           words.view(np.float32),
+                           gbuffer["position"][..., 3:4].astype(np.float32)], -1)
+
+
+def spatial_moment_variance(moments: np.ndarray, gbuffer: dict[str, np.ndarray],
+                            sigma_z: float, sigma_n: float) -> np.ndarray:
+    """variance_estimate.comp's 7x7 edge-stopped estimate E[l^2] - E[l]^2 (short history),
+    over taps on the same mesh; 0 where there is no surface."""
+    h, w = moments.shape[:2]
+    ng, depth = gbuffer["normal_geometric"][..., :3], gbuffer["linear_depth"]
+    mesh = gbuffer["position"][..., 3]
+    out = np.zeros((h, w))
+    for y in range(h):
+        for x in range(w):
+            if mesh[y, x] <= 0:
+                continue
+            centre, total, weights = moments[y, x], np.zeros(2), 0.0
+            for dy in range(-3, 4):
+                for dx in range(-3, 4):
+                    qx, qy = x + dx, y + dy
+                    if not (0 <= qx < w and 0 <= qy < h) or mesh[qy, qx] != mesh[y, x]:
+                        continue
+                    m = moments[qy, qx]
+                    pz = max(depth[y, x, 1], 1e-8) * sigma_z * np.hypot(dx, dy)
+                    wz = abs(depth[y, x, 0] - depth[qy, qx, 0]) / pz if pz > 0 else 0.0
+                    wl = abs(centre[0] - m[0]) / (10.0 * (centre[0] + 1e-4))
+                    wn = max(float(np.dot(ng[y, x], ng[qy, qx])), 0.0) ** sigma_n
+                    k = np.exp(-wl - wz) * wn
+                    total += k * m
+                    weights += k
+            mean = total / max(weights, 1e-12)
+            out[y, x] = max(mean[1] - mean[0] ** 2, 0.0)
+    return out
 
 
 def atrous_step(v_I: np.ndarray, CoCg: np.ndarray, variance: np.ndarray,

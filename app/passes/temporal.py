@@ -19,9 +19,9 @@ from app.passes.signal import signal_defines, signal_inputs, signal_outputs, sig
 from app.settings import RenderSettings
 from app.shared import SSBO_BINDINGS
 
-# G-buffer targets the reprojection compares with their previous-frame versions.
-_GBUFFER_HISTORY = {"linear_depth": "rg32f", "normal_geometric": "rgba16f",
-                    "position": "rgba32f"}
+# The G-buffer targets this frame's pixel is read from; last frame's depth, normal and mesh
+# come packed, as the edges this pass wrote then (previous_edges).
+_GBUFFER = {"linear_depth": "rg32f", "normal_geometric": "rgba16f", "position": "rgba32f"}
 
 
 class TemporalPass(Pass):
@@ -34,28 +34,27 @@ class TemporalPass(Pass):
         enc, prec = settings.encoding, settings.precision
         self.source, self.target = source, target
         self.inputs = {**signal_inputs(source, enc, prec), "motion": "rg16f",
-                       **_GBUFFER_HISTORY}
+                       **_GBUFFER}
         self.outputs = {
             **signal_outputs(target, enc, prec, "temporally accumulated signal"),
             "moments": Resource("rg32f", "E[l] and E[l^2]: l^2 of bright light overflows fp16"),
             "history_length": Resource("r32f", "frames of history per pixel"),
-            "edges": Resource("rgba32f", "what the a-trous taps' edge stops read, in one "
-                              "fetch instead of three (include/edges.glsl): fp32 depth (-1: "
-                              "no surface), the geometric normal"),
+            "edges": Resource("rgba32f", "what edge stops and reprojection read of a tap, in "
+                              "one fetch instead of three (include/edges.glsl): fp32 depth, "
+                              "the fp16 geometric normal's bits, the mesh id"),
         }
         self.history = {
             **signal_outputs("T_history", enc, prec, "last frame's filtered signal"),
             "moments_history": Resource("rg32f", "as moments"),
             "history_length_history": Resource("r32f", "as history_length"),
-            **{f"previous_{name}": Resource(fmt, f"last frame's {name}, for reprojection")
-               for name, fmt in _GBUFFER_HISTORY.items()},
+            "previous_edges": Resource("rgba32f", "last frame's edges, for reprojection"),
         }
         self.samplers = {**signal_uniforms("current", source, enc),
                          **signal_uniforms("history", "T_history", enc),
                          "history_moments": "moments_history",
                          "history_length_in": "history_length_history",
-                         **{f"gb_{name}": name for name in (*_GBUFFER_HISTORY, "motion")},
-                         **{f"previous_{name}": f"previous_{name}" for name in _GBUFFER_HISTORY}}
+                         **{f"gb_{name}": name for name in (*_GBUFFER, "motion")},
+                         "previous_edges": "previous_edges"}
         self.images = {**signal_uniforms("out", target, enc), "out_moments": "moments",
                        "out_history_length": "history_length", "out_edges": "edges"}
         self.feedback = feedback
@@ -86,7 +85,7 @@ class TemporalPass(Pass):
         pairs = [(f"T_history.{part}", f"{self.feedback}.{part}")
                  for part in ("v_I", "CoCg") if f"T_history.{part}" in self.history]
         pairs += [("moments_history", "moments"), ("history_length_history", "history_length")]
-        pairs += [(f"previous_{name}", name) for name in _GBUFFER_HISTORY]
+        pairs.append(("previous_edges", "edges"))
         for a, b in pairs:
             pool.swap(a, b)
 

@@ -16,13 +16,13 @@ class VariancePass(Pass):
     name = "variance"
     # The document's estimate reads only T (its v_I) and the mesh id; the moments' estimate
     # reads the moments, the history length and, for its spatial fallback with edge-stopping
-    # weights, the G-buffer.
+    # weights, the temporal pass's packed edges and the depth derivative.
     # Scaled to the blended mean's variance, either estimate reads the history length and
     # the blend's alpha floor.
     compiled_out = {
         "temporal_v_I": "VARIANCE_SOURCE == VARIANCE_SOURCE_MOMENTS",
         **dict.fromkeys(("u_sigma_n", "u_sigma_z", "moments_in", "gb_linear_depth",
-                         "gb_normal_geometric"), "VARIANCE_SOURCE == VARIANCE_SOURCE_T"),
+                         "gb_edges"), "VARIANCE_SOURCE == VARIANCE_SOURCE_T"),
         "u_alpha": "VARIANCE_SCALE == VARIANCE_SCALE_SAMPLE",
         "history_length_in": "VARIANCE_SOURCE == VARIANCE_SOURCE_T and "
                              "VARIANCE_SCALE == VARIANCE_SCALE_SAMPLE"}
@@ -40,7 +40,8 @@ class VariancePass(Pass):
             **signal_defines(enc, prec, settings.projection),
             **enum_define("VARIANCE_SOURCE", settings.variance),
             **enum_define("VARIANCE_SCALE", settings.variance_scale)})
-        gbuffer = {"linear_depth": "rg32f", "normal_geometric": "rgba16f", "position": "rgba32f"}
+        # The spatial estimate's taps read the temporal pass's packed edges.
+        gbuffer = {"linear_depth": "rg32f", "edges": "rgba32f", "position": "rgba32f"}
         self.declare_reads(
             {"temporal_v_I": f"{source}.v_I", "moments_in": "moments",
              "history_length_in": "history_length", **{f"gb_{name}": name for name in gbuffer}},

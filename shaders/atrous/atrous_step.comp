@@ -39,7 +39,8 @@ bool inside(ivec2 q, ivec2 size) {
 // variance.
 struct Tap {
     T signal;
-    Edge edge;
+    float depth;     // -1 where there is no surface
+    vec3 normal;
     float luma;      // signal_luma on the tap's geometric normal (0 where no surface)
     float variance;
 };
@@ -47,8 +48,11 @@ struct Tap {
 Tap read_tap(ivec2 q) {
     Tap tap;
     tap.signal = fetch_signal(in_v_I, in_CoCg, q);
-    tap.edge = fetch_edge(gb_edges, q);
-    tap.luma = tap.edge.depth > 0.0 ? signal_luma(tap.signal, tap.edge.normal) : 0.0;
+    Edge edge = fetch_edge(gb_edges, q);
+    bool surface = edge.mesh > 0.0;
+    tap.depth = surface ? edge.depth : -1.0;
+    tap.normal = edge.normal;
+    tap.luma = surface ? signal_luma(tap.signal, edge.normal) : 0.0;
     tap.variance = texelFetch(in_variance, q, 0).x;
     return tap;
 }
@@ -72,7 +76,7 @@ void stage_tile(ivec2 size) {
         Tap tap = read_tap(q);
         tile_v_I[i] = tap.signal.v_I;
         tile_CoCg_luma_variance[i] = vec4(tap.signal.CoCg, tap.luma, tap.variance);
-        tile_edge[i] = vec4(tap.edge.depth, tap.edge.normal);
+        tile_edge[i] = vec4(tap.depth, tap.normal);  // decoded once, here
     }
     barrier();
 }
@@ -81,7 +85,7 @@ Tap tap_at(ivec2 q) {
     ivec2 t = q - ivec2(gl_WorkGroupID.xy) * WORKGROUP_SIZE + HALO;
     int i = t.y * TILE + t.x;
     vec4 c = tile_CoCg_luma_variance[i], e = tile_edge[i];
-    return Tap(T(tile_v_I[i], c.xy), Edge(e.x, e.yzw), c.z, c.w);  // CoCg 0 without CoCg
+    return Tap(T(tile_v_I[i], c.xy), e.x, e.yzw, c.z, c.w);  // CoCg 0 without CoCg
 }
 
 float variance_at(ivec2 q) {
@@ -118,7 +122,7 @@ void main() {
     Tap p = tap_at(pixel);
     T result = p.signal;
     float variance = p.variance;
-    if (p.edge.depth > 0.0) {
+    if (p.depth > 0.0) {
         float depth_derivative = texelFetch(gb_linear_depth, pixel, 0).y;
         float phi_luma = u_sigma_l * sqrt(max(blurred_variance(pixel, size), 0.0) + 1e-10);
         float phi_depth = max(depth_derivative, 1e-8) * u_sigma_z * float(u_step);
@@ -129,13 +133,13 @@ void main() {
                 ivec2 q = pixel + ivec2(dx, dy) * u_step;
                 if (!inside(q, size)) continue;
                 Tap tap = tap_at(q);
-                if (tap.edge.depth <= 0.0) continue;
+                if (tap.depth <= 0.0) continue;
                 float kernel = B3[abs(dx)] * B3[abs(dy)];
                 float w = kernel;
                 if (dx != 0 || dy != 0)
-                    w *= edge_stopping_weight(p.edge.depth, tap.edge.depth,
-                                              phi_depth * length(vec2(dx, dy)), p.edge.normal,
-                                              tap.edge.normal, u_sigma_n, p.luma, tap.luma,
+                    w *= edge_stopping_weight(p.depth, tap.depth,
+                                              phi_depth * length(vec2(dx, dy)), p.normal,
+                                              tap.normal, u_sigma_n, p.luma, tap.luma,
                                               phi_luma);
                 accumulate_T(sum, tap.signal, w);
                 weight_sum += w;

@@ -34,9 +34,7 @@ uniform sampler2D gb_linear_depth;
 uniform sampler2D gb_normal_geometric;
 uniform sampler2D gb_position;
 uniform sampler2D gb_motion;
-uniform sampler2D previous_linear_depth;
-uniform sampler2D previous_normal_geometric;
-uniform sampler2D previous_position;
+uniform sampler2D previous_edges;  // last frame's depth, normal and mesh (edges.glsl)
 
 layout(T_VI_FORMAT) writeonly uniform image2D out_v_I;
 #if SIGNAL_HAS_COCG
@@ -44,7 +42,8 @@ layout(T_COCG_FORMAT) writeonly uniform image2D out_CoCg;
 #endif
 layout(rg32f) writeonly uniform image2D out_moments;
 layout(r32f) writeonly uniform image2D out_history_length;
-// The a-trous steps' edge-stop inputs, packed here where they are read anyway.
+// The a-trous steps' (and next frame's reprojection's) edge-stop inputs, packed here
+// where they are read anyway.
 layout(rgba32f) writeonly uniform image2D out_edges;
 
 uniform float u_alpha;
@@ -71,11 +70,12 @@ uniform sampler2D adaptive_alpha;
 bool history_valid(ivec2 q, float depth, float depth_derivative, vec3 normal, float mesh) {
     if (any(lessThan(q, ivec2(0))) || any(greaterThanEqual(q, textureSize(gb_position, 0))))
         return false;
-    if (texelFetch(previous_position, q, 0).w != mesh) return false;
-    float previous_depth = texelFetch(previous_linear_depth, q, 0).x;
+    Edge previous = fetch_edge(previous_edges, q);
+    if (previous.mesh != mesh) return false;
+    float previous_depth = previous.depth;
     // Depth within a tolerance scaled by the depth derivative (Falcor: 10 derivatives).
     if (abs(depth - previous_depth) > 10.0 * (depth_derivative + 1e-2 * depth)) return false;
-    return dot(normal, texelFetch(previous_normal_geometric, q, 0).xyz) > 0.9;
+    return dot(normal, previous.normal) > 0.9;
 }
 
 void temporal(ivec2 pixel, ivec2 size) {

@@ -12,13 +12,14 @@ layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 #include "include/t_storage.glsl"
 #include "include/signal_io.glsl"
 #include "include/edge_stopping.glsl"
+#include "include/edges.glsl"
 
 uniform sampler2D temporal_v_I;
 uniform sampler2D temporal_CoCg;
 uniform sampler2D moments_in;
 uniform sampler2D history_length_in;
-uniform sampler2D gb_linear_depth;
-uniform sampler2D gb_normal_geometric;
+uniform sampler2D gb_linear_depth;  // the centre's depth derivative (.y)
+uniform sampler2D gb_edges;         // the taps' depth, normal and mesh (include/edges.glsl)
 uniform sampler2D gb_position;
 layout(r32f) writeonly uniform image2D out_variance;
 
@@ -43,9 +44,8 @@ float document_variance(T mean) {
 }
 
 float spatial_moment_variance(ivec2 pixel, ivec2 size) {
-    vec2 depth = texelFetch(gb_linear_depth, pixel, 0).xy;
-    vec3 ng = texelFetch(gb_normal_geometric, pixel, 0).xyz;
-    float mesh = texelFetch(gb_position, pixel, 0).w;
+    float depth_derivative = texelFetch(gb_linear_depth, pixel, 0).y;
+    Edge p = fetch_edge(gb_edges, pixel);
     vec2 centre = texelFetch(moments_in, pixel, 0).xy;
     vec2 sum = vec2(0.0);
     float weight_sum = 0.0;
@@ -53,13 +53,12 @@ float spatial_moment_variance(ivec2 pixel, ivec2 size) {
         for (int dx = -3; dx <= 3; ++dx) {
             ivec2 q = pixel + ivec2(dx, dy);
             if (any(lessThan(q, ivec2(0))) || any(greaterThanEqual(q, size))) continue;
-            if (texelFetch(gb_position, q, 0).w != mesh) continue;
+            Edge e = fetch_edge(gb_edges, q);
+            if (e.mesh != p.mesh) continue;
             vec2 m = texelFetch(moments_in, q, 0).xy;
-            float phi_depth = max(depth.y, 1e-8) * u_sigma_z * length(vec2(dx, dy));
+            float phi_depth = max(depth_derivative, 1e-8) * u_sigma_z * length(vec2(dx, dy));
             // Luminance is not trusted yet (that is what is being estimated): a wide phi.
-            float w = edge_stopping_weight(depth.x, texelFetch(gb_linear_depth, q, 0).x,
-                                           phi_depth, ng,
-                                           texelFetch(gb_normal_geometric, q, 0).xyz,
+            float w = edge_stopping_weight(p.depth, e.depth, phi_depth, p.normal, e.normal,
                                            u_sigma_n, centre.x, m.x, 10.0 * (centre.x + 1e-4));
             sum += w * m;
             weight_sum += w;

@@ -123,9 +123,37 @@ def test_moment_variance_uses_temporal_moments_once_history_is_long(
     assert "T_temporal.v_I" not in variance.inputs  # the moments stand for the signal
     harness.run(pool, variance, {"moments": moments,
                                  "history_length": np.full((*SIZE[::-1], 1), history),
-                                 **gbuffer})
+                                 "position": gbuffer["position"],
+                                 "linear_depth": gbuffer["linear_depth"],
+                                 "edges": reference.pack_edges(gbuffer)})
     expected = np.where(gbuffer["position"][..., 3] > 0,
                         (moments[..., 1] - m1 ** 2) * factor, 0)
     np.testing.assert_allclose(harness.read(pool, "variance")[..., 0], expected, rtol=1e-4,
                                atol=1e-6)
     pool.release()
+
+
+@pytest.mark.parametrize("history", [1.0, 2.0])
+def test_short_history_variance_is_the_spatial_estimate(ctx, history: float) -> None:
+    """History < 4: the 7x7 edge-stopped estimate from the moments (its taps' depth, normal
+    and mesh read from the packed edges), boosted by 4 / n."""
+    rng = np.random.default_rng(11)
+    gbuffer = _gbuffer(rng)
+    gbuffer["position"][:, 7:, 3] = 2.0  # a second mesh: its taps are left out
+    m1 = rng.uniform(0.5, 1.0, SIZE[::-1])
+    moments = np.stack([m1, m1 ** 2 + rng.uniform(0.0, 0.3, m1.shape)], -1)
+    s = dataclasses.replace(RenderSettings(), precision="fp32", variance="moments",
+                            variance_scale="sample", sigma_z=1.0, sigma_n=16.0)
+    variance = VariancePass(ctx, ProgramCache(ctx), s)
+    pool = harness.allocate(ctx, SIZE, variance)
+    harness.run(pool, variance, {"moments": moments,
+                                 "history_length": np.full((*SIZE[::-1], 1), history),
+                                 "position": gbuffer["position"],
+                                 "linear_depth": gbuffer["linear_depth"],
+                                 "edges": reference.pack_edges(gbuffer)})
+    expected = reference.spatial_moment_variance(moments, gbuffer, 1.0, 16.0) * 4 / history
+    # llvmpipe's pow() and exp() are approximate (test_atrous_step_matches_numpy)
+    np.testing.assert_allclose(harness.read(pool, "variance")[..., 0], expected, rtol=2e-3,
+                               atol=1e-5)
+    pool.release()
+

@@ -60,8 +60,7 @@ def _run(ctx, current: dict, previous: dict, reset: bool = False, **settings):
         "moments_history": previous["moments"],
         "history_length_history": previous["history_length"],
         **{k: current[k] for k in ("linear_depth", "normal_geometric", "position", "motion")},
-        **{f"previous_{k}": previous[k] for k in ("linear_depth", "normal_geometric",
-                                                  "position")}})
+        "previous_edges": reference.pack_edges(previous)})
     out = {name: harness.read(pool, f"T_temporal.{name}") for name in ("v_I", "CoCg")}
     out["moments"] = harness.read(pool, "moments")[..., :2]
     out["history_length"] = harness.read(pool, "history_length")[..., 0]
@@ -102,8 +101,9 @@ def test_edges_pack_what_the_atrous_taps_read(ctx) -> None:
     current["linear_depth"][..., 0] = rng.uniform(0.5, 5.0, SIZE[::-1]).astype(np.float32)
     current["position"][0, :3, 3] = 0.0  # no surface
     gpu = _run(ctx, current, previous)
-    np.testing.assert_array_equal(gpu["edges"], reference.pack_edges(current))
-    assert (gpu["edges"][0, :3, 0] == -1).all() and (gpu["edges"][1:, :, 0] > 0).all()
+    # float64 readback of float32 texels: compare the bits
+    np.testing.assert_array_equal(gpu["edges"].astype(np.float32).view(np.uint32),
+                                  reference.pack_edges(current).view(np.uint32))
 
 
 def test_disocclusion_restarts_history(ctx) -> None:
@@ -166,8 +166,7 @@ def test_reprojection_follows_a_known_camera_motion(ctx) -> None:
         "T_history.v_I": history, "T_history.CoCg": np.zeros((h, w, 2)),
         "moments_history": np.zeros((h, w, 2)),
         "history_length_history": np.full((h, w, 1), 63.0),
-        **current, **{f"previous_{k}": previous[k] for k in
-                      ("linear_depth", "normal_geometric", "position")}})
+        **current, "previous_edges": reference.pack_edges(previous)})
     out = harness.read(pool, "T_temporal.v_I")
     length = harness.read(pool, "history_length")[..., 0]
     pool.release()
