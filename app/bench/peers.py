@@ -20,7 +20,8 @@ round's value is kept with the 1-minute load average read right after it.
 - first_pixel_s: a fresh `python -m app.cli render cornell.toml --frames 1 --quiet -o X.exr`
   (the scene's own size) from spawning the process to its exit: import, scene load, GL
   context, shader compilation, one frame, its readback and the EXR + PNG written. An untimed
-  identical run before the first round warms Mesa's shader disk cache and the file cache.
+  identical run before the first round warms Mesa's shader disk cache, tlight's mesh cache
+  (app/mesh_cache.py) and the file cache.
 """
 
 from __future__ import annotations
