@@ -115,6 +115,8 @@ class TemporalPass(Pass):
         self.bind(pool)
         self.shader.run(*groups(pool.size))
         self.ctx.memory_barrier()
+        if self._reset:  # no history, no search (nor its compilation on the first frame)
+            return
         self.bind(pool, self.fallback)
         self.fallback.run_indirect(pixels)
         self.ctx.memory_barrier()
