@@ -32,11 +32,15 @@ _MTLLIB = re.compile(rb"^[ \t]*mtllib[ \t]+(.+?)[ \t]*$", re.MULTILINE)
 
 
 def cache_folder() -> Path | None:
-    """Where entries live; None when $TLIGHT_MESH_CACHE is set empty (no cache)."""
+    """Where entries live; None when $TLIGHT_MESH_CACHE is set empty or there is no home
+    folder (no cache)."""
     configured = os.environ.get("TLIGHT_MESH_CACHE")
     if configured is not None:
         return Path(configured) if configured else None
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    try:
+        base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    except RuntimeError:  # no home folder to be found: no cache
+        return None
     return Path(base) / "tlight" / "meshes"
 
 
