@@ -3,15 +3,25 @@
 from __future__ import annotations
 
 import moderngl
+import numpy as np
 
 from app.gl.shaders import ProgramCache
-from app.passes.base import FrameState, Pass, Resource, TexturePool, groups, set_uniforms
+from app.passes.base import (
+    WORKGROUP,
+    FrameState,
+    Pass,
+    Resource,
+    TexturePool,
+    groups,
+    set_uniforms,
+)
 from app.passes.signal import signal_defines, signal_inputs, signal_outputs, signal_uniforms
 from app.settings import RenderSettings
+from app.shared import SSBO_BINDINGS
 
-# G-buffer targets the reprojection compares with their previous-frame versions.
-_GBUFFER_HISTORY = {"linear_depth": "rg32f", "normal_geometric": "rgba16f",
-                    "position": "rgba32f"}
+# The G-buffer targets this frame's pixel is read from; last frame's depth, normal and mesh
+# come packed, as the edges this pass wrote then (previous_edges).
+_GBUFFER = {"linear_depth": "rg32f", "normal_geometric": "rgba16f", "position": "rgba32f"}
 
 
 class TemporalPass(Pass):
@@ -24,27 +34,29 @@ class TemporalPass(Pass):
         enc, prec = settings.encoding, settings.precision
         self.source, self.target = source, target
         self.inputs = {**signal_inputs(source, enc, prec), "motion": "rg16f",
-                       **_GBUFFER_HISTORY}
+                       **_GBUFFER}
         self.outputs = {
             **signal_outputs(target, enc, prec, "temporally accumulated signal"),
             "moments": Resource("rg32f", "E[l] and E[l^2]: l^2 of bright light overflows fp16"),
             "history_length": Resource("r32f", "frames of history per pixel"),
+            "edges": Resource("rgba32f", "what edge stops and reprojection read of a tap, in "
+                              "one fetch instead of three (include/edges.glsl): fp32 depth, "
+                              "the fp16 geometric normal's bits, the mesh id"),
         }
         self.history = {
             **signal_outputs("T_history", enc, prec, "last frame's filtered signal"),
             "moments_history": Resource("rg32f", "as moments"),
             "history_length_history": Resource("r32f", "as history_length"),
-            **{f"previous_{name}": Resource(fmt, f"last frame's {name}, for reprojection")
-               for name, fmt in _GBUFFER_HISTORY.items()},
+            "previous_edges": Resource("rgba32f", "last frame's edges, for reprojection"),
         }
         self.samplers = {**signal_uniforms("current", source, enc),
                          **signal_uniforms("history", "T_history", enc),
                          "history_moments": "moments_history",
                          "history_length_in": "history_length_history",
-                         **{f"gb_{name}": name for name in (*_GBUFFER_HISTORY, "motion")},
-                         **{f"previous_{name}": f"previous_{name}" for name in _GBUFFER_HISTORY}}
+                         **{f"gb_{name}": name for name in (*_GBUFFER, "motion")},
+                         "previous_edges": "previous_edges"}
         self.images = {**signal_uniforms("out", target, enc), "out_moments": "moments",
-                       "out_history_length": "history_length"}
+                       "out_history_length": "history_length", "out_edges": "edges"}
         self.feedback = feedback
         self.ctx = ctx
         # A-SVGF (--temporal asvgf): the blend floor is the gradient pass's per-pixel alpha.
@@ -52,10 +64,15 @@ class TemporalPass(Pass):
         if adaptive:
             self.inputs = {**self.inputs, "asvgf_alpha": "r32f"}
             self.samplers = {**self.samplers, "adaptive_alpha": "asvgf_alpha"}
+        defines = {**signal_defines(enc, prec, chroma=settings.chroma,
+                                    projection=settings.projection),
+                   "ADAPTIVE_ALPHA": int(adaptive), "FALLBACK_GROUP": WORKGROUP ** 2}
         self.shader = programs.compute("temporal/temporal_accumulate.comp",
-                                       {**signal_defines(enc, prec, chroma=settings.chroma,
-                                                        projection=settings.projection),
-                                        "ADAPTIVE_ALPHA": int(adaptive)})
+                                       {**defines, "TEMPORAL_FALLBACK": 0})
+        # The 3x3 search, over only the pixels the main dispatch lists (indirect dispatch).
+        self.fallback = programs.compute("temporal/temporal_accumulate.comp",
+                                         {**defines, "TEMPORAL_FALLBACK": 1})
+        self._fallback_pixels: moderngl.Buffer | None = None
         self._uniforms = {"u_alpha": settings.alpha, "u_alpha_moments": settings.alpha_moments,
                           "u_history_clamp": settings.history_clamp,
                           "u_firefly_clamp": settings.firefly_clamp,
@@ -69,12 +86,38 @@ class TemporalPass(Pass):
         pairs = [(f"T_history.{part}", f"{self.feedback}.{part}")
                  for part in ("v_I", "CoCg") if f"T_history.{part}" in self.history]
         pairs += [("moments_history", "moments"), ("history_length_history", "history_length")]
-        pairs += [(f"previous_{name}", name) for name in _GBUFFER_HISTORY]
+        pairs.append(("previous_edges", "edges"))
         for a, b in pairs:
             pool.swap(a, b)
 
+    def sampled(self) -> list[tuple[moderngl.ComputeShader, set[str]]]:
+        return [(program, set(self.samplers)) for program in (self.shader, self.fallback)]
+
+    def on_resize(self) -> None:
+        self.release()  # the list is sized for the old pixel count
+
+    def release(self) -> None:
+        if self._fallback_pixels is not None:
+            self._fallback_pixels.release()
+            self._fallback_pixels = None
+
+    def _pixel_list(self, size: tuple[int, int]) -> moderngl.Buffer:
+        """(groups x, y, z, count) and room for every pixel, groups and count zeroed."""
+        if self._fallback_pixels is None:
+            self._fallback_pixels = self.ctx.buffer(reserve=16 + 4 * size[0] * size[1])
+        self._fallback_pixels.write(np.array([0, 1, 1, 0], np.uint32).tobytes())
+        return self._fallback_pixels
+
     def run(self, pool: TexturePool, frame: FrameState) -> None:
-        set_uniforms(self.shader, {**self._uniforms, "u_reset": self._reset})
+        pixels = self._pixel_list(pool.size)
+        pixels.bind_to_storage_buffer(SSBO_BINDINGS["TEMPORAL_FALLBACK"])
+        for shader in (self.shader, self.fallback):
+            set_uniforms(shader, {**self._uniforms, "u_reset": self._reset})
         self.bind(pool)
         self.shader.run(*groups(pool.size))
+        self.ctx.memory_barrier()
+        if self._reset:  # no history, no search (nor its compilation on the first frame)
+            return
+        self.bind(pool, self.fallback)
+        self.fallback.run_indirect(pixels)
         self.ctx.memory_barrier()
