@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from app.passes.signal import signal_defines
 from app.scene import Scene
 from app.settings import RenderSettings
+from app.shared import enum_define
 
 
 class PlanError(ValueError):
@@ -99,6 +100,18 @@ class Plan:
         return next((p.history_source for p in self.passes if p.kind == "temporal"), None)
 
 
+# --explain's line for the primary hit's hemisphere strategy (ALGORITHM.md section 6).
+_SAMPLING_REASONS = {
+    "cosine": "cosine around Ng at the primary hit (pdf cos/pi; the default: see "
+              "ALGORITHM.md section 6 for what uniform and guided measured)",
+    "uniform": "uniform around Ng at the primary hit (pdf 1/(2 pi)): Y's samples do not "
+               "blow up at grazing angles",
+    "guided": "a vMF lobe fitted to last frame's hemisphere T (kappa from |v|/Y) + at least "
+              "25% cosine, divided by the mixture's full pdf; cosine where there is no "
+              "history (first frame, disocclusion)",
+}
+
+
 def _count(n: int, what: str) -> str:
     return f"{n} {what}{'' if n == 1 else 's'}"
 
@@ -135,6 +148,9 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
                "(normal maps are not applied there)"
                if bounce_textures else "no albedo texture" if not scene.has_albedo_textures
                else "no bounce hits to read albedo textures at"),
+        Effect("hemisphere sampling", hemisphere and direct_sources,
+               _SAMPLING_REASONS[settings.sampling] if hemisphere and direct_sources
+               else f"no hemisphere rays: --sampling {settings.sampling} has nothing to do"),
         Effect("normal maps", scene.has_normal_maps, "a material has a normal map: detail "
                "normals in the G-buffer" if scene.has_normal_maps else "no normal maps"),
         Effect("motion vectors", scene.animated or interactive,
@@ -154,6 +170,9 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
         "BOUNCE_TEXTURES": int(bounce_textures),
         "HEMISPHERE_RAYS": int(hemisphere and direct_sources),
         "SPP": settings.spp,
+        # the primary hit's hemisphere strategy; without hemisphere rays there is none
+        **enum_define("SAMPLING", settings.sampling if hemisphere and direct_sources
+                      else "cosine"),
         # the gradient samples' luma is the temporal pass's (signal_luma): it projects
         **signal_defines(settings.encoding, settings.precision,
                          settings.projection if gradients else None),

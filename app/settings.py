@@ -24,6 +24,7 @@ from app.shared import (
     ENCODINGS,
     PRECISIONS,
     PROJECTIONS,
+    SAMPLINGS,
     TEMPORAL_FILTERS,
     VARIANCE_SCALES,
     VARIANCE_SOURCES,
@@ -76,6 +77,11 @@ class RenderSettings:
     projection: str = _setting("hemisphere_ring", "how T is projected onto the normal "
                                "(ALGORITHM.md section 4; document is the document's own)",
                                choices=PROJECTIONS, viewer_key="J")
+    sampling: str = _setting("cosine", "the primary hit's hemisphere rays (sky, first "
+                             "bounce): cosine or uniform around Ng, or guided by last "
+                             "frame's T (a vMF lobe and at least a quarter cosine, "
+                             "ALGORITHM.md section 6); deeper bounces stay cosine",
+                             choices=SAMPLINGS)
     precision: str = _setting("fp16", "T storage precision; fp16 is the document's "
                               "mediump layout", choices=PRECISIONS)
     encoding: str = _setting("t", "lighting signal: t (the document's), sh (SH L1) or rgb",

@@ -23,6 +23,8 @@ ENUMS: dict[str, tuple[str, ...]] = {
     # the a-trous guide: the variance of the temporally blended mean, or of one sample
     "VARIANCE_SCALE": ("mean", "sample"),
     "NORMAL_MAP": ("none", "bumps", "texture"),
+    # the primary hit's hemisphere rays (shaders/include/primary_sampling.glsl)
+    "SAMPLING": ("cosine", "uniform", "guided"),
     # what the viewer's display.frag draws (app/viewer/display.py VIEWS pick one each)
     "DISPLAY_MODE": ("final", "signal", "albedo", "normal", "direction", "ambient_fraction",
                      "variance", "history_length", "motion"),
@@ -36,6 +38,7 @@ VARIANCE_SCALES = ENUMS["VARIANCE_SCALE"]
 # enumeration: shaders see only ADAPTIVE_ALPHA (temporal) and GRADIENT_SAMPLES (lighting).
 TEMPORAL_FILTERS = ("svgf", "asvgf")
 NORMAL_MAP_KINDS = ENUMS["NORMAL_MAP"]
+SAMPLINGS = ENUMS["SAMPLING"]
 DISPLAY_MODES = ENUMS["DISPLAY_MODE"]
 PRECISIONS = ("fp16", "fp32")  # T storage; GLSL sees T_PRECISION_FP32 = 0 or 1
 
@@ -63,6 +66,12 @@ GRADIENT_STRATUM = 3
 GRADIENT_ATROUS_STEPS = 3
 GRADIENT_SCALE = 8.0
 ASVGF_ALPHA_MIN = 1.0 / 64.0
+# --sampling guided (ALGORITHM.md section 6): at least SAMPLING_DEFENSIVE of the mixture is
+# cosine, the lobe's concentration is at most SAMPLING_KAPPA_MAX (a cone of 8.4 degrees
+# holds half of it), and the guide is a running mean of at most SAMPLING_GUIDE_FRAMES frames.
+SAMPLING_DEFENSIVE = 0.25
+SAMPLING_KAPPA_MAX = 64.0
+SAMPLING_GUIDE_FRAMES = 32.0
 # The Y of YCoCg: irradiance_to_T's luma weights for (R, G, B).
 LUMA = (0.25, 0.5, 0.25)
 # The sRGB transfer curve (IEC 61966-2-1): linear segment below the thresholds, else a power.
@@ -116,6 +125,8 @@ def glsl_defines() -> dict[str, int | float | str]:
         "T_LENGTH_MARGIN": T_LENGTH_MARGIN, "MAX_HISTORY": MAX_HISTORY,
         "GRADIENT_STRATUM": GRADIENT_STRATUM, "GRADIENT_SCALE": GRADIENT_SCALE,
         "ASVGF_ALPHA_MIN": ASVGF_ALPHA_MIN,
+        "SAMPLING_DEFENSIVE": SAMPLING_DEFENSIVE, "SAMPLING_KAPPA_MAX": SAMPLING_KAPPA_MAX,
+        "SAMPLING_GUIDE_FRAMES": SAMPLING_GUIDE_FRAMES,
         "LUMA_WEIGHTS": _vec3(LUMA),
         "SRGB_DECODE_THRESHOLD": SRGB_DECODE_THRESHOLD,
         "SRGB_ENCODE_THRESHOLD": SRGB_ENCODE_THRESHOLD,

@@ -20,7 +20,7 @@ from app.passes.base import (
 from app.passes.signal import signal_formats, signal_outputs, signal_uniforms
 from app.scene import Scene
 from app.settings import RenderSettings
-from app.shared import SSBO_BINDINGS
+from app.shared import SSBO_BINDINGS, enum_value
 from app.tmath import LUMA
 
 
@@ -59,12 +59,17 @@ class LightingPass(Pass):
                                      "and HAS_SUN == 0",
                     "gb_normal_shading": "ENCODING != ENCODING_RGB",  # rgb projects on it
                     "u_last_chunk": "CHUNKED == 0",
-                    "gb_motion": "GRADIENT_SAMPLES == 0"}
+                    "gb_motion": "GRADIENT_SAMPLES == 0 and SAMPLING != SAMPLING_GUIDED",
+                    **dict.fromkeys(("guide_history", "guide_surface_history",
+                                     "u_guide_reset", "u_guide_distance"),
+                                    "SAMPLING != SAMPLING_GUIDED")}
     # Partial sums between the dispatches of one frame's samples (only when there are
     # several): fp32, since a sum of many samples in fp16 would lose the later ones.
     PARTIAL = "lighting_partial"
     # A-SVGF's gradient samples (GRADIENT_SAMPLES; shaders/lighting/lighting.comp).
     GRADIENT_LUMA = "gradient_luma"
+    # --sampling guided: the guide this frame writes, and last frame's that it reads.
+    GUIDE, GUIDE_SURFACE = "sampling_guide", "sampling_guide_surface"
 
     def __init__(self, ctx: moderngl.Context, programs: ProgramCache, scene: GpuScene,
                  defines: dict[str, int], settings: RenderSettings, exposure: float,
@@ -77,6 +82,15 @@ class LightingPass(Pass):
             self.outputs = {**self.outputs, self.GRADIENT_LUMA: Resource(
                 "rgba32f", "per pixel its samples' luma, the re-shaded luma at gradient "
                 "pixels and the mesh id (exact in fp32)")}
+        self.guided = defines.get("SAMPLING") == enum_value("SAMPLING", "guided")
+        if self.guided:
+            self.outputs = {**self.outputs, self.GUIDE: Resource(
+                "rgba32f", "per pixel the running mean of its primary hemisphere samples' "
+                "(Y dir, Y): the next frame's sampling guide"), self.GUIDE_SURFACE: Resource(
+                "rgba32f", "the guide's surface point and frames (fp32: a world position)")}
+            self.history = {f"{name}_history": Resource("rgba32f", f"last frame's {name}")
+                            for name in (self.GUIDE, self.GUIDE_SURFACE)}
+        self._guide_reset = True
         self.ctx = ctx
         self.scene = scene
         self.spp, self.bounces, self.encoding = settings.spp, settings.bounces, settings.encoding
@@ -87,7 +101,9 @@ class LightingPass(Pass):
         self.chunk_samples = settings.spp
         self._use_program(chunked=False)
         self.declare_reads({**{f"gb_{name}": name for name in self._GBUFFER},
-                            "gb_motion": "motion"}, {**self._GBUFFER, "motion": "rg16f"})
+                            "gb_motion": "motion", "guide_history": f"{self.GUIDE}_history",
+                            "guide_surface_history": f"{self.GUIDE_SURFACE}_history"},
+                           {**self._GBUFFER, "motion": "rg16f"})
         self.counter = ctx.buffer(reserve=4)
         self.truncated = ctx.buffer(reserve=4)
         self.rays_total = 0
@@ -95,6 +111,9 @@ class LightingPass(Pass):
         self._uniforms: dict[str, object] = {
             "u_seed": settings.seed, "u_exposure": exposure, "u_poison": settings.poison,
             "u_ray_epsilon": 1e-4 * scene.extent,
+            # Last frame's guide stands for this pixel's when its point is this near: a
+            # nearest-pixel reprojection misses by up to a pixel's footprint.
+            "u_guide_distance": 1e-2 * scene.extent,
         }
         if sun is not None:
             self._uniforms.update(u_sun_direction=tuple(sun.direction),
@@ -112,8 +131,17 @@ class LightingPass(Pass):
         self.images = signal_uniforms("out", self.target, self.encoding)
         if self._defines.get("GRADIENT_SAMPLES"):
             self.images |= {"out_gradient_luma": self.GRADIENT_LUMA}
+        if self.guided:
+            self.images |= {"out_guide": self.GUIDE, "out_guide_surface": self.GUIDE_SURFACE}
         if chunked:
             self.images |= signal_uniforms("partial", self.PARTIAL, self.encoding)
+
+    def begin_frame(self, pool: TexturePool, reset: bool) -> None:
+        # Last frame's guide becomes the history this frame's samples are guided by.
+        self._guide_reset = reset
+        if self.guided:
+            for name in (self.GUIDE, self.GUIDE_SURFACE):
+                pool.swap(f"{name}_history", name)
 
     @property
     def chunks(self) -> int:
@@ -139,7 +167,8 @@ class LightingPass(Pass):
         if chunks > 1:
             for part, fmt in signal_formats(self.encoding, "fp32").items():
                 pool.allocate(f"{self.PARTIAL}.{part}", fmt)  # once per pool (size)
-        set_uniforms(self.shader, {**self._uniforms, "u_frame": frame.index}, self.compiled_out)
+        set_uniforms(self.shader, {**self._uniforms, "u_frame": frame.index,
+                                   "u_guide_reset": self._guide_reset}, self.compiled_out)
         self.bind(pool)
         self.counter.write(np.zeros(1, np.uint32).tobytes())
         self.truncated.write(np.zeros(1, np.uint32).tobytes())

@@ -7,13 +7,15 @@
 // BOUNCE_TEXTURES where bounce hits read albedo textures. GRADIENT_SAMPLES (A-SVGF,
 // app/passes/gradient.py): every pixel also writes the luma of its samples, and one pixel
 // per GRADIENT_STRATUM^2 stratum takes its samples with the random numbers that the pixel
-// it reprojects to used last frame (its samples this frame are the re-shade).
+// it reprojects to used last frame (its samples this frame are the re-shade). SAMPLING
+// (include/primary_sampling.glsl): the primary hit's hemisphere strategy; guided reads its
+// guide from last frame (ALGORITHM.md section 6).
 layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 
 #include "include/t_storage.glsl"
 #include "include/signal.glsl"
 #include "include/rng.glsl"
-#include "include/sampling.glsl"
+#include "include/primary_sampling.glsl"
 #include "include/bvh.glsl"
 #if NUM_AREA_LIGHTS > 0
 #include "include/lights.glsl"
@@ -25,8 +27,22 @@ layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 uniform sampler2D gb_position;  // units set by name (app/passes/base.py bind)
 uniform sampler2D gb_normal_geometric;
 uniform sampler2D gb_normal_shading;  // rgb projects samples on it
-#if GRADIENT_SAMPLES
+#if GRADIENT_SAMPLES || SAMPLING == SAMPLING_GUIDED
 uniform sampler2D gb_motion;
+#endif
+#if SAMPLING == SAMPLING_GUIDED
+// The guide (app/passes/lighting.py): per pixel, a running mean over at most
+// SAMPLING_GUIDE_FRAMES frames of its primary hemisphere samples' luma T, (Y dir, Y) with Y
+// = luma(L / pdf) (next-event estimation left out: its lights are sampled already), and
+// where it was taken. Last frame's, reprojected, guides this frame's samples.
+uniform sampler2D guide_history;          // (v, Y) of the mean, pre-exposed
+uniform sampler2D guide_surface_history;  // (position, frames in the mean; 0: none)
+layout(rgba32f) writeonly uniform image2D out_guide;
+layout(rgba32f) writeonly uniform image2D out_guide_surface;
+uniform bool u_guide_reset;      // first frame or camera cut: there is no last frame
+uniform float u_guide_distance;  // how far last frame's point may be from this one's
+#endif
+#if GRADIENT_SAMPLES
 // x: luma of this frame's samples (the first dispatch's, per sample), y: the re-shaded luma
 // at the stratum's chosen pixel (-1 elsewhere), z: the mesh id + 1 (position.w), w: 1 where
 // the samples used another pixel's random numbers (the gradient pixel), else 0.
@@ -229,9 +245,10 @@ void store_partial(ivec2 pixel, T accum) {
 }
 #endif
 
-// This dispatch's u_sample_count samples at `origin`, added to accum; false when the loop
+// This dispatch's u_sample_count samples at `origin`, added to accum, the hemisphere
+// samples' (Y dir, Y) summed in `hemisphere` (the guide's input); false when the loop
 // budget ended the loop early.
-bool shade(inout T accum, vec3 origin, vec3 ng, Rng rng) {
+bool shade(inout T accum, vec3 origin, vec3 ng, Rng rng, Guide guide, inout vec4 hemisphere) {
         // One iteration more than the samples, which only notes that the loop got there:
         // a loop budget spent during any sample's tracing ends this loop before it.
         bool completed = false;
@@ -248,10 +265,18 @@ bool shade(inout T accum, vec3 origin, vec3 ng, Rng rng) {
             if (sun_sample(origin, ng, rng, dir, value)) add_sample(accum, value, dir);
 #endif
 #if HEMISPHERE_RAYS
-            dir = sample_cosine(ng, vec2(rng_next(rng), rng_next(rng)));
-            float cos_theta = dot(dir, ng);
-            if (cos_theta > 1e-6) {
-                add_sample(accum, incident_radiance(origin, dir, rng) * (PI / cos_theta), dir);
+            vec3 u = vec3(rng_next(rng), rng_next(rng), 0.0);
+#if SAMPLING == SAMPLING_GUIDED
+            u.z = rng_next(rng);  // the mixture's component
+#endif
+            dir = primary_hemisphere_direction(ng, guide, u);
+            // Below the horizon (the lobe may go there) the sample is a zero, counted.
+            if (dot(dir, ng) > 1e-6) {
+                value = incident_radiance(origin, dir, rng)
+                        * (1.0 / primary_hemisphere_pdf(dir, ng, guide));
+                add_sample(accum, value, dir);
+                float y = dot(LUMA_WEIGHTS, value) * u_exposure;
+                if (!isnan(y) && !isinf(y)) hemisphere += vec4(dir * y, y);
             }
 #endif
         }
@@ -263,12 +288,30 @@ bool shade(inout T accum, vec3 origin, vec3 ng, Rng rng) {
 // one pixel every frame, so that no pixel is the gradient pixel on two consecutive frames
 // (on a static camera the pixel whose last-frame random numbers are reused always used its
 // own).
-bool gradient_pixel(ivec2 pixel) {
+bool gradient_pixel(ivec2 pixel, uint frame) {
     uvec2 stratum = uvec2(pixel / GRADIENT_STRATUM);
     uint pick = (pcg_hash(stratum.x ^ pcg_hash(stratum.y ^ pcg_hash(u_seed ^ 0x9e3779b9u)))
-                 + u_frame) % uint(GRADIENT_STRATUM * GRADIENT_STRATUM);
+                 + frame) % uint(GRADIENT_STRATUM * GRADIENT_STRATUM);
     ivec2 within = pixel - ivec2(stratum) * GRADIENT_STRATUM;
     return uint(within.y * GRADIENT_STRATUM + within.x) == pick;
+}
+#endif
+
+#if SAMPLING == SAMPLING_GUIDED
+// Last frame's guide at the pixel this one reprojects to (nearest), where it was taken on
+// this surface point; else (first frame, off-screen, disocclusion, a point that moved
+// further than u_guide_distance) frames = 0 and no guide.
+vec4 guide_history_at(ivec2 pixel, vec3 position, out float frames) {
+    frames = 0.0;
+    if (u_guide_reset) return vec4(0.0);
+    ivec2 q = ivec2(floor(vec2(pixel) + 0.5 + texelFetch(gb_motion, pixel, 0).xy));
+    if (any(lessThan(q, ivec2(0))) || any(greaterThanEqual(q, imageSize(out_v_I))))
+        return vec4(0.0);
+    vec4 surface = texelFetch(guide_surface_history, q, 0);
+    if (!(surface.w > 0.0) || distance(surface.xyz, position) > u_guide_distance)
+        return vec4(0.0);
+    frames = surface.w;
+    return texelFetch(guide_history, q, 0);
 }
 #endif
 
@@ -281,6 +324,11 @@ void main() {
     if (u_sample_begin > 0u) accum = load_partial(pixel);
 #endif
     bool completed = true;
+    vec4 hemisphere = vec4(0.0);  // this dispatch's hemisphere samples, summed
+#if SAMPLING == SAMPLING_GUIDED
+    vec4 guide_mean = vec4(0.0);
+    float guide_frames = 0.0;
+#endif
 #if GRADIENT_SAMPLES
     float reshaded = -1.0;
     bool gradient = false;
@@ -296,12 +344,26 @@ void main() {
         // to what that pixel stored last frame is then the change of the scene, not noise.
         // These are also its samples this frame (as in A-SVGF): no second shading.
         ivec2 previous = ivec2(floor(vec2(pixel) + 0.5 + texelFetch(gb_motion, pixel, 0).xy));
-        gradient = u_sample_begin == 0u && u_frame > 0u && gradient_pixel(pixel)
+        gradient = u_sample_begin == 0u && u_frame > 0u && gradient_pixel(pixel, u_frame)
                    && all(greaterThanEqual(previous, ivec2(0)))
                    && all(lessThan(previous, imageSize(out_v_I)));
         if (gradient) rng = rng_init(uvec2(previous), u_frame - 1u, u_seed);
 #endif
-        completed = shade(accum, origin, ng, rng);
+        Guide guide = NO_GUIDE;
+#if SAMPLING == SAMPLING_GUIDED
+        guide_mean = guide_history_at(pixel, position.xyz, guide_frames);
+        // A gradient pixel's directions are those of last frame's pixel only where both
+        // used the same strategy: this frame's gradient pixels, and the pixels that are
+        // next frame's on a still camera, take the first dispatch's samples unguided.
+#if GRADIENT_SAMPLES
+        bool unguided = u_sample_begin == 0u
+                        && (gradient || gradient_pixel(pixel, u_frame + 1u));
+#else
+        bool unguided = false;
+#endif
+        if (guide_frames > 0.0 && !unguided) guide = guide_from_T(guide_mean);
+#endif
+        completed = shade(accum, origin, ng, rng, guide, hemisphere);
 #if GRADIENT_SAMPLES
         if (gradient) reshaded = signal_luma(accum, ng) * float(SPP) / float(u_sample_count);
 #endif
@@ -313,6 +375,15 @@ void main() {
                                      : 0.0;
         imageStore(out_gradient_luma, pixel, vec4(own, reshaded, position.w,
                                                   gradient ? 1.0 : 0.0));
+    }
+#endif
+#if SAMPLING == SAMPLING_GUIDED
+    if (u_sample_begin == 0u) {  // the first dispatch's samples update the guide
+        float frames = position.w > 0.0 ? min(guide_frames + 1.0, SAMPLING_GUIDE_FRAMES) : 0.0;
+        vec4 mean = frames > 0.0 ? mix(guide_mean, hemisphere / float(u_sample_count),
+                                       1.0 / frames) : vec4(0.0);
+        imageStore(out_guide, pixel, mean);
+        imageStore(out_guide_surface, pixel, vec4(position.xyz, frames));
     }
 #endif
     if (ray_count > 0u) atomicAdd(rays_traced, ray_count);
