@@ -1,0 +1,23 @@
+#version 430
+// Test kernel for include/primary_sampling.glsl (tests/test_sampling.py), compiled per
+// SAMPLING: per item, the strategy's direction for the uniform numbers inputs[2i] (xyz) and
+// its pdf, and the pdf of the direction inputs[2i + 1] (xyz); the guide is fitted to u_T.
+layout(local_size_x = 64) in;
+#include "include/primary_sampling.glsl"
+
+layout(std430, binding = 0) readonly buffer Inputs { vec4 inputs[]; };   // 2 per item
+layout(std430, binding = 1) writeonly buffer Outputs { vec4 outputs[]; }; // 3 per item
+uniform int count;
+uniform vec3 u_ng;
+uniform vec4 u_T;  // (v, Y) the guide is fitted to
+
+void main() {
+    int i = int(gl_GlobalInvocationID.x);
+    if (i >= count) return;
+    Guide guide = guide_from_T(u_T);
+    vec3 dir = primary_hemisphere_direction(u_ng, guide, inputs[2 * i].xyz);
+    outputs[3 * i] = vec4(dir, primary_hemisphere_pdf(dir, u_ng, guide));
+    outputs[3 * i + 1] = vec4(primary_hemisphere_pdf(inputs[2 * i + 1].xyz, u_ng, guide),
+                              guide.lobe, 0.0, 0.0);
+    outputs[3 * i + 2] = vec4(guide.axis, guide.kappa);
+}
