@@ -1,17 +1,23 @@
 """The primary hit's hemisphere strategies (--sampling; shaders/include/primary_sampling.glsl,
 ALGORITHM.md section 6), on the real shader through a test kernel: the numpy mirror
 (app/sampling.py) is what it computes, each pdf integrates to 1 over the sphere, and the
-directions it draws are distributed as its pdf says (chi-square)."""
+directions it draws are distributed as its pdf says (chi-square); and the shipped scenes
+converge to cosine's image with each strategy."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from statistics import NormalDist
 
 import numpy as np
 import pytest
 
 from app import sampling
-from app.shared import SAMPLING_KAPPA_MAX, SAMPLINGS
+from app.paths import SCENE_DIR
+from app.renderer import Renderer
+from app.scene import load_scene
+from app.shared import LUMA, SAMPLING_KAPPA_MAX, SAMPLINGS
 
 NG = np.array([0.0, 0.0, 1.0])
 
@@ -166,3 +172,60 @@ def test_samples_follow_the_pdf(ctx, programs, which, guide) -> None:
     keep = wanted > 0
     chi = float(np.sum((observed[keep] - wanted[keep]) ** 2 / wanted[keep]))
     assert chi < _chi_square_limit(int(keep.sum()) - 1), (chi, int(keep.sum()))
+
+
+# --- Unbiasedness: every strategy converges to cosine's image -------------------------
+UNBIASED_SCENES = ("cornell", "animated", "sponza")  # area light + 2 bounces; sun + sky
+UNBIASED = {"width": 32, "height": 32, "spp": 2, "precision": "fp32"}
+# Frames of the per-pixel test (rgb) and of the converged image's mean (t).
+PIXEL_FRAMES, MEAN_FRAMES = 512, 128
+SEEDS = dict(zip(SAMPLINGS, (1, 2, 3), strict=True))  # independent renders
+
+
+def _accumulate(ctx, scene, which: str, encoding: str, frames_count: int
+                ) -> tuple[np.ndarray, dict]:
+    """Each frame's noisy signal (frames, H, W, 4), physical units, and the converged
+    layers of --accumulate (pixel centres)."""
+    settings = dataclasses.replace(scene.settings, **UNBIASED, sampling=which,
+                                   encoding=encoding, seed=SEEDS[which], frames=frames_count)
+    renderer = Renderer(ctx, scene, settings, accumulate=True, jitter=False)
+    frames: list[np.ndarray] = []
+    try:
+        renderer.run(settings.frames, time=0.0, on_frame=lambda _: frames.append(
+            renderer.read("T_noisy.v_I") / renderer.exposure))
+        return np.array(frames, np.float64), {k: v for k, (v, _) in renderer.layers().items()}
+    finally:
+        renderer.release()
+
+
+@pytest.mark.parametrize("name", UNBIASED_SCENES)
+def test_every_sampling_converges_to_cosines_image(ctx, name) -> None:
+    """Per pixel (rgb, whose per-frame signal is the irradiance estimate itself, linear):
+    the difference of the frames' mean luma to cosine's over its standard error (Welch) has
+    mean 0 within 4 / sqrt(pixels), and no pixel is significant at alpha = 0.01 after
+    Sidak's correction for the pixel count (as mitsuba3's tests do). For t: the converged
+    image (--accumulate's irradiance, the projection of the mean T) has a mean within 0.5%
+    of cosine's. Measured (32x32, 2 spp): max |z| 3.3-3.8 at 512 frames, image means within
+    0.12%. At 256 frames one Sponza pixel reached |z| = 4.74 (guided, seed 3) against a limit
+    of 4.42, and 3.78 at 512: a fluctuation (a bias's z grows with the frames), from the
+    heavy tail of sunlit bounce samples, which makes the z's tails heavier than normal
+    while the frames are few."""
+    scene = load_scene(SCENE_DIR / f"{name}.toml")
+    runs = {which: _accumulate(ctx, scene, which, "rgb", PIXEL_FRAMES) for which in SAMPLINGS}
+    surface = runs["cosine"][1]["mesh_id"][..., 0] >= 0
+    luma = {which: frames[..., :3][:, surface] @ np.asarray(LUMA)
+            for which, (frames, _) in runs.items()}
+    n = len(luma["cosine"])
+    for which in SAMPLINGS[1:]:
+        a, b = luma[which], luma["cosine"]
+        error = np.sqrt(a.var(0, ddof=1) / n + b.var(0, ddof=1) / n)
+        assert (error > 0).mean() > 0.9, which  # lit pixels
+        z = (a.mean(0) - b.mean(0))[error > 0] / error[error > 0]
+        assert abs(z.mean()) < 4 / math.sqrt(z.size), (which, z.mean())
+        alpha = 1 - (1 - 0.01) ** (1 / z.size)
+        limit = NormalDist().inv_cdf(1 - alpha / 2)
+        assert np.abs(z).max() < limit, (which, np.abs(z).max(), limit)
+    means = {which: _accumulate(ctx, scene, which, "t", MEAN_FRAMES)[1]["irradiance"][
+        surface].mean() for which in SAMPLINGS}
+    for which in SAMPLINGS[1:]:
+        assert means[which] == pytest.approx(means["cosine"], rel=5e-3), which
