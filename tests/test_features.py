@@ -16,22 +16,23 @@ from tests.helpers import write_scene
 
 # scene -> effects that must be on (all others off), and lighting defines that must hold
 EXPECTED = {
-    "cornell": ({"area lights", "indirect bounces"},
+    "cornell": ({"area lights", "indirect bounces", "hemisphere sampling"},
                 {"NUM_QUAD_LIGHTS": 1, "HAS_SUN": 0, "HAS_SKY": 0, "BOUNCES": 2}),
-    "sponza": ({"sun", "sky", "indirect bounces"},
+    "sponza": ({"sun", "sky", "indirect bounces", "hemisphere sampling"},
                {"NUM_AREA_LIGHTS": 0, "HAS_SUN": 1, "HAS_SKY": 1, "BOUNCES": 1}),
-    "normalmap": ({"area lights", "sky", "indirect bounces", "normal maps"},
+    "normalmap": ({"area lights", "sky", "indirect bounces", "normal maps",
+                   "hemisphere sampling"},
                   {"NUM_AREA_LIGHTS": 1, "NUM_QUAD_LIGHTS": 0, "HAS_SUN": 0, "HAS_SKY": 1}),
-    "animated": ({"sun", "sky", "motion vectors"},
+    "animated": ({"sun", "sky", "motion vectors", "hemisphere sampling"},
                  {"HAS_SUN": 1, "HAS_SKY": 1, "BOUNCES": 0}),
     # only lights and a mesh move (the camera is static): motion vectors all the same
-    "dynamic": ({"area lights", "sky", "motion vectors"},
+    "dynamic": ({"area lights", "sky", "motion vectors", "hemisphere sampling"},
                 {"NUM_AREA_LIGHTS": 2, "NUM_QUAD_LIGHTS": 1, "HAS_SUN": 0, "BOUNCES": 0}),
 }
 SVGF_FRAME = ("gbuffer", "lighting", "temporal", "variance",
               *(f"atrous[{i}]" for i in range(5)), "resolve")
 ALL_EFFECTS = {"area lights", "sun", "sky", "emissive meshes", "indirect bounces",
-               "bounce textures", "normal maps", "motion vectors"}
+               "bounce textures", "normal maps", "motion vectors", "hemisphere sampling"}
 
 
 @pytest.mark.parametrize("name", sorted(EXPECTED))
@@ -129,6 +130,9 @@ def test_zero_bounces_and_no_sky_compile_out_hemisphere_rays() -> None:
     assert plan.lighting_defines["HEMISPHERE_RAYS"] == 0
     assert plan.lighting_defines["BOUNCES"] == 0
     assert not plan.effect("indirect bounces").on
+    # --sampling then has nothing to choose: the shader compiles cosine, and says so
+    plan = plan_frame(scene, dataclasses.replace(scene.settings, bounces=0, sampling="guided"))
+    assert plan.lighting_defines["SAMPLING"] == 0 and not plan.effect("hemisphere sampling").on
 
 
 def test_denoise_none_and_iterations() -> None:

@@ -60,6 +60,8 @@ class GradientPass(Pass):
         self.samplers = {"gradient_luma": GRADIENT_LUMA,
                          "gradient_luma_history": f"{GRADIENT_LUMA}_history",
                          "gb_motion": "motion", "gb_position": "position"}
+        # The samples program's image (the a-trous program ping-pongs its own, in run).
+        self.images = {"out_gradient": "gradient0"}
         self._reset = True
 
     def sampled(self) -> list[tuple[moderngl.ComputeShader, set[str]]]:
@@ -74,7 +76,7 @@ class GradientPass(Pass):
         grid = strata(pool.size)
         set_uniforms(self.samples, {"u_reset": self._reset})
         bind_samplers(self.samples, {u: pool[t] for u, t in self.samplers.items()})
-        bind_images(self.samples, {"out_gradient": pool["gradient0"]})
+        bind_images(self.samples, {u: pool[t] for u, t in self.images.items()})
         self.samples.run(*groups(grid))
         self.ctx.memory_barrier()
         source, target = "gradient0", "gradient1"

@@ -16,7 +16,14 @@ from app.passes.project import ProjectPass
 from app.paths import SCENE_DIR
 from app.renderer import Renderer, RenderError
 from app.scene import load_scene
-from app.shared import ENCODINGS, PRECISIONS, PROJECTIONS, VARIANCE_SOURCES
+from app.shared import (
+    ENCODINGS,
+    PRECISIONS,
+    PROJECTIONS,
+    SAMPLINGS,
+    TEMPORAL_FILTERS,
+    VARIANCE_SOURCES,
+)
 from app.viewer.display import VIEWS, Display
 
 SCENES = sorted(SCENE_DIR.glob("*.toml"))
@@ -38,6 +45,12 @@ def _settings(scene):
         yield dataclasses.replace(scene.settings, width=8, height=8, encoding=encoding,
                                   precision=precision, variance=variance,
                                   projection=projection)
+    # The hemisphere strategies (guided reads and writes its guide), with and without
+    # A-SVGF's gradient samples, per encoding.
+    for sampling, temporal, encoding in itertools.product(SAMPLINGS[1:], TEMPORAL_FILTERS,
+                                                          ENCODINGS):
+        yield dataclasses.replace(scene.settings, width=8, height=8, sampling=sampling,
+                                  temporal=temporal, encoding=encoding)
 
 
 def _check_pass(p) -> list[str]:
@@ -81,7 +94,7 @@ def test_declared_samplers_are_the_used_ones(ctx, path) -> None:
             except RenderError:
                 continue  # a combination the settings reject (t variance of rgb)
             where = f"{settings.encoding}/{settings.precision}/{settings.variance}/" \
-                    f"{settings.projection}"
+                    f"{settings.projection}/{settings.sampling}/{settings.temporal}"
             # the frame's passes, and the projection pass the EXR's stage layers run
             passes = list(renderer.passes)
             if renderer.t_source is not None:

@@ -102,6 +102,7 @@ _SIGNAL_PASSES = ("lighting", "temporal", "variance", "atrous", "resolve")
 _PROJECTING_PASSES = ("temporal", "variance", "atrous", "resolve")
 REACHES = {
     "spp": (2, {("lighting", "SPP")}),
+    "sampling": ("guided", {("lighting", "SAMPLING")}),
     "bounces": (0, {("lighting", "BOUNCES")}),
     "seed": (9, {("lighting", "u_seed")}),
     "exposure": (1e-3, {("lighting", "u_exposure"), ("resolve", "u_inverse_exposure")}),
