@@ -10,7 +10,7 @@ from app.settings import default, setting
 
 BENCH_FRAMES = 16  # the default frame count of a configuration (RenderSettings' is 1)
 _NAMES = ("encoding", "projection", "spp", "frames", "atrous_iterations", "precision",
-          "variance", "temporal")
+          "variance", "temporal", "sampling")
 DEFAULTS = {name: default(name) for name in _NAMES} | {"frames": BENCH_FRAMES}
 AXES = {
     "encoding": list(setting("encoding").choices),
@@ -21,6 +21,7 @@ AXES = {
     "precision": list(setting("precision").choices),
     "variance": list(setting("variance").choices),
     "temporal": list(setting("temporal").choices),  # svgf's constant floor vs A-SVGF
+    "sampling": list(setting("sampling").choices),  # the primary hemisphere strategy
 }
 # the document's projection beside the default, so the quick run still compares them
 QUICK_AXES = {"encoding": AXES["encoding"], "projection": ["document"], "frames": [1, 4]}
@@ -52,7 +53,7 @@ def _label(values: dict, method: str) -> str:
         parts.append(f"a{values['atrous_iterations']}")
     else:
         parts.append(method)
-    for key in ("spp", "precision", "variance", "temporal"):
+    for key in ("spp", "precision", "variance", "temporal", "sampling"):
         if values[key] != DEFAULTS[key]:
             parts.append(f"{key}={values[key]}")
     return " ".join(parts)
