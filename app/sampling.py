@@ -4,6 +4,7 @@ numbers and its full pdf, on arrays of directions (..., 3)."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -72,15 +73,17 @@ def sample_vmf(axis: np.ndarray, kappa: float, u: np.ndarray) -> np.ndarray:
     return _around(axis, np.clip(cos_theta, -1.0, 1.0), 2 * np.pi * u[..., 1])
 
 
-def guide_from_T(v_Y: np.ndarray) -> Guide:
-    """The lobe fitted to a mean T (v, Y) of hemisphere samples: axis v/|v|, R = |v|/Y,
+def guide_from_mean(v_Y: np.ndarray, m2: float, n: float) -> Guide:
+    """The lobe fitted to a mean (v, Y) of n hemisphere samples (y w, y) whose mean y^2 is
+    m2: axis v/|v|, R = sqrt(|v|^2 - m2/n) / Y (the noise's share of |v|^2 taken out),
     kappa = R (3 - R^2) / (1 - R^2) (Banerjee et al. 2005) clamped to SAMPLING_KAPPA_MAX,
     weight R (1 - SAMPLING_DEFENSIVE)."""
     v, y = np.asarray(v_Y[:3], float), float(v_Y[3])
     length = float(np.linalg.norm(v))
-    if not (y > 0.0 and length > 0.0):
+    signal = length ** 2 - m2 / n
+    if not (y > 0.0 and signal > 0.0):
         return NO_GUIDE
-    r = min(length / y, 1.0)
+    r = min(math.sqrt(signal) / y, 1.0)
     kappa = min(r * (3 - r * r) / (1 - r * r), SAMPLING_KAPPA_MAX) if r < 1.0 \
         else SAMPLING_KAPPA_MAX
     return Guide(v / length, kappa, r * (1.0 - SAMPLING_DEFENSIVE))

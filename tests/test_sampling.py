@@ -29,23 +29,24 @@ def _tilted(degrees: float) -> np.ndarray:
     return d / np.linalg.norm(d)
 
 
-# Guides as the lighting pass fits them, from a mean T (v, Y): none (cosine), a weak lobe,
-# a strong lobe 70 degrees from Ng (a part of it below the horizon), and one whose kappa is
-# clamped (R = 0.9999).
+# Guides as the lighting pass fits them, from a mean (v, Y) of n samples with mean square
+# m2: none (cosine), a weak lobe, a strong lobe 70 degrees from Ng (a part of it below the
+# horizon), one whose kappa is clamped (R = 0.9999), and one whose |v| is all noise.
 GUIDE_TS = {
-    "none": np.zeros(4),
-    "weak": np.array([*(0.3 * _tilted(40.0)), 1.0]),
-    "tilted": np.array([*(0.9 * _tilted(70.0)), 1.0]),
-    "clamped": np.array([*(0.9999 * _tilted(10.0)), 1.0]),
+    "none": (np.zeros(4), 0.0, 1.0),
+    "weak": (np.array([*(0.3 * _tilted(40.0)), 1.0]), 0.0, 1.0),
+    "tilted": (np.array([*(0.95 * _tilted(70.0)), 1.0]), 2.0, 20.0),  # R = 0.9
+    "clamped": (np.array([*(0.9999 * _tilted(10.0)), 1.0]), 0.0, 1.0),
+    "noise": (np.array([*(0.5 * _tilted(30.0)), 1.0]), 2.0, 8.0),  # |v|^2 = m2 / n
 }
 CASES = [("cosine", "none"), ("uniform", "none"),
          *(("guided", name) for name in GUIDE_TS)]
 
 
-def run_kernel(ctx, programs, which: str, guide_T: np.ndarray, u: np.ndarray,
+def run_kernel(ctx, programs, which: str, guide: tuple, u: np.ndarray,
                dirs: np.ndarray) -> dict[str, np.ndarray]:
     """The shader's directions for u (n, 3), their pdf, the pdf at dirs (n, 3), and the
-    guide it fitted to guide_T."""
+    guide it fitted to `guide` (mean, m2, samples)."""
     n = len(u)
     items = np.zeros((n, 2, 4), np.float32)
     items[:, 0, :3], items[:, 1, :3] = u, dirs
@@ -57,7 +58,8 @@ def run_kernel(ctx, programs, which: str, guide_T: np.ndarray, u: np.ndarray,
         result.bind_to_storage_buffer(1)
         program["count"] = n
         program["u_ng"] = tuple(NG)
-        program["u_T"] = tuple(float(x) for x in guide_T)
+        program["u_T"] = tuple(float(x) for x in guide[0])
+        program["u_moment"], program["u_samples"] = guide[1], guide[2]
         program.run((n + 63) // 64)
         ctx.memory_barrier()
         out = np.frombuffer(result.read(), np.float32).reshape(n, 3, 4).astype(np.float64)
@@ -79,19 +81,21 @@ def _sphere_grid(axis: np.ndarray, nz: int, nphi: int) -> tuple[np.ndarray, floa
 
 
 def test_guide_fit_is_the_stated_estimator(ctx, programs) -> None:
-    """kappa = R (3 - R^2) / (1 - R^2) clamped, lobe weight R (1 - defensive), axis v/|v|."""
+    """R = sqrt(|v|^2 - m2/n) / Y, kappa = R (3 - R^2) / (1 - R^2) clamped, lobe weight
+    R (1 - defensive), axis v/|v|; no lobe where |v| is noise alone."""
     u = np.full((1, 3), 0.5)
     for name, t in GUIDE_TS.items():
         out = run_kernel(ctx, programs, "guided", t, u, np.array([NG]))
-        expected = sampling.guide_from_T(t)
+        expected = sampling.guide_from_mean(*t)
         assert out["lobe"] == pytest.approx(expected.lobe, rel=1e-5, abs=1e-7), name
         assert out["kappa"] == pytest.approx(expected.kappa, rel=1e-4, abs=1e-7), name
         if expected.lobe > 0:
             np.testing.assert_allclose(out["axis"], expected.axis, atol=1e-6)
-    r = 0.9
-    assert sampling.guide_from_T(GUIDE_TS["tilted"]).kappa == pytest.approx(
+    r = math.sqrt(0.95 ** 2 - 2.0 / 20.0)
+    assert sampling.guide_from_mean(*GUIDE_TS["tilted"]).kappa == pytest.approx(
         r * (3 - r * r) / (1 - r * r))
-    assert sampling.guide_from_T(GUIDE_TS["clamped"]).kappa == SAMPLING_KAPPA_MAX
+    assert sampling.guide_from_mean(*GUIDE_TS["clamped"]).kappa == SAMPLING_KAPPA_MAX
+    assert sampling.guide_from_mean(*GUIDE_TS["noise"]).lobe == 0.0
 
 
 @pytest.mark.parametrize(("which", "guide"), CASES)
@@ -102,7 +106,7 @@ def test_shader_is_its_numpy_mirror(ctx, programs, which, guide) -> None:
     dirs = rng.normal(size=(4000, 3))
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
     out = run_kernel(ctx, programs, which, GUIDE_TS[guide], u, dirs)
-    g = sampling.guide_from_T(GUIDE_TS[guide])
+    g = sampling.guide_from_mean(*GUIDE_TS[guide])
     expected_dirs = sampling.primary_hemisphere_direction(which, NG, g, u.astype(np.float32))
     np.testing.assert_allclose(out["dir"], expected_dirs, atol=2e-4)
     np.testing.assert_allclose(out["pdf_at"], sampling.primary_hemisphere_pdf(which, dirs, NG, g),
@@ -115,7 +119,7 @@ def test_shader_is_its_numpy_mirror(ctx, programs, which, guide) -> None:
 def test_pdf_integrates_to_one_over_the_sphere(ctx, programs, which, guide) -> None:
     """Midpoint quadrature of the shader's pdf on a (cos, phi) grid around the lobe's axis
     (Ng's without a lobe): 1 to 1e-3, and 0 below Ng's horizon except for the lobe."""
-    g = sampling.guide_from_T(GUIDE_TS[guide])
+    g = sampling.guide_from_mean(*GUIDE_TS[guide])
     axis = g.axis if g.lobe > 0 else NG
     dirs, cell = _sphere_grid(axis, 2048, 128)
     out = run_kernel(ctx, programs, which, GUIDE_TS[guide], np.zeros((len(dirs), 3)), dirs)
@@ -141,7 +145,7 @@ def test_samples_follow_the_pdf(ctx, programs, which, guide) -> None:
     midpoints, d omega = 4 s ds dphi): chi-square below its p = 0.001 quantile, bins of fewer
     than 5 expected pooled; no direction where the pdf is 0."""
     n = 200_000
-    g = sampling.guide_from_T(GUIDE_TS[guide])
+    g = sampling.guide_from_mean(*GUIDE_TS[guide])
     axis = g.axis if g.lobe > 0 else NG
     out = run_kernel(ctx, programs, which, GUIDE_TS[guide],
                      np.random.default_rng(11).random((n, 3)), np.zeros((n, 3)))

@@ -61,15 +61,24 @@ class LightingPass(Pass):
                     "u_last_chunk": "CHUNKED == 0",
                     "gb_motion": "GRADIENT_SAMPLES == 0 and SAMPLING != SAMPLING_GUIDED",
                     **dict.fromkeys(("guide_history", "guide_surface_history",
-                                     "u_guide_reset", "u_guide_distance"),
-                                    "SAMPLING != SAMPLING_GUIDED")}
+                                     "guide_moment_history", "u_guide_reset",
+                                     "u_guide_distance"), "SAMPLING != SAMPLING_GUIDED")}
     # Partial sums between the dispatches of one frame's samples (only when there are
     # several): fp32, since a sum of many samples in fp16 would lose the later ones.
     PARTIAL = "lighting_partial"
     # A-SVGF's gradient samples (GRADIENT_SAMPLES; shaders/lighting/lighting.comp).
     GRADIENT_LUMA = "gradient_luma"
-    # --sampling guided: the guide this frame writes, and last frame's that it reads.
-    GUIDE, GUIDE_SURFACE = "sampling_guide", "sampling_guide_surface"
+    # --sampling guided: the guide this frame writes (image out_<key>), and last frame's,
+    # <texture>_history, that it reads (sampler <key>_history): key -> texture, resource.
+    GUIDE = {
+        "guide": ("sampling_guide", Resource(
+            "rgba32f", "per pixel the running mean of its primary hemisphere samples' "
+            "(y dir, y), y = luma(L cos / pdf): the next frame's sampling guide")),
+        "guide_moment": ("sampling_guide_moment", Resource(
+            "r32f", "the running mean of y^2 (the guide's noise, which its fit subtracts)")),
+        "guide_surface": ("sampling_guide_surface", Resource(
+            "rgba32f", "the guide's surface point and frames (fp32: a world position)")),
+    }
 
     def __init__(self, ctx: moderngl.Context, programs: ProgramCache, scene: GpuScene,
                  defines: dict[str, int], settings: RenderSettings, exposure: float,
@@ -84,12 +93,9 @@ class LightingPass(Pass):
                 "pixels and the mesh id (exact in fp32)")}
         self.guided = defines.get("SAMPLING") == enum_value("SAMPLING", "guided")
         if self.guided:
-            self.outputs = {**self.outputs, self.GUIDE: Resource(
-                "rgba32f", "per pixel the running mean of its primary hemisphere samples' "
-                "(Y dir, Y): the next frame's sampling guide"), self.GUIDE_SURFACE: Resource(
-                "rgba32f", "the guide's surface point and frames (fp32: a world position)")}
-            self.history = {f"{name}_history": Resource("rgba32f", f"last frame's {name}")
-                            for name in (self.GUIDE, self.GUIDE_SURFACE)}
+            self.outputs = {**self.outputs, **dict(self.GUIDE.values())}
+            self.history = {f"{name}_history": Resource(r.format, f"last frame's {name}")
+                            for name, r in self.GUIDE.values()}
         self._guide_reset = True
         self.ctx = ctx
         self.scene = scene
@@ -101,8 +107,9 @@ class LightingPass(Pass):
         self.chunk_samples = settings.spp
         self._use_program(chunked=False)
         self.declare_reads({**{f"gb_{name}": name for name in self._GBUFFER},
-                            "gb_motion": "motion", "guide_history": f"{self.GUIDE}_history",
-                            "guide_surface_history": f"{self.GUIDE_SURFACE}_history"},
+                            "gb_motion": "motion",
+                            **{f"{key}_history": f"{name}_history"
+                               for key, (name, _) in self.GUIDE.items()}},
                            {**self._GBUFFER, "motion": "rg16f"})
         self.counter = ctx.buffer(reserve=4)
         self.truncated = ctx.buffer(reserve=4)
@@ -132,7 +139,7 @@ class LightingPass(Pass):
         if self._defines.get("GRADIENT_SAMPLES"):
             self.images |= {"out_gradient_luma": self.GRADIENT_LUMA}
         if self.guided:
-            self.images |= {"out_guide": self.GUIDE, "out_guide_surface": self.GUIDE_SURFACE}
+            self.images |= {f"out_{key}": name for key, (name, _) in self.GUIDE.items()}
         if chunked:
             self.images |= signal_uniforms("partial", self.PARTIAL, self.encoding)
 
@@ -140,7 +147,7 @@ class LightingPass(Pass):
         # Last frame's guide becomes the history this frame's samples are guided by.
         self._guide_reset = reset
         if self.guided:
-            for name in (self.GUIDE, self.GUIDE_SURFACE):
+            for name, _ in self.GUIDE.values():
                 pool.swap(f"{name}_history", name)
 
     @property

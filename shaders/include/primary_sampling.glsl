@@ -12,16 +12,20 @@
 struct Guide { vec3 axis; float kappa; float lobe; };
 const Guide NO_GUIDE = Guide(vec3(0.0, 0.0, 1.0), 0.0, 0.0);
 
-// The lobe fitted to a mean T of the hemisphere's samples, (v, Y) = the integral of the
-// incident radiance's luma L(w) times (w, 1): v/|v| is the radiance's mean direction and
-// R = |v| / Y its mean resultant length. kappa: Banerjee et al.'s (2005) approximation of the
+// The lobe fitted to a mean over n hemisphere samples of (y w, y), y = luma(L cos / pdf):
+// (v, Y) estimates the integral of the irradiance's integrand luma(L cos) times (w, 1),
+// v/|v| its mean direction and R = |v| / Y its mean resultant length. A mean of n noisy
+// samples overstates |v| (isotropic noise alone gives E|v|^2 = E[y^2] / n), so |v|^2 loses
+// m2 / n first (m2: the mean of y^2). kappa: Banerjee et al.'s (2005) approximation of the
 // vMF's maximum-likelihood concentration on S^2, R (3 - R^2) / (1 - R^2), clamped to
-// SAMPLING_KAPPA_MAX; lobe weight: R (T's directional share of its energy) times
+// SAMPLING_KAPPA_MAX; lobe weight: R (the directional share of the energy) times
 // (1 - SAMPLING_DEFENSIVE), so that at least that fraction stays cosine.
-Guide guide_from_T(vec4 v_Y) {
-    float len = length(v_Y.xyz);
-    if (!(v_Y.w > 0.0) || !(len > 0.0)) return NO_GUIDE;
-    float r = min(len / v_Y.w, 1.0);
+Guide guide_from_mean(vec4 v_Y, float m2, float n) {
+    float len2 = dot(v_Y.xyz, v_Y.xyz);
+    float signal = len2 - m2 / n;
+    if (!(v_Y.w > 0.0) || !(signal > 0.0)) return NO_GUIDE;
+    float len = sqrt(len2);
+    float r = min(sqrt(signal) / v_Y.w, 1.0);
     float kappa = r < 1.0 ? min(r * (3.0 - r * r) / (1.0 - r * r), SAMPLING_KAPPA_MAX)
                           : SAMPLING_KAPPA_MAX;
     return Guide(v_Y.xyz / len, kappa, r * (1.0 - SAMPLING_DEFENSIVE));

@@ -32,12 +32,14 @@ uniform sampler2D gb_motion;
 #endif
 #if SAMPLING == SAMPLING_GUIDED
 // The guide (app/passes/lighting.py): per pixel, a running mean over at most
-// SAMPLING_GUIDE_FRAMES frames of its primary hemisphere samples' luma T, (Y dir, Y) with Y
-// = luma(L / pdf) (next-event estimation left out: its lights are sampled already), and
-// where it was taken. Last frame's, reprojected, guides this frame's samples.
+// SAMPLING_GUIDE_FRAMES frames of its primary hemisphere samples' (y dir, y) with y =
+// luma(L cos / pdf) (next-event estimation left out: its lights are sampled already), of
+// y^2, and where it was taken. Last frame's, reprojected, guides this frame's samples.
 uniform sampler2D guide_history;          // (v, Y) of the mean, pre-exposed
+uniform sampler2D guide_moment_history;   // mean y^2
 uniform sampler2D guide_surface_history;  // (position, frames in the mean; 0: none)
 layout(rgba32f) writeonly uniform image2D out_guide;
+layout(r32f) writeonly uniform image2D out_guide_moment;
 layout(rgba32f) writeonly uniform image2D out_guide_surface;
 uniform bool u_guide_reset;      // first frame or camera cut: there is no last frame
 uniform float u_guide_distance;  // how far last frame's point may be from this one's
@@ -246,9 +248,10 @@ void store_partial(ivec2 pixel, T accum) {
 #endif
 
 // This dispatch's u_sample_count samples at `origin`, added to accum, the hemisphere
-// samples' (Y dir, Y) summed in `hemisphere` (the guide's input); false when the loop
-// budget ended the loop early.
-bool shade(inout T accum, vec3 origin, vec3 ng, Rng rng, Guide guide, inout vec4 hemisphere) {
+// samples' (y dir, y) and y^2 summed in `hemisphere` and `squares` (the guide's input);
+// false when the loop budget ended the loop early.
+bool shade(inout T accum, vec3 origin, vec3 ng, Rng rng, Guide guide, inout vec4 hemisphere,
+           inout float squares) {
         // One iteration more than the samples, which only notes that the loop got there:
         // a loop budget spent during any sample's tracing ends this loop before it.
         bool completed = false;
@@ -275,8 +278,13 @@ bool shade(inout T accum, vec3 origin, vec3 ng, Rng rng, Guide guide, inout vec4
                 value = incident_radiance(origin, dir, rng)
                         * (1.0 / primary_hemisphere_pdf(dir, ng, guide));
                 add_sample(accum, value, dir);
-                float y = dot(LUMA_WEIGHTS, value) * u_exposure;
-                if (!isnan(y) && !isinf(y)) hemisphere += vec4(dir * y, y);
+                // The guide's weight: luma(L cos / pdf), the irradiance's integrand, bounded
+                // (at most pi L / (1 - lobe)) where T's L / pdf is not (ALGORITHM.md 6).
+                float y = dot(LUMA_WEIGHTS, value) * dot(dir, ng) * u_exposure;
+                if (!isnan(y) && !isinf(y)) {
+                    hemisphere += vec4(dir * y, y);
+                    squares += y * y;
+                }
             }
 #endif
         }
@@ -298,20 +306,38 @@ bool gradient_pixel(ivec2 pixel, uint frame) {
 #endif
 
 #if SAMPLING == SAMPLING_GUIDED
-// Last frame's guide at the pixel this one reprojects to (nearest), where it was taken on
-// this surface point; else (first frame, off-screen, disocclusion, a point that moved
-// further than u_guide_distance) frames = 0 and no guide.
-vec4 guide_history_at(ivec2 pixel, vec3 position, out float frames) {
-    frames = 0.0;
-    if (u_guide_reset) return vec4(0.0);
+// Last frame's guide around the pixel q this one reprojects to (nearest): q's own mean and
+// frames (frames = 0 where there is none: first frame, off-screen, disocclusion, a point that
+// moved further than u_guide_distance), which this frame's samples extend; and the 3x3
+// around q pooled, each tap weighted by its frames, which the lobe is fitted to (nine times
+// the samples: a mean of few samples has a mean resultant length near 1 whatever the light).
+// own_moment, pooled_moment and pooled_frames likewise for y^2.
+void guide_history_at(ivec2 pixel, vec3 position, out vec4 own, out float own_moment,
+                      out float own_frames, out vec4 pooled, out float pooled_moment,
+                      out float pooled_frames) {
+    own = pooled = vec4(0.0);
+    own_moment = own_frames = pooled_moment = pooled_frames = 0.0;
+    if (u_guide_reset) return;
     ivec2 q = ivec2(floor(vec2(pixel) + 0.5 + texelFetch(gb_motion, pixel, 0).xy));
-    if (any(lessThan(q, ivec2(0))) || any(greaterThanEqual(q, imageSize(out_v_I))))
-        return vec4(0.0);
-    vec4 surface = texelFetch(guide_surface_history, q, 0);
-    if (!(surface.w > 0.0) || distance(surface.xyz, position) > u_guide_distance)
-        return vec4(0.0);
-    frames = surface.w;
-    return texelFetch(guide_history, q, 0);
+    for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+            ivec2 tap = q + ivec2(dx, dy);
+            if (any(lessThan(tap, ivec2(0))) || any(greaterThanEqual(tap, imageSize(out_v_I))))
+                continue;
+            vec4 surface = texelFetch(guide_surface_history, tap, 0);
+            if (!(surface.w > 0.0) || distance(surface.xyz, position) > u_guide_distance)
+                continue;
+            vec4 mean = texelFetch(guide_history, tap, 0);
+            float moment = texelFetch(guide_moment_history, tap, 0).x;
+            pooled += mean * surface.w;
+            pooled_moment += moment * surface.w;
+            pooled_frames += surface.w;
+            if (dx == 0 && dy == 0) {
+                own = mean;
+                own_moment = moment;
+                own_frames = surface.w;
+            }
+        }
 }
 #endif
 
@@ -325,9 +351,10 @@ void main() {
 #endif
     bool completed = true;
     vec4 hemisphere = vec4(0.0);  // this dispatch's hemisphere samples, summed
+    float squares = 0.0;
 #if SAMPLING == SAMPLING_GUIDED
     vec4 guide_mean = vec4(0.0);
-    float guide_frames = 0.0;
+    float guide_moment = 0.0, guide_frames = 0.0;
 #endif
 #if GRADIENT_SAMPLES
     float reshaded = -1.0;
@@ -351,7 +378,10 @@ void main() {
 #endif
         Guide guide = NO_GUIDE;
 #if SAMPLING == SAMPLING_GUIDED
-        guide_mean = guide_history_at(pixel, position.xyz, guide_frames);
+        vec4 pooled;
+        float pooled_moment, pooled_frames;
+        guide_history_at(pixel, position.xyz, guide_mean, guide_moment, guide_frames, pooled,
+                         pooled_moment, pooled_frames);
         // A gradient pixel's directions are those of last frame's pixel only where both
         // used the same strategy: this frame's gradient pixels, and the pixels that are
         // next frame's on a still camera, take the first dispatch's samples unguided.
@@ -361,9 +391,12 @@ void main() {
 #else
         bool unguided = false;
 #endif
-        if (guide_frames > 0.0 && !unguided) guide = guide_from_T(guide_mean);
+        // (the pooled sums as means; frames x SPP samples, fewer if some ended early)
+        if (!unguided && pooled_frames > 0.0)
+            guide = guide_from_mean(pooled / pooled_frames, pooled_moment / pooled_frames,
+                                    pooled_frames * float(SPP));
 #endif
-        completed = shade(accum, origin, ng, rng, guide, hemisphere);
+        completed = shade(accum, origin, ng, rng, guide, hemisphere, squares);
 #if GRADIENT_SAMPLES
         if (gradient) reshaded = signal_luma(accum, ng) * float(SPP) / float(u_sample_count);
 #endif
@@ -380,9 +413,12 @@ void main() {
 #if SAMPLING == SAMPLING_GUIDED
     if (u_sample_begin == 0u) {  // the first dispatch's samples update the guide
         float frames = position.w > 0.0 ? min(guide_frames + 1.0, SAMPLING_GUIDE_FRAMES) : 0.0;
-        vec4 mean = frames > 0.0 ? mix(guide_mean, hemisphere / float(u_sample_count),
-                                       1.0 / frames) : vec4(0.0);
-        imageStore(out_guide, pixel, mean);
+        float blend = frames > 0.0 ? 1.0 / frames : 0.0;
+        imageStore(out_guide, pixel, frames > 0.0 ? mix(guide_mean, hemisphere
+                                                        / float(u_sample_count), blend)
+                                                  : vec4(0.0));
+        imageStore(out_guide_moment, pixel, vec4(frames > 0.0 ? mix(guide_moment, squares
+                                                 / float(u_sample_count), blend) : 0.0));
         imageStore(out_guide_surface, pixel, vec4(position.xyz, frames));
     }
 #endif

@@ -1,7 +1,8 @@
 #version 430
 // Test kernel for include/primary_sampling.glsl (tests/test_sampling.py), compiled per
 // SAMPLING: per item, the strategy's direction for the uniform numbers inputs[2i] (xyz) and
-// its pdf, and the pdf of the direction inputs[2i + 1] (xyz); the guide is fitted to u_T.
+// its pdf, and the pdf of the direction inputs[2i + 1] (xyz); the guide is fitted to the
+// mean u_T over u_samples samples whose mean y^2 is u_moment.
 layout(local_size_x = 64) in;
 #include "include/primary_sampling.glsl"
 
@@ -10,11 +11,13 @@ layout(std430, binding = 1) writeonly buffer Outputs { vec4 outputs[]; }; // 3 p
 uniform int count;
 uniform vec3 u_ng;
 uniform vec4 u_T;  // (v, Y) the guide is fitted to
+uniform float u_moment;
+uniform float u_samples;
 
 void main() {
     int i = int(gl_GlobalInvocationID.x);
     if (i >= count) return;
-    Guide guide = guide_from_T(u_T);
+    Guide guide = guide_from_mean(u_T, u_moment, u_samples);
     vec3 dir = primary_hemisphere_direction(u_ng, guide, inputs[2 * i].xyz);
     outputs[3 * i] = vec4(dir, primary_hemisphere_pdf(dir, u_ng, guide));
     outputs[3 * i + 1] = vec4(primary_hemisphere_pdf(inputs[2 * i + 1].xyz, u_ng, guide),

@@ -1,0 +1,123 @@
+"""Lighting error of each --sampling (the primary hit's hemisphere strategy), per scene.
+
+For each scene at --size (default 64x64): the ground truth is the bench's (app/reference.py:
+rgb, cosine, accumulated to --reference-spp per half). Each sampling then runs the default
+SVGF pipeline for --frames frames at 1 spp (at i / fps: the animated scenes move, and the
+guide follows by reprojection), once per encoding (the scene's t, and rgb, whose noisy
+signal is the irradiance estimate itself) and per seed (--seeds, averaged); scored on the
+last frame's demodulated irradiance (relMSE, epsilon 0.01, on pixels with geometry) at
+three stages: the noisy input (one frame, 1 spp), after the temporal pass, and after SVGF.
+The lighting pass is timed with the renderer's GL timer queries (the fastest frame, the
+first left out: on a shared CPU other work only adds time; median over seeds); "equal
+time" scales the noisy relMSE by the lighting time over cosine's (relMSE ~ 1/samples where
+noise dominates).
+
+    .venv/bin/python scripts/bench_sampling.py [--out docs/bench] [--size 64]
+
+Prints the table and writes sampling.md and sampling.json to --out.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+
+from app.gl.context import create_context, describe
+from app.metrics import rel_mse
+from app.paths import SHIPPED_SCENES, shipped_scene
+from app.reference import reference
+from app.renderer import Renderer
+from app.scene import load_scene
+from app.shared import SAMPLINGS
+
+STAGES = ("noisy", "temporal", "denoised")
+
+
+def run(ctx, scene, size: int, frames: int, **changes) -> tuple[dict, float]:
+    """The last frame's stage layers (irradiance on the shading normal) and the lighting
+    pass's milliseconds."""
+    settings = dataclasses.replace(scene.settings, width=size, height=size, spp=1,
+                                   frames=frames, **changes)
+    renderer = Renderer(ctx, scene, settings, jitter=False)
+    try:
+        renderer.run(frames)
+        layers = {k: v for k, (v, _) in renderer.layers().items()}
+        # The fastest frame's: on a shared CPU contention only ever adds time.
+        return layers, min(frame["lighting"] for frame in list(renderer.timers.frames)[1:])
+    finally:
+        renderer.release()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=Path("docs/bench"))
+    parser.add_argument("--size", type=int, default=64)
+    parser.add_argument("--frames", type=int, default=16)
+    parser.add_argument("--seeds", type=int, default=4)
+    parser.add_argument("--reference-spp", type=int, default=1024)
+    parser.add_argument("--scenes", nargs="*", default=list(SHIPPED_SCENES))
+    args = parser.parse_args()
+    ctx = create_context("auto")
+    results: dict[str, dict] = {}
+    for name in args.scenes:
+        scene = load_scene(shipped_scene(name))
+        time = (args.frames - 1) / scene.settings.fps if scene.animated else 0.0
+        truth = reference(ctx, scene, (args.size, args.size), args.reference_spp, time,
+                          args.out / "cache", [])
+        covered = truth.covered
+        scores: dict[str, dict] = {"truth_noise": truth.noise("irradiance")}
+        for encoding in (scene.settings.encoding, "rgb"):
+            for which in SAMPLINGS:
+                errors = {stage: [] for stage in STAGES}
+                times = []
+                for seed in range(args.seeds):
+                    layers, ms = run(ctx, scene, args.size, args.frames, encoding=encoding,
+                                     sampling=which, seed=100 + seed)
+                    for stage in STAGES:
+                        errors[stage].append(rel_mse(layers[stage][covered],
+                                                     truth.irradiance[covered]))
+                    times.append(ms)
+                scores[f"{encoding}/{which}"] = {
+                    **{stage: float(np.mean(v)) for stage, v in errors.items()},
+                    "lighting_ms": float(np.median(times))}
+        for encoding in (scene.settings.encoding, "rgb"):
+            base = scores[f"{encoding}/cosine"]
+            for which in SAMPLINGS:
+                row = scores[f"{encoding}/{which}"]
+                row["noisy_equal_time"] = row["noisy"] * row["lighting_ms"] / base["lighting_ms"]
+        results[name] = scores
+        print(name, json.dumps(scores, indent=1), flush=True)
+    lines = [f"# Lighting relMSE per --sampling ({args.size}x{args.size}, {args.frames} frames "
+             f"of SVGF at 1 spp, mean of {args.seeds} seeds; {describe(ctx)})", "",
+             "Noisy: the last frame's input (1 spp); equal time: noisy x lighting ms / "
+             "cosine's. Lower is better; in brackets, cosine's over this one's.", "",
+             "| scene | encoding | sampling | noisy | equal time | temporal | SVGF | "
+             "lighting ms |", "|---|---|---|---|---|---|---|---|"]
+    for name, scores in results.items():
+        for key, row in scores.items():
+            if key == "truth_noise":
+                continue
+            encoding, which = key.split("/")
+            base = scores[f"{encoding}/cosine"]
+
+            def cell(stage: str, row=row, base=base) -> str:
+                reference_stage = "noisy" if stage == "noisy_equal_time" else stage
+                return f"{row[stage]:.4g} ({base[reference_stage] / row[stage]:.2f}x)"
+
+            lines.append(f"| {name} | {encoding} | {which} | {cell('noisy')} | "
+                         f"{cell('noisy_equal_time')} | {cell('temporal')} | "
+                         f"{cell('denoised')} | {row['lighting_ms']:.2f} |")
+    lines += ["", "Ground truth's own relMSE: " + ", ".join(
+        f"{name} {scores['truth_noise']:.2g}" for name, scores in results.items())]
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "sampling.md").write_text("\n".join(lines) + "\n")
+    (args.out / "sampling.json").write_text(json.dumps(results, indent=1))
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
