@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from app.passes.signal import signal_defines
 from app.scene import Scene
 from app.settings import RenderSettings
-from app.shared import enum_define
+from app.shared import SAMPLING_DEFENSIVE, enum_define
 
 
 class PlanError(ValueError):
@@ -106,9 +106,9 @@ _SAMPLING_REASONS = {
               "ALGORITHM.md section 6 for what uniform and guided measured)",
     "uniform": "uniform around Ng at the primary hit (pdf 1/(2 pi)): Y's samples do not "
                "blow up at grazing angles",
-    "guided": "a vMF lobe fitted to last frame's hemisphere T (kappa from |v|/Y) + at least "
-              "25% cosine, divided by the mixture's full pdf; cosine where there is no "
-              "history (first frame, disocclusion)",
+    "guided": "a vMF lobe fitted to the last frames' hemisphere samples (kappa from "
+              f"|v|/Y) + at least {SAMPLING_DEFENSIVE:.0%} cosine, divided by the mixture's "
+              "full pdf; cosine where there is no history (first frame, disocclusion)",
 }
 
 

@@ -78,10 +78,10 @@ class RenderSettings:
                                "(ALGORITHM.md section 4; document is the document's own)",
                                choices=PROJECTIONS, viewer_key="J")
     sampling: str = _setting("cosine", "the primary hit's hemisphere rays (sky, first "
-                             "bounce): cosine or uniform around Ng, or guided by last "
-                             "frame's T (a vMF lobe and at least a quarter cosine, "
-                             "ALGORITHM.md section 6); deeper bounces stay cosine",
-                             choices=SAMPLINGS)
+                             "bounce): cosine or uniform around Ng, or guided: a vMF lobe "
+                             "fitted to the last frames' hemisphere samples (a T of "
+                             "them) and at least half cosine (ALGORITHM.md section 6); "
+                             "deeper bounces stay cosine", choices=SAMPLINGS)
     precision: str = _setting("fp16", "T storage precision; fp16 is the document's "
                               "mediump layout", choices=PRECISIONS)
     encoding: str = _setting("t", "lighting signal: t (the document's), sh (SH L1) or rgb",

@@ -69,7 +69,7 @@ ASVGF_ALPHA_MIN = 1.0 / 64.0
 # --sampling guided (ALGORITHM.md section 6): at least SAMPLING_DEFENSIVE of the mixture is
 # cosine, the lobe's concentration is at most SAMPLING_KAPPA_MAX (a cone of 8.4 degrees
 # holds half of it), and the guide is a running mean of at most SAMPLING_GUIDE_FRAMES frames.
-SAMPLING_DEFENSIVE = 0.25
+SAMPLING_DEFENSIVE = 0.5
 SAMPLING_KAPPA_MAX = 64.0
 SAMPLING_GUIDE_FRAMES = 32.0
 # The Y of YCoCg: irradiance_to_T's luma weights for (R, G, B).
