@@ -7,10 +7,10 @@ guide follows by reprojection), once per encoding (the scene's t, and rgb, whose
 signal is the irradiance estimate itself) and per seed (--seeds, averaged); scored on the
 last frame's demodulated irradiance (relMSE, epsilon 0.01, on pixels with geometry) at
 three stages: the noisy input (one frame, 1 spp), after the temporal pass, and after SVGF.
-The lighting pass is timed with the renderer's GL timer queries (the fastest frame, the
-first left out: on a shared CPU other work only adds time; median over seeds); "equal
-time" scales the noisy relMSE by the lighting time over cosine's (relMSE ~ 1/samples where
-noise dominates).
+The lighting pass is timed apart with the renderer's GL timer queries: the samplings in
+turn, --timing-rounds times, each --frames frames; per sampling the fastest frame (the first
+of each run left out): on a shared CPU other work only ever adds time. "Equal time" scales
+the noisy relMSE by that time over cosine's (relMSE ~ 1/samples where noise dominates).
 
     .venv/bin/python scripts/bench_sampling.py [--out docs/bench] [--size 64]
 
@@ -39,14 +39,13 @@ STAGES = ("noisy", "temporal", "denoised")
 
 def run(ctx, scene, size: int, frames: int, **changes) -> tuple[dict, float]:
     """The last frame's stage layers (irradiance on the shading normal) and the lighting
-    pass's milliseconds."""
+    pass's fastest frame (milliseconds)."""
     settings = dataclasses.replace(scene.settings, width=size, height=size, spp=1,
                                    frames=frames, **changes)
     renderer = Renderer(ctx, scene, settings, jitter=False)
     try:
         renderer.run(frames)
         layers = {k: v for k, (v, _) in renderer.layers().items()}
-        # The fastest frame's: on a shared CPU contention only ever adds time.
         return layers, min(frame["lighting"] for frame in list(renderer.timers.frames)[1:])
     finally:
         renderer.release()
@@ -59,6 +58,7 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=16)
     parser.add_argument("--seeds", type=int, default=4)
     parser.add_argument("--reference-spp", type=int, default=1024)
+    parser.add_argument("--timing-rounds", type=int, default=5)
     parser.add_argument("--scenes", nargs="*", default=list(SHIPPED_SCENES))
     args = parser.parse_args()
     ctx = create_context("auto")
@@ -73,17 +73,21 @@ def main() -> None:
         for encoding in (scene.settings.encoding, "rgb"):
             for which in SAMPLINGS:
                 errors = {stage: [] for stage in STAGES}
-                times = []
                 for seed in range(args.seeds):
-                    layers, ms = run(ctx, scene, args.size, args.frames, encoding=encoding,
-                                     sampling=which, seed=100 + seed)
+                    layers, _ = run(ctx, scene, args.size, args.frames, encoding=encoding,
+                                    sampling=which, seed=100 + seed)
                     for stage in STAGES:
                         errors[stage].append(rel_mse(layers[stage][covered],
                                                      truth.irradiance[covered]))
-                    times.append(ms)
                 scores[f"{encoding}/{which}"] = {
-                    **{stage: float(np.mean(v)) for stage, v in errors.items()},
-                    "lighting_ms": float(np.median(times))}
+                    stage: float(np.mean(v)) for stage, v in errors.items()}
+            times: dict[str, list[float]] = {which: [] for which in SAMPLINGS}
+            for _ in range(args.timing_rounds):
+                for which in SAMPLINGS:
+                    times[which].append(run(ctx, scene, args.size, args.frames,
+                                            encoding=encoding, sampling=which)[1])
+            for which in SAMPLINGS:
+                scores[f"{encoding}/{which}"]["lighting_ms"] = min(times[which])
         for encoding in (scene.settings.encoding, "rgb"):
             base = scores[f"{encoding}/cosine"]
             for which in SAMPLINGS:
