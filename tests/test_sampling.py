@@ -14,10 +14,13 @@ import numpy as np
 import pytest
 
 from app import sampling
+from app.passes.gradient import ALPHA, strata
 from app.paths import SCENE_DIR
 from app.renderer import Renderer
 from app.scene import load_scene
-from app.shared import LUMA, SAMPLING_KAPPA_MAX, SAMPLINGS
+from app.shared import ASVGF_ALPHA_MIN, LUMA, SAMPLING_KAPPA_MAX, SAMPLINGS
+from tests.helpers import write_scene
+from tests.passes.test_gradient import SWITCH_OFF
 
 NG = np.array([0.0, 0.0, 1.0])
 
@@ -233,3 +236,28 @@ def test_every_sampling_converges_to_cosines_image(ctx, name) -> None:
         surface].mean() for which in SAMPLINGS}
     for which in SAMPLINGS[1:]:
         assert means[which] == pytest.approx(means["cosine"], rel=5e-3), which
+
+
+def test_guided_keeps_asvgf_gradients_exact_where_nothing_changed(ctx, tmp_path) -> None:
+    """A-SVGF's gradient pixels re-shade with last frame's random numbers; under guided they
+    and next frame's gradient pixels sample unguided, so on a still scene the re-shade is
+    last frame's sample exactly and every stratum's alpha is the floor (a guide that moved
+    between the two frames would move their directions). The switch-off scene of
+    tests/passes/test_gradient.py with a sky, so that there are hemisphere rays, before the
+    switch (frames 1 and 2 at 30 fps)."""
+    text = SWITCH_OFF + '[sky]\ntype = "constant"\nradiance = [0.3, 0.3, 0.3]\n'
+    scene = load_scene(write_scene(tmp_path, text))
+    renderer = Renderer(ctx, scene, dataclasses.replace(scene.settings, sampling="guided"))
+    try:
+        assert renderer.plan.lighting_defines["SAMPLING"] == SAMPLINGS.index("guided")
+        alphas = []
+        for frame in range(3):
+            renderer.render(frame / 30.0)
+            w, h = strata(renderer.size)
+            alphas.append(renderer.read(ALPHA)[::-1][:h, :w, 0])
+        guide_frames = renderer.read("sampling_guide_surface")[..., 3]
+    finally:
+        renderer.release()
+    assert guide_frames.max() == 3.0  # the guide was there to be used
+    for alpha in alphas[1:]:
+        np.testing.assert_array_equal(alpha, ASVGF_ALPHA_MIN)
