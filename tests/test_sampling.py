@@ -15,6 +15,7 @@ import pytest
 
 from app import sampling
 from app.passes.gradient import ALPHA, strata
+from app.passes.lighting import LightingPass
 from app.paths import SCENE_DIR
 from app.renderer import Renderer
 from app.scene import load_scene
@@ -261,3 +262,38 @@ def test_guided_keeps_asvgf_gradients_exact_where_nothing_changed(ctx, tmp_path)
     assert guide_frames.max() == 3.0  # the guide was there to be used
     for alpha in alphas[1:]:
         np.testing.assert_array_equal(alpha, ASVGF_ALPHA_MIN)
+
+
+def test_guided_in_chunks_keeps_its_guide_and_mean(ctx, monkeypatch) -> None:
+    """Where a frame's samples take several dispatches (llvmpipe's loop budget; forced here:
+    chunks of 3 of 16), every dispatch is guided by last frame's guide and the first one's
+    samples extend it: the guide keeps its frames, and the last frame's mean irradiance is
+    the single dispatch's within noise (3%, as tests/passes/test_sample_budget.py)."""
+    scene = load_scene(SCENE_DIR / "cornell.toml")
+    settings = dict(width=32, height=32, spp=16, frames=4, denoise="none", encoding="rgb",
+                    sampling="guided")
+
+    def last_frame() -> tuple[np.ndarray, np.ndarray, int]:
+        renderer = Renderer(ctx, scene, dataclasses.replace(scene.settings, **settings))
+        try:
+            renderer.run(settings["frames"])
+            return (renderer.read("irradiance")[..., :3],
+                    renderer.read("sampling_guide_surface")[..., 3], renderer.lighting.chunks)
+        finally:
+            renderer.release()
+
+    single, single_frames, chunks = last_frame()
+    assert chunks == 1
+    original = LightingPass.__init__
+
+    def small_chunks(self, *args, **kwargs) -> None:
+        original(self, *args, **kwargs)
+        self.chunk_samples = 3
+
+    monkeypatch.setattr(LightingPass, "__init__", small_chunks)
+    chunked, chunked_frames, chunks = last_frame()
+    assert chunks == 6
+    np.testing.assert_array_equal(chunked_frames, single_frames)
+    assert single_frames.max() == 4.0
+    assert chunked.mean() == pytest.approx(single.mean(), rel=0.03)
+    assert np.mean(chunked != single) > 0.5

@@ -62,7 +62,8 @@ class LightingPass(Pass):
                     "gb_motion": "GRADIENT_SAMPLES == 0 and SAMPLING != SAMPLING_GUIDED",
                     **dict.fromkeys(("guide_history", "guide_surface_history",
                                      "guide_moment_history", "u_guide_reset",
-                                     "u_guide_distance"), "SAMPLING != SAMPLING_GUIDED")}
+                                     "u_guide_distance", "u_guide_samples"),
+                                    "SAMPLING != SAMPLING_GUIDED")}
     # Partial sums between the dispatches of one frame's samples (only when there are
     # several): fp32, since a sum of many samples in fp16 would lose the later ones.
     PARTIAL = "lighting_partial"
@@ -175,7 +176,9 @@ class LightingPass(Pass):
             for part, fmt in signal_formats(self.encoding, "fp32").items():
                 pool.allocate(f"{self.PARTIAL}.{part}", fmt)  # once per pool (size)
         set_uniforms(self.shader, {**self._uniforms, "u_frame": frame.index,
-                                   "u_guide_reset": self._guide_reset}, self.compiled_out)
+                                   "u_guide_reset": self._guide_reset,
+                                   "u_guide_samples": float(min(self.chunk_samples, self.spp))},
+                     self.compiled_out)
         self.bind(pool)
         self.counter.write(np.zeros(1, np.uint32).tobytes())
         self.truncated.write(np.zeros(1, np.uint32).tobytes())

@@ -43,6 +43,7 @@ layout(r32f) writeonly uniform image2D out_guide_moment;
 layout(rgba32f) writeonly uniform image2D out_guide_surface;
 uniform bool u_guide_reset;      // first frame or camera cut: there is no last frame
 uniform float u_guide_distance;  // how far last frame's point may be from this one's
+uniform float u_guide_samples;   // the samples a frame adds to it: the first dispatch's
 #endif
 #if GRADIENT_SAMPLES
 // x: luma of this frame's samples (the first dispatch's, per sample), y: the re-shaded luma
@@ -391,10 +392,10 @@ void main() {
 #else
         bool unguided = false;
 #endif
-        // (the pooled sums as means; frames x SPP samples, fewer if some ended early)
+        // (the pooled sums as means, of frames x u_guide_samples samples)
         if (!unguided && pooled_frames > 0.0)
             guide = guide_from_mean(pooled / pooled_frames, pooled_moment / pooled_frames,
-                                    pooled_frames * float(SPP));
+                                    pooled_frames * u_guide_samples);
 #endif
         completed = shade(accum, origin, ng, rng, guide, hemisphere, squares);
 #if GRADIENT_SAMPLES
