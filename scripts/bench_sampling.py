@@ -11,6 +11,9 @@ The lighting pass is timed apart with the renderer's GL timer queries: the sampl
 turn, --timing-rounds times, each --frames frames; per sampling the fastest frame (the first
 of each run left out): on a shared CPU other work only ever adds time. "Equal time" scales
 the noisy relMSE by that time over cosine's (relMSE ~ 1/samples where noise dominates).
+Y's variance: per pixel the sample variance of T's Y over --variance-frames frames of
+--accumulate (t, 1 spp, fp32, --variance-size), over cosine's, median over the pixels
+(cosine's Y has infinite variance: its sample variance understates it).
 
     .venv/bin/python scripts/bench_sampling.py [--out docs/bench] [--size 64]
 
@@ -37,6 +40,25 @@ from app.shared import SAMPLINGS
 STAGES = ("noisy", "temporal", "denoised")
 
 
+def y_variances(ctx, scene, size: int, frames: int) -> dict[str, np.ndarray]:
+    """Per sampling, per pixel with geometry, the variance of T's Y over the frames."""
+    variances = {}
+    for seed, which in enumerate(SAMPLINGS):
+        settings = dataclasses.replace(scene.settings, width=size, height=size, spp=1,
+                                       encoding="t", precision="fp32", sampling=which,
+                                       seed=200 + seed)
+        renderer = Renderer(ctx, scene, settings, accumulate=True, jitter=False)
+        ys: list[np.ndarray] = []
+        try:
+            renderer.run(frames, time=0.0, on_frame=lambda _, r=renderer, ys=ys: ys.append(
+                r.read("T_noisy.v_I")[..., 3] / r.exposure))
+            covered = renderer.read("position")[..., 3] > 0
+        finally:
+            renderer.release()
+        variances[which] = np.array(ys, np.float64)[:, covered].var(axis=0, ddof=1)
+    return variances
+
+
 def run(ctx, scene, size: int, frames: int, **changes) -> tuple[dict, float]:
     """The last frame's stage layers (irradiance on the shading normal) and the lighting
     pass's fastest frame (milliseconds)."""
@@ -59,6 +81,8 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=4)
     parser.add_argument("--reference-spp", type=int, default=1024)
     parser.add_argument("--timing-rounds", type=int, default=5)
+    parser.add_argument("--variance-size", type=int, default=32)
+    parser.add_argument("--variance-frames", type=int, default=128)
     parser.add_argument("--scenes", nargs="*", default=list(SHIPPED_SCENES))
     args = parser.parse_args()
     ctx = create_context("auto")
@@ -88,6 +112,11 @@ def main() -> None:
                                             encoding=encoding, sampling=which)[1])
             for which in SAMPLINGS:
                 scores[f"{encoding}/{which}"]["lighting_ms"] = min(times[which])
+        variances = y_variances(ctx, scene, args.variance_size, args.variance_frames)
+        lit = variances["cosine"] > 0
+        for which in SAMPLINGS:
+            scores[f"{scene.settings.encoding}/{which}"]["y_variance"] = float(np.median(
+                variances[which][lit] / variances["cosine"][lit]))
         for encoding in (scene.settings.encoding, "rgb"):
             base = scores[f"{encoding}/cosine"]
             for which in SAMPLINGS:
@@ -100,7 +129,7 @@ def main() -> None:
              "Noisy: the last frame's input (1 spp); equal time: noisy x lighting ms / "
              "cosine's. Lower is better; in brackets, cosine's over this one's.", "",
              "| scene | encoding | sampling | noisy | equal time | temporal | SVGF | "
-             "lighting ms |", "|---|---|---|---|---|---|---|---|"]
+             "lighting ms | Y var / cosine's |", "|---|---|---|---|---|---|---|---|---|"]
     for name, scores in results.items():
         for key, row in scores.items():
             if key == "truth_noise":
@@ -112,9 +141,10 @@ def main() -> None:
                 reference_stage = "noisy" if stage == "noisy_equal_time" else stage
                 return f"{row[stage]:.4g} ({base[reference_stage] / row[stage]:.2f}x)"
 
+            y_variance = f"{row['y_variance']:.3g}" if "y_variance" in row else "-"
             lines.append(f"| {name} | {encoding} | {which} | {cell('noisy')} | "
                          f"{cell('noisy_equal_time')} | {cell('temporal')} | "
-                         f"{cell('denoised')} | {row['lighting_ms']:.2f} |")
+                         f"{cell('denoised')} | {row['lighting_ms']:.2f} | {y_variance} |")
     lines += ["", "Ground truth's own relMSE: " + ", ".join(
         f"{name} {scores['truth_noise']:.2g}" for name, scores in results.items())]
     args.out.mkdir(parents=True, exist_ok=True)
