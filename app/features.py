@@ -103,8 +103,8 @@ class Plan:
 # --explain's line for the primary hit's hemisphere strategy (ALGORITHM.md section 6).
 _SAMPLING_REASONS = {
     "cosine": "cosine around Ng at the primary hit (pdf cos/pi), the default: guided "
-              "measured 0.93-1.25x cosine's single-frame accuracy at equal samples and 4-12% "
-              "more lighting time, uniform 0.64-1.56x (ALGORITHM.md section 6)",
+              "measured 0.93-1.25x cosine's single-frame accuracy at equal samples, "
+              "0.81-1.16x at equal time, uniform 0.64-1.56x (ALGORITHM.md section 6)",
     "uniform": "uniform around Ng at the primary hit (pdf 1/(2 pi)): Y's samples do not "
                "blow up at grazing angles",
     "guided": "a vMF lobe fitted to the last frames' hemisphere samples (kappa from "

@@ -8,9 +8,11 @@ signal is the irradiance estimate itself) and per seed (--seeds, averaged); scor
 last frame's demodulated irradiance (relMSE, epsilon 0.01, on pixels with geometry) at
 three stages: the noisy input (one frame, 1 spp), after the temporal pass, and after SVGF.
 The lighting pass is timed apart with the renderer's GL timer queries: the samplings in
-turn, --timing-rounds times, each --frames frames; per sampling the fastest frame (the first
-of each run left out): on a shared CPU other work only ever adds time. "Equal time" scales
-the noisy relMSE by that time over cosine's (relMSE ~ 1/samples where noise dominates).
+turn, --timing-rounds times, each --frames frames; per sampling the fastest round's median
+frame (the first of each run left out): on a shared CPU other work only ever adds time.
+--timing-only does just that, on the scene's encoding, with the rays traced per frame.
+"Equal time" scales the noisy relMSE by that time over cosine's (relMSE ~ 1/samples where
+noise dominates).
 Y's variance: per pixel the sample variance of T's Y over --variance-frames frames of
 --accumulate (t, 1 spp, fp32, --variance-size), over cosine's, median over the pixels
 (cosine's Y has infinite variance: its sample variance understates it).
@@ -59,18 +61,48 @@ def y_variances(ctx, scene, size: int, frames: int) -> dict[str, np.ndarray]:
     return variances
 
 
-def run(ctx, scene, size: int, frames: int, **changes) -> tuple[dict, float]:
-    """The last frame's stage layers (irradiance on the shading normal) and the lighting
-    pass's fastest frame (milliseconds)."""
+def run(ctx, scene, size: int, frames: int, **changes) -> tuple[dict, float, int]:
+    """The last frame's stage layers (irradiance on the shading normal), the lighting
+    pass's median frame (milliseconds, the first frame left out) and rays per frame."""
     settings = dataclasses.replace(scene.settings, width=size, height=size, spp=1,
                                    frames=frames, **changes)
     renderer = Renderer(ctx, scene, settings, jitter=False)
     try:
         renderer.run(frames)
         layers = {k: v for k, (v, _) in renderer.layers().items()}
-        return layers, min(frame["lighting"] for frame in list(renderer.timers.frames)[1:])
+        ms = float(np.median([f["lighting"] for f in list(renderer.timers.frames)[1:]]))
+        return layers, ms, renderer.stats.rays // frames
     finally:
         renderer.release()
+
+
+def timing(ctx, scene, args: argparse.Namespace, encoding: str
+           ) -> dict[str, tuple[float, int]]:
+    """Per sampling the lighting pass's milliseconds and rays per frame (see above)."""
+    times: dict[str, list[float]] = {which: [] for which in SAMPLINGS}
+    rays: dict[str, int] = {}
+    for _ in range(args.timing_rounds):
+        for which in SAMPLINGS:
+            _, ms, rays[which] = run(ctx, scene, args.size, args.frames, encoding=encoding,
+                                     sampling=which)
+            times[which].append(ms)
+    return {which: (min(times[which]), rays[which]) for which in SAMPLINGS}
+
+
+def timing_table(ctx, args: argparse.Namespace) -> None:
+    lines = [f"# Lighting pass per --sampling ({args.size}x{args.size}, fastest of "
+             f"{args.timing_rounds} rounds' median frame; {describe(ctx)})", "",
+             "| scene | sampling | lighting ms | x cosine's | rays per frame |",
+             "|---|---|---|---|---|"]
+    for name in args.scenes:
+        scene = load_scene(shipped_scene(name))
+        measured = timing(ctx, scene, args, scene.settings.encoding)
+        for which, (ms, rays) in measured.items():
+            lines.append(f"| {name} | {which} | {ms:.2f} | {ms / measured['cosine'][0]:.2f} | "
+                         f"{rays} |")
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "sampling_timing.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
 
 
 def main() -> None:
@@ -84,8 +116,12 @@ def main() -> None:
     parser.add_argument("--variance-size", type=int, default=32)
     parser.add_argument("--variance-frames", type=int, default=128)
     parser.add_argument("--scenes", nargs="*", default=list(SHIPPED_SCENES))
+    parser.add_argument("--timing-only", action="store_true")
     args = parser.parse_args()
     ctx = create_context("auto")
+    if args.timing_only:
+        timing_table(ctx, args)
+        return
     results: dict[str, dict] = {}
     for name in args.scenes:
         scene = load_scene(shipped_scene(name))
@@ -98,20 +134,15 @@ def main() -> None:
             for which in SAMPLINGS:
                 errors = {stage: [] for stage in STAGES}
                 for seed in range(args.seeds):
-                    layers, _ = run(ctx, scene, args.size, args.frames, encoding=encoding,
-                                    sampling=which, seed=100 + seed)
+                    layers = run(ctx, scene, args.size, args.frames, encoding=encoding,
+                                 sampling=which, seed=100 + seed)[0]
                     for stage in STAGES:
                         errors[stage].append(rel_mse(layers[stage][covered],
                                                      truth.irradiance[covered]))
                 scores[f"{encoding}/{which}"] = {
                     stage: float(np.mean(v)) for stage, v in errors.items()}
-            times: dict[str, list[float]] = {which: [] for which in SAMPLINGS}
-            for _ in range(args.timing_rounds):
-                for which in SAMPLINGS:
-                    times[which].append(run(ctx, scene, args.size, args.frames,
-                                            encoding=encoding, sampling=which)[1])
-            for which in SAMPLINGS:
-                scores[f"{encoding}/{which}"]["lighting_ms"] = min(times[which])
+            for which, (ms, _) in timing(ctx, scene, args, encoding).items():
+                scores[f"{encoding}/{which}"]["lighting_ms"] = ms
         variances = y_variances(ctx, scene, args.variance_size, args.variance_frames)
         lit = variances["cosine"] > 0
         for which in SAMPLINGS:
