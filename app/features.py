@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from app.passes.signal import signal_defines
 from app.scene import Scene
 from app.settings import RenderSettings
+from app.shared import SAMPLING_DEFENSIVE, enum_define
 
 
 class PlanError(ValueError):
@@ -99,6 +100,19 @@ class Plan:
         return next((p.history_source for p in self.passes if p.kind == "temporal"), None)
 
 
+# --explain's line for the primary hit's hemisphere strategy (ALGORITHM.md section 6).
+_SAMPLING_REASONS = {
+    "cosine": "cosine around Ng at the primary hit (pdf cos/pi), the default: guided "
+              "measured 0.93-1.25x cosine's single-frame accuracy at equal samples, "
+              "0.81-1.16x at equal time, uniform 0.64-1.56x (ALGORITHM.md section 6)",
+    "uniform": "uniform around Ng at the primary hit (pdf 1/(2 pi)): Y's samples do not "
+               "blow up at grazing angles",
+    "guided": "a vMF lobe fitted to the last frames' hemisphere samples (kappa from "
+              f"|v|/Y) + at least {SAMPLING_DEFENSIVE:.0%} cosine, divided by the mixture's "
+              "full pdf; cosine where there is no history (first frame, disocclusion)",
+}
+
+
 def _count(n: int, what: str) -> str:
     return f"{n} {what}{'' if n == 1 else 's'}"
 
@@ -142,6 +156,9 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
                "holes and rays pass through them" if alpha_masks
                else "no alpha-masked material" if not scene.has_alpha_masks
                else "no rays to pass through its holes (the G-buffer still discards them)"),
+        Effect("hemisphere sampling", hemisphere and direct_sources,
+               _SAMPLING_REASONS[settings.sampling] if hemisphere and direct_sources
+               else f"no hemisphere rays: --sampling {settings.sampling} has nothing to do"),
         Effect("normal maps", scene.has_normal_maps, "a material has a normal map: detail "
                "normals in the G-buffer" if scene.has_normal_maps else "no normal maps"),
         Effect("motion vectors", scene.animated or interactive,
@@ -164,6 +181,9 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
         "ALPHA_MASK": int(alpha_masks),
         "HEMISPHERE_RAYS": int(hemisphere and direct_sources),
         "SPP": settings.spp,
+        # the primary hit's hemisphere strategy; without hemisphere rays there is none
+        **enum_define("SAMPLING", settings.sampling if hemisphere and direct_sources
+                      else "cosine"),
         # the gradient samples' luma is the temporal pass's (signal_luma): it projects
         **signal_defines(settings.encoding, settings.precision, chroma=settings.chroma,
                          projection=settings.projection if gradients else None),

@@ -25,6 +25,7 @@ from app.shared import (
     ENCODINGS,
     PRECISIONS,
     PROJECTIONS,
+    SAMPLINGS,
     TEMPORAL_FILTERS,
     VARIANCE_SCALES,
     VARIANCE_SOURCES,
@@ -86,6 +87,11 @@ class RenderSettings:
                            "cosine-sampled samples dominate the colour), or irradiance, by "
                            "its cosine to Ng (then the colour on N = Ng is rgb's exactly)",
                            choices=CHROMAS)
+    sampling: str = _setting("cosine", "the primary hit's hemisphere rays (sky, first "
+                             "bounce): cosine or uniform around Ng, or guided: a vMF lobe "
+                             "fitted to the last frames' hemisphere samples (a T of "
+                             "them) and at least half cosine (ALGORITHM.md section 6); "
+                             "deeper bounces stay cosine", choices=SAMPLINGS)
     precision: str = _setting("fp16", "T storage precision; fp16 is the document's "
                               "mediump layout", choices=PRECISIONS)
     encoding: str = _setting("t", "lighting signal: t (the document's), sh (SH L1) or rgb",

@@ -21,7 +21,7 @@ from app.passes.base import (
 from app.passes.signal import signal_formats, signal_outputs, signal_uniforms
 from app.scene import Scene
 from app.settings import RenderSettings
-from app.shared import SSBO_BINDINGS
+from app.shared import SSBO_BINDINGS, enum_value
 from app.tmath import LUMA
 
 
@@ -63,12 +63,27 @@ class LightingPass(Pass):
                                      "and HAS_SUN == 0",
                     "gb_normal_shading": "ENCODING != ENCODING_RGB",  # rgb projects on it
                     "u_last_chunk": "CHUNKED == 0",
-                    "gb_motion": "GRADIENT_SAMPLES == 0"}
+                    "gb_motion": "GRADIENT_SAMPLES == 0 and SAMPLING != SAMPLING_GUIDED",
+                    **dict.fromkeys(("guide_history", "guide_surface_history",
+                                     "guide_moment_history", "u_guide_reset",
+                                     "u_guide_distance", "u_guide_samples"),
+                                    "SAMPLING != SAMPLING_GUIDED")}
     # Partial sums between the dispatches of one frame's samples (only when there are
     # several): fp32, since a sum of many samples in fp16 would lose the later ones.
     PARTIAL = "lighting_partial"
     # A-SVGF's gradient samples (GRADIENT_SAMPLES; shaders/lighting/lighting.comp).
     GRADIENT_LUMA = "gradient_luma"
+    # --sampling guided: the guide this frame writes (image out_<key>), and last frame's,
+    # <texture>_history, that it reads (sampler <key>_history): key -> texture, resource.
+    GUIDE = {
+        "guide": ("sampling_guide", Resource(
+            "rgba32f", "per pixel the running mean of its primary hemisphere samples' "
+            "(y dir, y), y = luma(L cos / pdf): the next frame's sampling guide")),
+        "guide_moment": ("sampling_guide_moment", Resource(
+            "r32f", "the running mean of y^2 (the guide's noise, which its fit subtracts)")),
+        "guide_surface": ("sampling_guide_surface", Resource(
+            "rgba32f", "the guide's surface point and frames (fp32: a world position)")),
+    }
 
     def __init__(self, ctx: moderngl.Context, programs: ProgramCache, scene: GpuScene,
                  defines: dict[str, int], settings: RenderSettings, exposure: float,
@@ -81,6 +96,12 @@ class LightingPass(Pass):
             self.outputs = {**self.outputs, self.GRADIENT_LUMA: Resource(
                 "rgba32f", "per pixel its samples' luma, the re-shaded luma at gradient "
                 "pixels and the mesh id (exact in fp32)")}
+        self.guided = defines.get("SAMPLING") == enum_value("SAMPLING", "guided")
+        if self.guided:
+            self.outputs = {**self.outputs, **dict(self.GUIDE.values())}
+            self.history = {f"{name}_history": Resource(r.format, f"last frame's {name}")
+                            for name, r in self.GUIDE.values()}
+        self._guide_reset = True
         self.ctx = ctx
         self.scene = scene
         self.spp, self.bounces, self.encoding = settings.spp, settings.bounces, settings.encoding
@@ -91,7 +112,10 @@ class LightingPass(Pass):
         self.chunk_samples = settings.spp
         self._use_program(chunked=False)
         self.declare_reads({**{f"gb_{name}": name for name in self._GBUFFER},
-                            "gb_motion": "motion"}, {**self._GBUFFER, "motion": "rg16f"})
+                            "gb_motion": "motion",
+                            **{f"{key}_history": f"{name}_history"
+                               for key, (name, _) in self.GUIDE.items()}},
+                           {**self._GBUFFER, "motion": "rg16f"})
         self.counter = ctx.buffer(reserve=4)
         self.truncated = ctx.buffer(reserve=4)
         self.rays_total = 0
@@ -99,6 +123,9 @@ class LightingPass(Pass):
         self._uniforms: dict[str, object] = {
             "u_seed": settings.seed, "u_exposure": exposure, "u_poison": settings.poison,
             "u_ray_epsilon": 1e-4 * scene.extent,
+            # Last frame's guide stands for this pixel's when its point is this near: a
+            # nearest-pixel reprojection misses by up to a pixel's footprint.
+            "u_guide_distance": 1e-2 * scene.extent,
         }
         if sun is not None:
             self._uniforms.update(u_sun_direction=tuple(sun.direction),
@@ -122,8 +149,17 @@ class LightingPass(Pass):
         self.images = signal_uniforms("out", self.target, self.encoding)
         if self._defines.get("GRADIENT_SAMPLES"):
             self.images |= {"out_gradient_luma": self.GRADIENT_LUMA}
+        if self.guided:
+            self.images |= {f"out_{key}": name for key, (name, _) in self.GUIDE.items()}
         if chunked:
             self.images |= signal_uniforms("partial", self.PARTIAL, self.encoding)
+
+    def begin_frame(self, pool: TexturePool, reset: bool) -> None:
+        # Last frame's guide becomes the history this frame's samples are guided by.
+        self._guide_reset = reset
+        if self.guided:
+            for name, _ in self.GUIDE.values():
+                pool.swap(f"{name}_history", name)
 
     @property
     def chunks(self) -> int:
@@ -149,7 +185,10 @@ class LightingPass(Pass):
         if chunks > 1:
             for part, fmt in signal_formats(self.encoding, "fp32").items():
                 pool.allocate(f"{self.PARTIAL}.{part}", fmt)  # once per pool (size)
-        set_uniforms(self.shader, {**self._uniforms, "u_frame": frame.index}, self.compiled_out)
+        set_uniforms(self.shader, {**self._uniforms, "u_frame": frame.index,
+                                   "u_guide_reset": self._guide_reset,
+                                   "u_guide_samples": float(min(self.chunk_samples, self.spp))},
+                     self.compiled_out)
         self.bind(pool)
         self.counter.write(np.zeros(1, np.uint32).tobytes())
         self.truncated.write(np.zeros(1, np.uint32).tobytes())

@@ -10,13 +10,15 @@
 // alpha-masked holes (glTF alphaMode MASK). GRADIENT_SAMPLES (A-SVGF,
 // app/passes/gradient.py): every pixel also writes the luma of its samples, and one pixel
 // per GRADIENT_STRATUM^2 stratum takes its samples with the random numbers that the pixel
-// it reprojects to used last frame (its samples this frame are the re-shade).
+// it reprojects to used last frame (its samples this frame are the re-shade). SAMPLING
+// (include/primary_sampling.glsl): the primary hit's hemisphere strategy; guided reads its
+// guide from last frame (ALGORITHM.md section 6).
 layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 
 #include "include/t_storage.glsl"
 #include "include/signal.glsl"
 #include "include/rng.glsl"
-#include "include/sampling.glsl"
+#include "include/primary_sampling.glsl"
 #if ALPHA_MASK
 #define BVH_ALPHA_MASK
 #endif
@@ -34,8 +36,25 @@ layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 uniform sampler2D gb_position;  // units set by name (app/passes/base.py bind)
 uniform sampler2D gb_normal_geometric;
 uniform sampler2D gb_normal_shading;  // rgb projects samples on it
-#if GRADIENT_SAMPLES
+#if GRADIENT_SAMPLES || SAMPLING == SAMPLING_GUIDED
 uniform sampler2D gb_motion;
+#endif
+#if SAMPLING == SAMPLING_GUIDED
+// The guide (app/passes/lighting.py): per pixel, a running mean over at most
+// SAMPLING_GUIDE_FRAMES frames of its primary hemisphere samples' (y dir, y) with y =
+// luma(L cos / pdf) (next-event estimation left out: its lights are sampled already), of
+// y^2, and where it was taken. Last frame's, reprojected, guides this frame's samples.
+uniform sampler2D guide_history;          // (v, Y) of the mean, pre-exposed
+uniform sampler2D guide_moment_history;   // mean y^2
+uniform sampler2D guide_surface_history;  // (position, frames in the mean; 0: none)
+layout(rgba32f) writeonly uniform image2D out_guide;
+layout(r32f) writeonly uniform image2D out_guide_moment;
+layout(rgba32f) writeonly uniform image2D out_guide_surface;
+uniform bool u_guide_reset;      // first frame or camera cut: there is no last frame
+uniform float u_guide_distance;  // how far last frame's point may be from this one's
+uniform float u_guide_samples;   // the samples a frame adds to it: the first dispatch's
+#endif
+#if GRADIENT_SAMPLES
 // x: luma of this frame's samples (the first dispatch's, per sample), y: the re-shaded luma
 // at the stratum's chosen pixel (-1 elsewhere), z: the mesh id + 1 (position.w), w: 1 where
 // the samples used another pixel's random numbers (the gradient pixel), else 0.
@@ -146,14 +165,6 @@ bool sun_sample(vec3 origin, vec3 ng, inout Rng rng, out vec3 dir, out vec3 valu
     dir = sample_cone(u_sun_direction, u_sun_cos_radius, vec2(rng_next(rng), rng_next(rng)));
     value = u_sun_irradiance;  // radiance / pdf of a uniform cone = its irradiance
     return dot(dir, ng) > 0.0 && !occluded(origin, dir, RAY_FAR);
-}
-#endif
-
-#if HEMISPHERE_RAYS
-// The pdf of shade()'s hemisphere rays at dir (cosine-weighted), which the environment's
-// MIS weighs its own samples against.
-float primary_hemisphere_pdf(vec3 dir, vec3 ng) {
-    return max(dot(dir, ng), 0.0) * (1.0 / PI);
 }
 #endif
 
@@ -291,9 +302,11 @@ void store_partial(ivec2 pixel, T accum) {
 }
 #endif
 
-// This dispatch's u_sample_count samples at `origin`, added to accum; false when the loop
-// budget ended the loop early.
-bool shade(inout T accum, vec3 origin, vec3 ng, Rng rng) {
+// This dispatch's u_sample_count samples at `origin`, added to accum, the hemisphere
+// samples' (y dir, y) and y^2 summed in `hemisphere` and `squares` (the guide's input);
+// false when the loop budget ended the loop early.
+bool shade(inout T accum, vec3 origin, vec3 ng, Rng rng, Guide guide, inout vec4 hemisphere,
+           inout float squares) {
         // One iteration more than the samples, which only notes that the loop got there:
         // a loop budget spent during any sample's tracing ends this loop before it.
         bool completed = false;
@@ -312,16 +325,28 @@ bool shade(inout T accum, vec3 origin, vec3 ng, Rng rng) {
 #if ENVIRONMENT_NEE
             float pdf;
             if (environment_sample(origin, ng, rng, dir, value, pdf)) {
-                add_sample(accum, value * (mis_weight(pdf, primary_hemisphere_pdf(dir, ng))
+                add_sample(accum, value * (mis_weight(pdf, primary_hemisphere_pdf(dir, ng, guide))
                                            / pdf), dir);
             }
 #endif
 #if HEMISPHERE_RAYS
-            dir = sample_cosine(ng, vec2(rng_next(rng), rng_next(rng)));
-            float cos_theta = dot(dir, ng);
-            if (cos_theta > 1e-6) {
-                add_sample(accum, incident_radiance(origin, dir, primary_hemisphere_pdf(dir, ng),
-                                                    rng) * (PI / cos_theta), dir);
+            vec3 u = vec3(rng_next(rng), rng_next(rng), 0.0);
+#if SAMPLING == SAMPLING_GUIDED
+            u.z = rng_next(rng);  // the mixture's component
+#endif
+            dir = primary_hemisphere_direction(ng, guide, u);
+            // Below the horizon (the lobe may go there) the sample is a zero, counted.
+            if (dot(dir, ng) > 1e-6) {
+                float pdf_dir = primary_hemisphere_pdf(dir, ng, guide);
+                value = incident_radiance(origin, dir, pdf_dir, rng) * (1.0 / pdf_dir);
+                add_sample(accum, value, dir);
+                // The guide's weight: luma(L cos / pdf), the irradiance's integrand, bounded
+                // (at most pi L / (1 - lobe)) where T's L / pdf is not (ALGORITHM.md 6).
+                float y = dot(LUMA_WEIGHTS, value) * dot(dir, ng) * u_exposure;
+                if (!isnan(y) && !isinf(y)) {
+                    hemisphere += vec4(dir * y, y);
+                    squares += y * y;
+                }
             }
 #endif
         }
@@ -333,12 +358,48 @@ bool shade(inout T accum, vec3 origin, vec3 ng, Rng rng) {
 // one pixel every frame, so that no pixel is the gradient pixel on two consecutive frames
 // (on a static camera the pixel whose last-frame random numbers are reused always used its
 // own).
-bool gradient_pixel(ivec2 pixel) {
+bool gradient_pixel(ivec2 pixel, uint frame) {
     uvec2 stratum = uvec2(pixel / GRADIENT_STRATUM);
     uint pick = (pcg_hash(stratum.x ^ pcg_hash(stratum.y ^ pcg_hash(u_seed ^ 0x9e3779b9u)))
-                 + u_frame) % uint(GRADIENT_STRATUM * GRADIENT_STRATUM);
+                 + frame) % uint(GRADIENT_STRATUM * GRADIENT_STRATUM);
     ivec2 within = pixel - ivec2(stratum) * GRADIENT_STRATUM;
     return uint(within.y * GRADIENT_STRATUM + within.x) == pick;
+}
+#endif
+
+#if SAMPLING == SAMPLING_GUIDED
+// Last frame's guide around the pixel q this one reprojects to (nearest): q's own mean and
+// frames (frames = 0 where there is none: first frame, off-screen, disocclusion, a point that
+// moved further than u_guide_distance), which this frame's samples extend; and the 3x3
+// around q pooled, each tap weighted by its frames, which the lobe is fitted to (nine times
+// the samples: a mean of few samples has a mean resultant length near 1 whatever the light).
+// own_moment, pooled_moment and pooled_frames likewise for y^2.
+void guide_history_at(ivec2 pixel, vec3 position, out vec4 own, out float own_moment,
+                      out float own_frames, out vec4 pooled, out float pooled_moment,
+                      out float pooled_frames) {
+    own = pooled = vec4(0.0);
+    own_moment = own_frames = pooled_moment = pooled_frames = 0.0;
+    if (u_guide_reset) return;
+    ivec2 q = ivec2(floor(vec2(pixel) + 0.5 + texelFetch(gb_motion, pixel, 0).xy));
+    for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+            ivec2 tap = q + ivec2(dx, dy);
+            if (any(lessThan(tap, ivec2(0))) || any(greaterThanEqual(tap, imageSize(out_v_I))))
+                continue;
+            vec4 surface = texelFetch(guide_surface_history, tap, 0);
+            if (!(surface.w > 0.0) || distance(surface.xyz, position) > u_guide_distance)
+                continue;
+            vec4 mean = texelFetch(guide_history, tap, 0);
+            float moment = texelFetch(guide_moment_history, tap, 0).x;
+            pooled += mean * surface.w;
+            pooled_moment += moment * surface.w;
+            pooled_frames += surface.w;
+            if (dx == 0 && dy == 0) {
+                own = mean;
+                own_moment = moment;
+                own_frames = surface.w;
+            }
+        }
 }
 #endif
 
@@ -351,6 +412,12 @@ void main() {
     if (u_sample_begin > 0u) accum = load_partial(pixel);
 #endif
     bool completed = true;
+    vec4 hemisphere = vec4(0.0);  // this dispatch's hemisphere samples, summed
+    float squares = 0.0;
+#if SAMPLING == SAMPLING_GUIDED
+    vec4 guide_mean = vec4(0.0);
+    float guide_moment = 0.0, guide_frames = 0.0;
+#endif
 #if GRADIENT_SAMPLES
     float reshaded = -1.0;
     bool gradient = false;
@@ -367,12 +434,32 @@ void main() {
         // to what that pixel stored last frame is then the change of the scene, not noise.
         // These are also its samples this frame (as in A-SVGF): no second shading.
         ivec2 previous = ivec2(floor(vec2(pixel) + 0.5 + texelFetch(gb_motion, pixel, 0).xy));
-        gradient = u_sample_begin == 0u && u_frame > 0u && gradient_pixel(pixel)
+        gradient = u_sample_begin == 0u && u_frame > 0u && gradient_pixel(pixel, u_frame)
                    && all(greaterThanEqual(previous, ivec2(0)))
                    && all(lessThan(previous, imageSize(out_v_I)));
         if (gradient) rng = rng_init(uvec2(previous), u_frame - 1u, u_seed);
 #endif
-        completed = shade(accum, origin, ng, rng);
+        Guide guide = NO_GUIDE;
+#if SAMPLING == SAMPLING_GUIDED
+        vec4 pooled;
+        float pooled_moment, pooled_frames;
+        guide_history_at(pixel, position.xyz, guide_mean, guide_moment, guide_frames, pooled,
+                         pooled_moment, pooled_frames);
+        // A gradient pixel's directions are those of last frame's pixel only where both
+        // used the same strategy: this frame's gradient pixels, and the pixels that are
+        // next frame's on a still camera, take the first dispatch's samples unguided.
+#if GRADIENT_SAMPLES
+        bool unguided = u_sample_begin == 0u
+                        && (gradient || gradient_pixel(pixel, u_frame + 1u));
+#else
+        bool unguided = false;
+#endif
+        // (the pooled sums as means, of frames x u_guide_samples samples)
+        if (!unguided && pooled_frames > 0.0)
+            guide = guide_from_mean(pooled / pooled_frames, pooled_moment / pooled_frames,
+                                    pooled_frames * u_guide_samples);
+#endif
+        completed = shade(accum, origin, ng, rng, guide, hemisphere, squares);
 #if GRADIENT_SAMPLES
         if (gradient) reshaded = signal_luma(accum, ng) * float(SPP) / float(u_sample_count);
 #endif
@@ -384,6 +471,18 @@ void main() {
                                      : 0.0;
         imageStore(out_gradient_luma, pixel, vec4(own, reshaded, position.w,
                                                   gradient ? 1.0 : 0.0));
+    }
+#endif
+#if SAMPLING == SAMPLING_GUIDED
+    if (u_sample_begin == 0u) {  // the first dispatch's samples update the guide
+        float frames = position.w > 0.0 ? min(guide_frames + 1.0, SAMPLING_GUIDE_FRAMES) : 0.0;
+        float blend = frames > 0.0 ? 1.0 / frames : 0.0;
+        imageStore(out_guide, pixel, frames > 0.0 ? mix(guide_mean, hemisphere
+                                                        / float(u_sample_count), blend)
+                                                  : vec4(0.0));
+        imageStore(out_guide_moment, pixel, vec4(frames > 0.0 ? mix(guide_moment, squares
+                                                 / float(u_sample_count), blend) : 0.0));
+        imageStore(out_guide_surface, pixel, vec4(position.xyz, frames));
     }
 #endif
     if (ray_count > 0u) atomicAdd(rays_traced, ray_count);
