@@ -408,3 +408,20 @@ def test_importance_sampling_converges_to_the_hemisphere_rays_image(ctx) -> None
                               **one)["irradiance"][..., 1] for seed in (3, 4))
         noise[sampling] = float(np.std((a - b)[mesh >= 0]))
     assert noise["mis"] < 0.5 * noise["hemisphere"], noise
+
+
+@pytest.mark.parametrize("sampling", ["uniform", "guided"])
+def test_importance_sampling_with_other_hemisphere_strategies_converges(ctx, sampling) -> None:
+    """The MIS weights use the full pdf of whichever strategy --sampling selects (for guided,
+    the mixture of its lobe and cosine): with uniform or guided hemisphere rays the image is
+    still the cosine rays' alone (tests/data/scenes/environment.toml)."""
+    settings = {"accumulate": True, "jitter": False, "frames": 48, "spp": 4}
+    mis = render_layers(ctx, TEST_SCENE, environment_sampling="mis", sampling=sampling,
+                        seed=5, **settings)
+    cosine = render_layers(ctx, TEST_SCENE, environment_sampling="hemisphere", seed=6,
+                           **settings)
+    mesh = mis["mesh_id"][..., 0]
+    for surface in (0, 1):  # the plane, the sphere
+        region = mesh == surface
+        _converged_difference(mis["irradiance"][region][:, 1],
+                              cosine["irradiance"][region][:, 1], 0.01)
