@@ -120,6 +120,11 @@ class RenderSettings:
                                          "valid tap of largest bilinear weight, or the "
                                          "bilinear mix (SVGF's)",
                                          choices=("nearest", "bilinear"))
+    history_resampling: str = _setting("bilinear", "the reprojected history's filter: the "
+                                       "2x2 bilinear taps, or the 4x4 Catmull-Rom taps "
+                                       "clamped to the bilinear taps' range where all pass "
+                                       "the reprojection tests (sharper under motion)",
+                                       choices=("bilinear", "catmull_rom"))
     history_clamp: float = _setting(0.0, "history rectification: the reprojected history's "
                                     "linear luma clamped to the current 3x3 mean +- this "
                                     "many standard deviations (0: off)", bounds=NON_NEGATIVE)

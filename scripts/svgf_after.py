@@ -21,13 +21,17 @@ measures the "before"). ~2 minutes on 2 shared cores with the truths cached.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 from pathlib import Path
 
+import numpy as np
+
 from app.gl.context import create_context
 from app.metrics import rel_mse
+from app.renderer import Renderer
 from app.scene import load_scene
-from scripts.denoiser_stages import atrous_chain, regions, render, score, truth
+from scripts.denoiser_stages import OUT_CACHE, atrous_chain, regions, render, score, truth
 
 CONFIGS = (("t", "hemisphere_ring"), ("rgb", "hemisphere_ring"))
 
@@ -41,12 +45,34 @@ def _value(text: str):
     return text
 
 
-def measure(ctx, name: str, frames: int, moving: bool, size: int, changes: dict) -> dict:
+def box_truth(ctx, name: str, scene, time: float, size: int, frames: int, spp: int
+              ) -> np.ndarray:
+    """The rgb fp32 accumulation with pixel-area sampling (jitter on: each pixel's
+    box-filtered mean), cached next to the pixel-centre truths."""
+    path = OUT_CACHE / f"truth_box_{name}_{size}_{frames}x{spp}.npz"
+    if path.exists():
+        return np.load(path)["final"]
+    r = Renderer(ctx, scene, dataclasses.replace(
+        scene.settings, width=size, height=size, spp=spp, precision="fp32", encoding="rgb",
+        seed=101), accumulate=True, jitter=True)
+    try:
+        r.run(frames, time=time)
+        final = r.project_signal(r.t_source)
+    finally:
+        r.release()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(path, final=final)
+    return final
+
+
+def measure(ctx, name: str, frames: int, moving: bool, size: int, changes: dict,
+            box: bool = False) -> dict:
     scene = load_scene(f"assets/scenes/{name}.toml")
     time = 15 / scene.settings.fps
     tr = truth(ctx, name, scene, time, size, 128, 4)
     t_rgb = 0.5 * (tr["half_a"] + tr["half_b"])
     cov = tr["covered"]
+    t_box = box_truth(ctx, name, scene, time, size, 256, 4) if box else None
     out = {}
     for encoding, projection in CONFIGS:
         fr = render(ctx, scene, frames, None if moving else time, width=size, height=size,
@@ -61,6 +87,13 @@ def measure(ctx, name: str, frames: int, moving: bool, size: int, changes: dict)
         for i, img in enumerate(chain):
             rows[f"step {i}"] = score(img, t_rgb, masks)
         rows["final (gpu)"] = score(fr.stage["final"], t_rgb, masks)
+        if t_box is not None:  # the same regions (the pixel-centre truth's)
+            rows["box truth"] = {
+                stage: score(image, t_box, masks)
+                for stage, image in (("noisy", fr.stage["T_noisy"]),
+                                     ("temporal", fr.stage["T_temporal"]),
+                                     ("final", fr.stage["final"]),
+                                     ("pixel-centre truth", t_rgb))}
         if chain:
             rows["numpy vs gpu final (relMSE)"] = rel_mse(chain[-1][cov],
                                                           fr.stage["final"][cov])
@@ -73,6 +106,9 @@ def measure(ctx, name: str, frames: int, moving: bool, size: int, changes: dict)
         print(name, frames, encoding, json.dumps(
             {k: (v["all"] if isinstance(v, dict) and "all" in v else v)
              for k, v in rows.items()}, default=float), flush=True)
+        if t_box is not None:
+            print("  against the box-filtered truth:", json.dumps(
+                {k: v["all"] for k, v in rows["box truth"].items()}, default=float))
     return out
 
 
@@ -82,6 +118,8 @@ def main() -> None:
     parser.add_argument("--out", type=Path)
     parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
     parser.add_argument("--only", choices=("animated", "sponza"))
+    parser.add_argument("--box-truth", action="store_true",
+                        help="also score against a box-filtered (pixel-area) truth")
     args = parser.parse_args()
     changes = {k: _value(v) for k, v in (s.split("=", 1) for s in args.set)}
     ctx = create_context("auto")
@@ -90,7 +128,8 @@ def main() -> None:
     for name, frames, moving in runs:
         if args.only and name != args.only:
             continue
-        result[f"{name}/{frames}"] = measure(ctx, name, frames, moving, args.size, changes)
+        result[f"{name}/{frames}"] = measure(ctx, name, frames, moving, args.size, changes,
+                                                 args.box_truth)
     if "sponza/16" in result and "sponza/64" in result:
         result["sponza 64 / 16 final"] = {
             c: result["sponza/64"][c]["final (gpu)"]["all"]

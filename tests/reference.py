@@ -65,16 +65,52 @@ def _neighbours(luma: np.ndarray, linear: np.ndarray, mesh: np.ndarray, x: int,
             [float(linear[y + dy, x + dx]) for dx, dy in taps])
 
 
+def catmull_rom_weights(f: float) -> np.ndarray:
+    """include/history_resample.glsl: the weights of the taps at -1, 0, 1, 2 around f."""
+    return np.array([-0.5 * f ** 3 + f ** 2 - 0.5 * f, 1.5 * f ** 3 - 2.5 * f ** 2 + 1.0,
+                     -1.5 * f ** 3 + 2.0 * f ** 2 + 0.5 * f, 0.5 * f ** 3 - 0.5 * f ** 2])
+
+
+def _catmull_rom_history(prev: dict[str, np.ndarray], corner: np.ndarray, f: np.ndarray,
+                         valid) -> tuple[np.ndarray, np.ndarray] | None:
+    """The temporal pass's catmull_rom_history: the 4x4 taps' blend clamped to the range of
+    the bilinear taps and |v| <= Y (t), or None where a tap of non-zero weight is invalid."""
+    wx, wy = catmull_rom_weights(float(f[0])), catmull_rom_weights(float(f[1]))
+    v, c, inner = np.zeros(4), np.zeros(2), []
+    for j in range(4):
+        for i in range(4):
+            weight = wx[i] * wy[j]
+            if weight == 0:
+                continue
+            q = (corner[0] + i - 1, corner[1] + j - 1)
+            if not valid(q):
+                return None
+            v = v + weight * prev["v_I"][q[1], q[0]]
+            c = c + weight * prev["CoCg"][q[1], q[0]]
+            if i in (1, 2) and j in (1, 2):
+                inner.append(q)
+    taps_v = np.array([prev["v_I"][q[1], q[0]] for q in inner])
+    taps_c = np.array([prev["CoCg"][q[1], q[0]] for q in inner])
+    v = np.clip(v, taps_v.min(0), taps_v.max(0))
+    c = np.clip(c, taps_c.min(0), taps_c.max(0))
+    length = np.linalg.norm(v[:3])
+    if length > v[3]:
+        v[:3] *= max(v[3], 0.0) / length
+    return v, c
+
+
 def temporal_accumulate(cur: dict[str, np.ndarray], prev: dict[str, np.ndarray],
                         alpha: float, alpha_moments: float, encoding: str = "t",
                         projection: str = DEFAULT_PROJECTION, reset: bool = False,
                         history_clamp: float = 0.0, firefly_clamp: float = 0.0,
-                        moments_nearest: bool = True) -> dict[str, np.ndarray]:
+                        moments_nearest: bool = True,
+                        catmull_rom: bool = False) -> dict[str, np.ndarray]:
     """cur: T_noisy v_I/CoCg, linear_depth, normal_geometric, position, motion;
     prev: T_history v_I/CoCg, moments, history_length and the previous G-buffer.
     history_clamp: the history's linear luma clamped to the current 3x3's mean +- k sigma;
     firefly_clamp: the sample's luma to c x max(history luma, 8-neighbour mean);
-    moments_nearest: the moments of the valid bilinear tap of largest weight."""
+    moments_nearest: the moments of the valid bilinear tap of largest weight;
+    catmull_rom: the history (not the moments) through the 4x4 Catmull-Rom taps (t only)."""
     h, w = cur["v_I"].shape[:2]
     out_v, out_c = cur["v_I"].copy(), cur["CoCg"].copy()
     ng = cur["normal_geometric"][..., :3]
@@ -114,6 +150,11 @@ def temporal_accumulate(cur: dict[str, np.ndarray], prev: dict[str, np.ndarray],
             n = min(float(gather("history_length")[0]) + 1.0, MAX_HISTORY)
             a, am = max(1.0 / n, alpha), max(1.0 / n, alpha_moments)
             hv, hc = gather("v_I"), gather("CoCg")
+            sharp = (_catmull_rom_history(prev, corner, f,
+                                          lambda q, args=args: _valid(q, (w, h), *args))
+                     if catmull_rom and bilinear else None)
+            if sharp is not None:
+                hv, hc = sharp
             sv, sc, sl = cur["v_I"][y, x], cur["CoCg"][y, x], float(luma[y, x])
             near, near_linear = _neighbours(luma, linear, cur["position"][..., 3], x, y)
             if history_clamp > 0:

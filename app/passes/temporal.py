@@ -59,7 +59,8 @@ class TemporalPass(Pass):
         self._uniforms = {"u_alpha": settings.alpha, "u_alpha_moments": settings.alpha_moments,
                           "u_history_clamp": settings.history_clamp,
                           "u_firefly_clamp": settings.firefly_clamp,
-                          "u_moments_nearest": settings.moments_reprojection == "nearest"}
+                          "u_moments_nearest": settings.moments_reprojection == "nearest",
+                          "u_catmull_rom": settings.history_resampling == "catmull_rom"}
         self._reset = True
 
     def begin_frame(self, pool: TexturePool, reset: bool) -> None:

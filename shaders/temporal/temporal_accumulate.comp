@@ -11,10 +11,13 @@
 // The moments come from the valid tap of largest bilinear weight (u_moments_nearest): a
 // bilinear mix of moments across a lighting edge is variance w (1 - w) (l_a - l_b)^2 that
 // no sample has, and it opens the a-trous luminance stop along the edge (docs/denoiser.md).
+// u_catmull_rom: the history itself through the 4x4 Catmull-Rom taps where they all pass
+// the tests (include/history_resample.glsl); the moments and the length stay bilinear.
 layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 #include "include/t_storage.glsl"
 #include "include/signal_io.glsl"
 #include "include/rectify.glsl"
+#include "include/history_resample.glsl"
 
 uniform sampler2D current_v_I;
 uniform sampler2D current_CoCg;
@@ -43,6 +46,7 @@ uniform bool u_reset;          // camera cut or resize: every pixel starts over
 uniform float u_history_clamp; // k of mean +- k sigma (0: off)
 uniform float u_firefly_clamp; // c of the sample's luma <= c x reference (0: off)
 uniform bool u_moments_nearest;
+uniform bool u_catmull_rom;
 #if ADAPTIVE_ALPHA
 // A-SVGF (app/passes/gradient.py): per GRADIENT_STRATUM^2 stratum, the blend floor from the
 // temporal gradient, in [ASVGF_ALPHA_MIN, 1]; -1 where it has no sample (then u_alpha).
@@ -58,6 +62,30 @@ bool history_valid(ivec2 q, float depth, float depth_derivative, vec3 normal, fl
     // Depth within a tolerance scaled by the depth derivative (Falcor: 10 derivatives).
     if (abs(depth - previous_depth) > 10.0 * (depth_derivative + 1e-2 * depth)) return false;
     return dot(normal, texelFetch(previous_normal_geometric, q, 0).xyz) > 0.9;
+}
+
+// The history at the bilinear footprint's corner + f through the Catmull-Rom taps; false
+// (and the bilinear history stays) where a tap of non-zero weight fails history_valid.
+bool catmull_rom_history(ivec2 corner, vec2 f, vec2 depth, vec3 normal, float mesh,
+                         out T sharp) {
+    vec4 wx = catmull_rom_weights(f.x), wy = catmull_rom_weights(f.y);
+    sharp = init_T();
+    T low = T(vec4(3.4e38), vec2(3.4e38)), high = T(vec4(-3.4e38), vec2(-3.4e38));
+    for (int j = 0; j < 4; ++j)
+        for (int i = 0; i < 4; ++i) {
+            float w = wx[i] * wy[j];
+            if (w == 0.0) continue;
+            ivec2 q = corner + ivec2(i - 1, j - 1);
+            if (!history_valid(q, depth.x, depth.y, normal, mesh)) return false;
+            T tap = fetch_signal(history_v_I, history_CoCg, q);
+            accumulate_T(sharp, tap, w);
+            if (i == 1 || i == 2) if (j == 1 || j == 2) {  // a bilinear tap
+                low = T(min(low.v_I, tap.v_I), min(low.CoCg, tap.CoCg));
+                high = T(max(high.v_I, tap.v_I), max(high.CoCg, tap.CoCg));
+            }
+        }
+    sharp = clamp_to_taps(sharp, low, high);
+    return true;
 }
 
 void main() {
@@ -110,6 +138,10 @@ void main() {
             length_sum += w * texelFetch(history_length_in, q, 0).x;
             weight_sum += w;
         }
+        T sharp;
+        if (u_catmull_rom && weight_sum >= 1e-3
+            && catmull_rom_history(corner, f, depth, ng, mesh, sharp))
+            history = scaleT(sharp, weight_sum);  // normalised again below
         if (weight_sum < 1e-3) {  // no bilinear tap fits: search the 3x3 around it
             ivec2 nearest = ivec2(floor(previous));
             history = init_T(); moments = vec2(0.0); length_sum = weight_sum = 0.0;

@@ -90,6 +90,23 @@ def test_temporal_blend_matches_numpy(ctx, reset: bool, history_clamp: float,
         np.testing.assert_allclose(gpu[key], ref[key], rtol=1e-5, atol=1e-5, err_msg=key)
 
 
+def test_catmull_rom_history_matches_numpy(ctx) -> None:
+    """history_resampling = catmull_rom (include/history_resample.glsl): the 4x4 taps where
+    all pass the tests, else bilinear; clamped to the bilinear taps' range with |v| <= Y."""
+    current, previous = _scene_images(np.random.default_rng(3))
+    gpu = _run(ctx, current, previous, alpha=0.2, alpha_moments=0.3,
+               history_resampling="catmull_rom")
+    ref = reference.temporal_accumulate(current, previous, 0.2, 0.3, catmull_rom=True)
+    plain = reference.temporal_accumulate(current, previous, 0.2, 0.3)
+    changed = np.abs(plain["v_I"] - ref["v_I"]).max(-1) > 1e-3
+    assert changed.sum() >= 4, "the Catmull-Rom path must act on this data"
+    assert (~changed).sum() >= 10, "and fall back to bilinear near invalid taps"
+    for key in ("v_I", "CoCg", "moments", "history_length"):
+        np.testing.assert_allclose(gpu[key], ref[key], rtol=1e-5, atol=1e-5, err_msg=key)
+    assert (np.linalg.norm(gpu["v_I"][..., :3], axis=-1) <= gpu["v_I"][..., 3] * (1 + 1e-6)
+            + 1e-7).all()
+
+
 def test_disocclusion_restarts_history(ctx) -> None:
     current, previous = _scene_images(np.random.default_rng(2))
     gpu = _run(ctx, current, previous)
