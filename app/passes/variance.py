@@ -43,11 +43,13 @@ class VariancePass(Pass):
         gbuffer = {"linear_depth": "rg32f", "normal_geometric": "rgba16f", "position": "rgba32f"}
         self.declare_reads(
             {"temporal_v_I": f"{source}.v_I", "moments_in": "moments",
-             "history_length_in": "history_length", **{f"gb_{name}": name for name in gbuffer}},
+             "history_length_in": "history_length", "gb_motion": "motion",
+             **{f"gb_{name}": name for name in gbuffer}},
             {**signal_inputs(source, enc, prec), "moments": "rg32f",
-             "history_length": "r32f", **gbuffer})
+             "history_length": "r32f", "motion": "rg16f", **gbuffer})
         self._uniforms = {"u_sigma_n": settings.sigma_n, "u_sigma_z": settings.sigma_z,
-                          "u_alpha": settings.alpha}
+                          "u_alpha": settings.alpha,
+                          "u_motion_scale": settings.variance_motion_scale}
 
     def run(self, pool: TexturePool, frame: FrameState) -> None:
         set_uniforms(self.shader, self._uniforms, self.compiled_out)

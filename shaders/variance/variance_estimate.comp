@@ -8,6 +8,10 @@
 // whose variance is lower. VARIANCE_SCALE_MEAN scales the estimate to that of the blend
 // (issue 12, docs/denoiser.md): for n frames of i.i.d. samples the running mean's 1/n, and
 // once the blend's floor alpha is reached, the exponential average's alpha / (2 - alpha).
+// u_motion_scale: where the pixel moved, its history was resampled at a sub-pixel shift, so
+// the moments also hold the spread of the signal over the pixel (w (1 - w) (l_lit -
+// l_shadow)^2 at a moving shadow's edge): noise-free input still has it and the a-trous
+// then blurs the edge (docs/denoiser.md, "Motion (this session)").
 layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 #include "include/t_storage.glsl"
 #include "include/signal_io.glsl"
@@ -20,11 +24,13 @@ uniform sampler2D history_length_in;
 uniform sampler2D gb_linear_depth;
 uniform sampler2D gb_normal_geometric;
 uniform sampler2D gb_position;
+uniform sampler2D gb_motion;
 layout(r32f) writeonly uniform image2D out_variance;
 
 uniform float u_sigma_n;
 uniform float u_sigma_z;
 uniform float u_alpha;  // the temporal blend's floor (the signal's, not the moments')
+uniform float u_motion_scale;
 
 // The blended mean's variance per unit of one sample's variance, after n frames.
 float blend_variance_factor(float n) {
@@ -91,6 +97,8 @@ void main() {
 #if VARIANCE_SCALE == VARIANCE_SCALE_MEAN
         variance *= blend_variance_factor(texelFetch(history_length_in, pixel, 0).x);
 #endif
+        vec2 motion = texelFetch(gb_motion, pixel, 0).xy;
+        if (dot(motion, motion) > 1e-6) variance *= u_motion_scale;
     }
     imageStore(out_variance, pixel, vec4(isnan(variance) || isinf(variance) ? 0.0 : variance));
 }

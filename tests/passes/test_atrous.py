@@ -88,9 +88,9 @@ def test_document_variance_pass_matches_numpy(ctx) -> None:
                             variance_scale="sample")
     variance = VariancePass(ctx, ProgramCache(ctx), s)
     pool = harness.allocate(ctx, SIZE, variance)
-    # The document's estimate of one sample reads only v_I and the mesh id (the pass
-    # declares no more; scaled to the blend's, it reads the history length too).
-    assert set(variance.inputs) == {"T_temporal.v_I", "position"}
+    # The document's estimate of one sample reads only v_I, the mesh id and the motion (for
+    # variance_motion_scale); scaled to the blend's, it reads the history length too.
+    assert set(variance.inputs) == {"T_temporal.v_I", "position", "motion"}
     harness.run(pool, variance, {"T_temporal.v_I": v_I, "position": gbuffer["position"]})
     expected = np.where(gbuffer["position"][..., 3] > 0, tmath.variance_estimate(v_I), 0)
     np.testing.assert_allclose(harness.read(pool, "variance")[..., 0], expected, rtol=1e-5,
@@ -125,3 +125,34 @@ def test_moment_variance_uses_temporal_moments_once_history_is_long(
     np.testing.assert_allclose(harness.read(pool, "variance")[..., 0], expected, rtol=1e-4,
                                atol=1e-6)
     pool.release()
+
+
+@pytest.mark.parametrize("variance_source", ["moments", "t"])
+def test_variance_is_scaled_where_the_pixel_moved(ctx, variance_source: str) -> None:
+    """variance_motion_scale: the estimate times the scale where the motion vector is not
+    zero (a sub-pixel reprojection), as it was elsewhere."""
+    rng = np.random.default_rng(9)
+    gbuffer = _gbuffer(rng)
+    v_I, CoCg = _signal(rng)
+    m1 = rng.uniform(0.5, 1.0, SIZE[::-1])
+    moments = np.stack([m1, m1 ** 2 + rng.uniform(0.0, 0.3, m1.shape)], -1)
+    motion = np.zeros((*SIZE[::-1], 2))
+    motion[:, : SIZE[0] // 2] = [0.25, -0.125]  # exact in rg16f
+    inputs = {"T_temporal.v_I": v_I, "moments": moments,
+              "history_length": np.full((*SIZE[::-1], 1), 8.0), **gbuffer}
+    out = []
+    for scale, frame_motion in ((1.0, motion), (0.3, motion), (0.3, 0.0 * motion)):
+        s = dataclasses.replace(RenderSettings(), precision="fp32", variance=variance_source,
+                                variance_motion_scale=scale)
+        variance = VariancePass(ctx, ProgramCache(ctx), s)
+        pool = harness.allocate(ctx, SIZE, variance)
+        harness.run(pool, variance, {**{k: inputs[k] for k in variance.inputs
+                                        if k != "motion"}, "motion": frame_motion})
+        out.append(harness.read(pool, "variance")[..., 0])
+        pool.release()
+    moved = np.zeros(SIZE[::-1], bool)
+    moved[:, : SIZE[0] // 2] = True
+    assert (out[0][moved] > 1e-3).sum() > 10
+    np.testing.assert_allclose(out[1][moved], 0.3 * out[0][moved], rtol=1e-5, atol=1e-7)
+    np.testing.assert_array_equal(out[1][~moved], out[0][~moved])
+    np.testing.assert_array_equal(out[2], out[0])
