@@ -107,6 +107,10 @@ class RenderSettings:
                                                                       low_open=True))
     alpha: float = _setting(0.2, "temporal blend floor for the signal, as in the SVGF paper",
                             bounds=Bounds(0.0, 1.0, low_open=True))
+    alpha_motion: float = _setting(0.0, "temporal blend floor where the pixel moved: its "
+                                   "history is resampled at a sub-pixel shift, which "
+                                   "spreads it over the pixel (0: alpha's)",
+                                   bounds=UNIT_INTERVAL)
     temporal: str = _setting("svgf", "temporal blend floor: svgf, the constant alpha; asvgf, "
                              "a per-pixel alpha from temporal gradients (A-SVGF, HPG 2018): "
                              "1/64 where nothing changes, up to 1 where the light changed",

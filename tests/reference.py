@@ -104,13 +104,15 @@ def temporal_accumulate(cur: dict[str, np.ndarray], prev: dict[str, np.ndarray],
                         projection: str = DEFAULT_PROJECTION, reset: bool = False,
                         history_clamp: float = 0.0, firefly_clamp: float = 0.0,
                         moments_nearest: bool = True,
-                        catmull_rom: bool = False) -> dict[str, np.ndarray]:
+                        catmull_rom: bool = False,
+                        alpha_motion: float = 0.0) -> dict[str, np.ndarray]:
     """cur: T_noisy v_I/CoCg, linear_depth, normal_geometric, position, motion;
     prev: T_history v_I/CoCg, moments, history_length and the previous G-buffer.
     history_clamp: the history's linear luma clamped to the current 3x3's mean +- k sigma;
     firefly_clamp: the sample's luma to c x max(history luma, 8-neighbour mean);
     moments_nearest: the moments of the valid bilinear tap of largest weight;
-    catmull_rom: the history (not the moments) through the 4x4 Catmull-Rom taps (t only)."""
+    catmull_rom: the history (not the moments) through the 4x4 Catmull-Rom taps (t only);
+    alpha_motion: the signal's blend floor where the motion vector is not zero."""
     h, w = cur["v_I"].shape[:2]
     out_v, out_c = cur["v_I"].copy(), cur["CoCg"].copy()
     ng = cur["normal_geometric"][..., :3]
@@ -148,7 +150,9 @@ def temporal_accumulate(cur: dict[str, np.ndarray], prev: dict[str, np.ndarray],
             def gather(name: str, taps=taps, total=total) -> np.ndarray:
                 return sum(wt * prev[name][q[1], q[0]] for q, wt in taps) / total
             n = min(float(gather("history_length")[0]) + 1.0, MAX_HISTORY)
-            a, am = max(1.0 / n, alpha), max(1.0 / n, alpha_moments)
+            moved = float(np.dot(cur["motion"][y, x, :2], cur["motion"][y, x, :2])) > 1e-6
+            a = max(1.0 / n, max(alpha, alpha_motion) if moved else alpha)
+            am = max(1.0 / n, alpha_moments)
             hv, hc = gather("v_I"), gather("CoCg")
             sharp = (_catmull_rom_history(prev, corner, f,
                                           lambda q, args=args: _valid(q, (w, h), *args))

@@ -57,6 +57,7 @@ class TemporalPass(Pass):
                                                         projection=settings.projection),
                                         "ADAPTIVE_ALPHA": int(adaptive)})
         self._uniforms = {"u_alpha": settings.alpha, "u_alpha_moments": settings.alpha_moments,
+                          "u_alpha_motion": settings.alpha_motion,
                           "u_history_clamp": settings.history_clamp,
                           "u_firefly_clamp": settings.firefly_clamp,
                           "u_moments_nearest": settings.moments_reprojection == "nearest",

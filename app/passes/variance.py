@@ -23,7 +23,7 @@ class VariancePass(Pass):
         "temporal_v_I": "VARIANCE_SOURCE == VARIANCE_SOURCE_MOMENTS",
         **dict.fromkeys(("u_sigma_n", "u_sigma_z", "moments_in", "gb_linear_depth",
                          "gb_normal_geometric"), "VARIANCE_SOURCE == VARIANCE_SOURCE_T"),
-        "u_alpha": "VARIANCE_SCALE == VARIANCE_SCALE_SAMPLE",
+        **dict.fromkeys(("u_alpha", "u_alpha_motion"), "VARIANCE_SCALE == VARIANCE_SCALE_SAMPLE"),
         "history_length_in": "VARIANCE_SOURCE == VARIANCE_SOURCE_T and "
                              "VARIANCE_SCALE == VARIANCE_SCALE_SAMPLE"}
 
@@ -48,7 +48,7 @@ class VariancePass(Pass):
             {**signal_inputs(source, enc, prec), "moments": "rg32f",
              "history_length": "r32f", "motion": "rg16f", **gbuffer})
         self._uniforms = {"u_sigma_n": settings.sigma_n, "u_sigma_z": settings.sigma_z,
-                          "u_alpha": settings.alpha,
+                          "u_alpha": settings.alpha, "u_alpha_motion": settings.alpha_motion,
                           "u_motion_scale": settings.variance_motion_scale}
 
     def run(self, pool: TexturePool, frame: FrameState) -> None:

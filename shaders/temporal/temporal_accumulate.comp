@@ -11,6 +11,8 @@
 // The moments come from the valid tap of largest bilinear weight (u_moments_nearest): a
 // bilinear mix of moments across a lighting edge is variance w (1 - w) (l_a - l_b)^2 that
 // no sample has, and it opens the a-trous luminance stop along the edge (docs/denoiser.md).
+// u_alpha_motion: the blend floor where the pixel moved (a history resampled at sub-pixel
+// shifts every frame stands for the light around the pixel, not at its centre).
 // u_catmull_rom: the history itself through the 4x4 Catmull-Rom taps where they all pass
 // the tests (include/history_resample.glsl); the moments and the length stay bilinear.
 layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
@@ -42,6 +44,7 @@ layout(r32f) writeonly uniform image2D out_history_length;
 
 uniform float u_alpha;
 uniform float u_alpha_moments;
+uniform float u_alpha_motion;
 uniform bool u_reset;          // camera cut or resize: every pixel starts over
 uniform float u_history_clamp; // k of mean +- k sigma (0: off)
 uniform float u_firefly_clamp; // c of the sample's luma <= c x reference (0: off)
@@ -190,6 +193,8 @@ void main() {
             history_length = min(history_length, 1.0 / adaptive);
         }
 #endif
+        vec2 motion = texelFetch(gb_motion, pixel, 0).xy;
+        if (dot(motion, motion) > 1e-6) alpha_floor = max(alpha_floor, u_alpha_motion);
         float alpha = max(1.0 / history_length, alpha_floor);
         float alpha_m = max(1.0 / history_length, u_alpha_moments);
         blended = mix_T(history, current, alpha);

@@ -31,12 +31,14 @@ uniform float u_sigma_n;
 uniform float u_sigma_z;
 uniform float u_alpha;  // the temporal blend's floor (the signal's, not the moments')
 uniform float u_motion_scale;
+uniform float u_alpha_motion;  // the temporal blend's floor where the pixel moved
 
 // The blended mean's variance per unit of one sample's variance, after n frames.
-float blend_variance_factor(float n) {
+float blend_variance_factor(float n, bool moved) {
 #if VARIANCE_SCALE == VARIANCE_SCALE_MEAN
     n = max(n, 1.0);
-    return 1.0 / n >= u_alpha ? 1.0 / n : u_alpha / (2.0 - u_alpha);
+    float alpha = moved ? max(u_alpha, u_alpha_motion) : u_alpha;
+    return 1.0 / n >= alpha ? 1.0 / n : alpha / (2.0 - alpha);
 #elif VARIANCE_SCALE == VARIANCE_SCALE_SAMPLE
     return 1.0;
 #else
@@ -94,11 +96,12 @@ void main() {
 #else
 #error unknown VARIANCE_SOURCE (app/shared.py ENUMS names the values)
 #endif
-#if VARIANCE_SCALE == VARIANCE_SCALE_MEAN
-        variance *= blend_variance_factor(texelFetch(history_length_in, pixel, 0).x);
-#endif
         vec2 motion = texelFetch(gb_motion, pixel, 0).xy;
-        if (dot(motion, motion) > 1e-6) variance *= u_motion_scale;
+        bool moved = dot(motion, motion) > 1e-6;
+#if VARIANCE_SCALE == VARIANCE_SCALE_MEAN
+        variance *= blend_variance_factor(texelFetch(history_length_in, pixel, 0).x, moved);
+#endif
+        if (moved) variance *= u_motion_scale;
     }
     imageStore(out_variance, pixel, vec4(isnan(variance) || isinf(variance) ? 0.0 : variance));
 }

@@ -156,3 +156,27 @@ def test_variance_is_scaled_where_the_pixel_moved(ctx, variance_source: str) -> 
     np.testing.assert_allclose(out[1][moved], 0.3 * out[0][moved], rtol=1e-5, atol=1e-7)
     np.testing.assert_array_equal(out[1][~moved], out[0][~moved])
     np.testing.assert_array_equal(out[2], out[0])
+
+
+def test_moment_variance_of_the_mean_uses_alpha_motion_where_the_pixel_moved(ctx) -> None:
+    """variance_scale = mean: a moving pixel's blend floor is alpha_motion, so its mean's
+    variance is alpha_motion / (2 - alpha_motion) of one sample's once the history is long."""
+    rng = np.random.default_rng(10)
+    gbuffer = _gbuffer(rng)
+    m1 = rng.uniform(0.5, 1.0, SIZE[::-1])
+    moments = np.stack([m1, m1 ** 2 + rng.uniform(0.0, 0.3, m1.shape)], -1)
+    motion = np.zeros((*SIZE[::-1], 2))
+    motion[:, : SIZE[0] // 2] = [0.25, -0.125]
+    s = dataclasses.replace(RenderSettings(), precision="fp32", variance="moments",
+                            variance_scale="mean", alpha=0.2, alpha_motion=0.6,
+                            variance_motion_scale=1.0)
+    variance = VariancePass(ctx, ProgramCache(ctx), s)
+    pool = harness.allocate(ctx, SIZE, variance)
+    harness.run(pool, variance, {"moments": moments, "motion": motion,
+                                 "history_length": np.full((*SIZE[::-1], 1), 8.0), **gbuffer})
+    factor = np.where(np.abs(motion).sum(-1) > 0, 0.6 / (2 - 0.6), 0.2 / (2 - 0.2))
+    expected = np.where(gbuffer["position"][..., 3] > 0,
+                        (moments[..., 1] - m1 ** 2) * factor, 0)
+    np.testing.assert_allclose(harness.read(pool, "variance")[..., 0], expected, rtol=1e-4,
+                               atol=1e-6)
+    pool.release()

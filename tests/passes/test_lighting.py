@@ -120,6 +120,7 @@ REACHES = {
     "history_clamp": (3.5, {("temporal", "u_history_clamp")}),
     "firefly_clamp": (17.0, {("temporal", "u_firefly_clamp")}),
     "alpha_moments": (0.5, {("temporal", "u_alpha_moments")}),
+    "alpha_motion": (0.5, {("temporal", "u_alpha_motion"), ("variance", "u_alpha_motion")}),
     "sigma_z": (2.0, {("variance", "u_sigma_z"), ("atrous", "u_sigma_z")}),
     "sigma_n": (64.0, {("variance", "u_sigma_n"), ("atrous", "u_sigma_n")}),
     "sigma_l": (8.0, {("atrous", "u_sigma_l")}),

@@ -107,6 +107,19 @@ def test_catmull_rom_history_matches_numpy(ctx) -> None:
             + 1e-7).all()
 
 
+def test_alpha_motion_is_the_floor_where_the_pixel_moved(ctx) -> None:
+    """alpha_motion: the blend floor of moving pixels only; a still pixel keeps alpha."""
+    current, previous = _scene_images(np.random.default_rng(4))
+    current["motion"][:, :4] = 0.0  # the left columns did not move
+    gpu = _run(ctx, current, previous, alpha=0.2, alpha_moments=0.3, alpha_motion=0.6)
+    ref = reference.temporal_accumulate(current, previous, 0.2, 0.3, alpha_motion=0.6)
+    plain = reference.temporal_accumulate(current, previous, 0.2, 0.3)
+    changed = np.abs(plain["v_I"] - ref["v_I"]).max(-1) > 1e-3
+    assert changed[:, 4:].sum() >= 10 and not changed[:, :4].any()
+    for key in ("v_I", "CoCg", "moments", "history_length"):
+        np.testing.assert_allclose(gpu[key], ref[key], rtol=1e-5, atol=1e-5, err_msg=key)
+
+
 def test_disocclusion_restarts_history(ctx) -> None:
     current, previous = _scene_images(np.random.default_rng(2))
     gpu = _run(ctx, current, previous)
