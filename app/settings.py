@@ -100,14 +100,14 @@ class RenderSettings:
     variance_scale: str = _setting("mean", "the a-trous luminance stop's variance: of the "
                                    "temporally blended mean (x 1/n, then x alpha/(2-alpha)) "
                                    "or of one sample (SVGF's)", choices=VARIANCE_SCALES)
-    variance_motion_scale: float = _setting(0.06, "the a-trous variance x this where the pixel "
+    variance_motion_scale: float = _setting(0.12, "the a-trous variance x this where the pixel "
                                             "moved: reprojected moments there hold the "
                                             "signal's spread over the pixel, not only noise "
                                             "(1: off)", bounds=Bounds(0.0, 1.0,
                                                                       low_open=True))
     alpha: float = _setting(0.2, "temporal blend floor for the signal, as in the SVGF paper",
                             bounds=Bounds(0.0, 1.0, low_open=True))
-    alpha_motion: float = _setting(0.0, "temporal blend floor where the pixel moved: its "
+    alpha_motion: float = _setting(0.7, "temporal blend floor where the pixel moved: its "
                                    "history is resampled at a sub-pixel shift, which "
                                    "spreads it over the pixel (0: alpha's)",
                                    bounds=UNIT_INTERVAL)

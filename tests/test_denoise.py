@@ -103,11 +103,12 @@ def test_camera_cut_resets_history(ctx) -> None:
 
 # The animated scene (camera orbiting, issue 12): 16 denoised frames at 64x64, scored at
 # frame 15 (t = 0.5 s) against an rgb fp32 accumulation at that time (2 x 64 frames x 4
-# spp). Measured (llvmpipe) noisy -> temporal -> denoised: t 0.153 -> 0.078 -> 0.108, rgb
-# 0.153 -> 0.078 -> 0.108 (0.70x); before issue 12's fixes the denoised image was 1.7x
-# WORSE than its noisy input (t 0.259, rgb 0.263; at 128x128 6.5x, docs/denoiser.md).
+# spp). Measured (llvmpipe) noisy -> temporal -> denoised: t 0.153 -> 0.084 -> 0.058, rgb
+# 0.153 -> 0.084 -> 0.058 (0.38x; alpha_motion and variance_motion_scale, docs/denoiser.md
+# "Motion (this session)"; without them 0.108, 0.70x); before issue 12's fixes the
+# denoised image was 1.7x WORSE than its noisy input (t 0.259, rgb 0.263).
 ANIMATED = {"width": 64, "height": 64}
-ANIMATED_MARGIN = 0.8  # the denoised relMSE must be below 0.8 x the noisy input's
+ANIMATED_MARGIN = 0.5  # the denoised relMSE must be below 0.5 x the noisy input's
 
 
 @pytest.fixture(scope="module")
