@@ -33,7 +33,7 @@ from app.renderer import Renderer
 from app.scene import load_scene
 from scripts.denoiser_stages import OUT_CACHE, atrous_chain, regions, render, score, truth
 
-CONFIGS = (("t", "hemisphere_ring"), ("rgb", "hemisphere_ring"))
+ENCODINGS = ("t", "rgb")  # each with the default projection, hemisphere_ring
 
 
 def _value(text: str):
@@ -66,7 +66,7 @@ def box_truth(ctx, name: str, scene, time: float, size: int, frames: int, spp: i
 
 
 def measure(ctx, name: str, frames: int, moving: bool, size: int, changes: dict,
-            box: bool = False) -> dict:
+            box: bool = False, encodings: tuple[str, ...] = ENCODINGS) -> dict:
     scene = load_scene(f"assets/scenes/{name}.toml")
     time = 15 / scene.settings.fps
     tr = truth(ctx, name, scene, time, size, 128, 4)
@@ -74,7 +74,8 @@ def measure(ctx, name: str, frames: int, moving: bool, size: int, changes: dict,
     cov = tr["covered"]
     t_box = box_truth(ctx, name, scene, time, size, 256, 4) if box else None
     out = {}
-    for encoding, projection in CONFIGS:
+    projection = "hemisphere_ring"
+    for encoding in encodings:
         fr = render(ctx, scene, frames, None if moving else time, width=size, height=size,
                     encoding=encoding, projection=projection, **changes)
         hist = fr.raw["history_length"][..., 0]
@@ -118,6 +119,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path)
     parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
     parser.add_argument("--only", choices=("animated", "sponza"))
+    parser.add_argument("--encodings", default=",".join(ENCODINGS))
     parser.add_argument("--box-truth", action="store_true",
                         help="also score against a box-filtered (pixel-area) truth")
     args = parser.parse_args()
@@ -129,7 +131,8 @@ def main() -> None:
         if args.only and name != args.only:
             continue
         result[f"{name}/{frames}"] = measure(ctx, name, frames, moving, args.size, changes,
-                                                 args.box_truth)
+                                                 args.box_truth,
+                                                 tuple(args.encodings.split(",")))
     if "sponza/16" in result and "sponza/64" in result:
         result["sponza 64 / 16 final"] = {
             c: result["sponza/64"][c]["final (gpu)"]["all"]
