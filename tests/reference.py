@@ -105,7 +105,8 @@ def temporal_accumulate(cur: dict[str, np.ndarray], prev: dict[str, np.ndarray],
                         history_clamp: float = 0.0, firefly_clamp: float = 0.0,
                         moments_nearest: bool = True,
                         catmull_rom: bool = False,
-                        alpha_motion: float = 0.0) -> dict[str, np.ndarray]:
+                        alpha_motion: float = default("alpha_motion")
+                        ) -> dict[str, np.ndarray]:
     """cur: T_noisy v_I/CoCg, linear_depth, normal_geometric, position, motion;
     prev: T_history v_I/CoCg, moments, history_length and the previous G-buffer.
     history_clamp: the history's linear luma clamped to the current 3x3's mean +- k sigma;

@@ -143,7 +143,7 @@ def test_variance_is_scaled_where_the_pixel_moved(ctx, variance_source: str) -> 
     out = []
     for scale, frame_motion in ((1.0, motion), (0.3, motion), (0.3, 0.0 * motion)):
         s = dataclasses.replace(RenderSettings(), precision="fp32", variance=variance_source,
-                                variance_motion_scale=scale)
+                                variance_motion_scale=scale, alpha_motion=0.0)
         variance = VariancePass(ctx, ProgramCache(ctx), s)
         pool = harness.allocate(ctx, SIZE, variance)
         harness.run(pool, variance, {**{k: inputs[k] for k in variance.inputs

@@ -113,7 +113,7 @@ def test_alpha_motion_is_the_floor_where_the_pixel_moved(ctx) -> None:
     current["motion"][:, :4] = 0.0  # the left columns did not move
     gpu = _run(ctx, current, previous, alpha=0.2, alpha_moments=0.3, alpha_motion=0.6)
     ref = reference.temporal_accumulate(current, previous, 0.2, 0.3, alpha_motion=0.6)
-    plain = reference.temporal_accumulate(current, previous, 0.2, 0.3)
+    plain = reference.temporal_accumulate(current, previous, 0.2, 0.3, alpha_motion=0.0)
     changed = np.abs(plain["v_I"] - ref["v_I"]).max(-1) > 1e-3
     assert changed[:, 4:].sum() >= 10 and not changed[:, :4].any()
     for key in ("v_I", "CoCg", "moments", "history_length"):
@@ -170,7 +170,9 @@ def test_reprojection_follows_a_known_camera_motion(ctx) -> None:
     ys, xs = np.mgrid[0:h, 0:w] + 0.5
     Y = 1e4
     history = np.stack([xs, ys, np.zeros_like(xs), np.full_like(xs, Y)], -1)
-    s = dataclasses.replace(RenderSettings(), precision="fp32", alpha=1e-3, alpha_moments=1e-3)
+    # (alpha_motion 0: the history alone, though every pixel moved)
+    s = dataclasses.replace(RenderSettings(), precision="fp32", alpha=1e-3, alpha_moments=1e-3,
+                            alpha_motion=0.0)
     temporal = TemporalPass(ctx, ProgramCache(ctx), s, "T_temporal")
     pool = harness.allocate(ctx, size, temporal)
     temporal.begin_frame(pool, reset=True)
