@@ -100,6 +100,10 @@ class RenderSettings:
     variance_scale: str = _setting("mean", "the a-trous luminance stop's variance: of the "
                                    "temporally blended mean (x 1/n, then x alpha/(2-alpha)) "
                                    "or of one sample (SVGF's)", choices=VARIANCE_SCALES)
+    variance_fallback_radius: int = _setting(1, "the moments' spatial estimate while the "
+                                             "history is shorter than 4 frames: a (2r + "
+                                             "1)^2 window (3: SVGF's 7x7)",
+                                             bounds=Bounds(1, 3))
     variance_motion_scale: float = _setting(0.12, "the a-trous variance x this where the pixel "
                                             "moved: reprojected moments there hold the "
                                             "signal's spread over the pixel, not only noise "

@@ -54,6 +54,7 @@ from app.paths import shipped_scene
 from app.renderer import Renderer
 from app.scene import load_scene
 from app.tmath import LUMA
+from scripts.svgf_after import setting_changes
 
 FRAMES = 48
 SWITCH = 24  # the quad light's radiance steps to 0 at t = 0.8 s
@@ -152,16 +153,21 @@ def main() -> None:
     parser.add_argument("--timing", type=int, default=0, metavar="R")
     parser.add_argument("--gradient-scale", type=float, default=None)
     parser.add_argument("--out", type=Path, default=Path("out/dynamic_lag"))
+    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                        help="a setting changed for every denoised run (not the truths)")
     args = parser.parse_args()
+    changes = setting_changes(args.set)
     if args.gradient_scale is not None:
         shared.GRADIENT_SCALE = args.gradient_scale
         SHARED_DEFINES["GRADIENT_SCALE"] = args.gradient_scale  # what programs are built with
     ctx = create_context()
     scene = load_scene(shipped_scene("dynamic"))
+    truth_scene = scene
+    scene = dataclasses.replace(scene, settings=dataclasses.replace(scene.settings, **changes))
     if args.timing:
         timing(ctx, scene, args.size, args.timing)
         return
-    truth = truths(ctx, scene, args.size, args.truth_frames, args.truth_spp, args.out)
+    truth = truths(ctx, truth_scene, args.size, args.truth_frames, args.truth_spp, args.out)
     results = {}
     for feedback in args.feedback.split(","):
         for encoding in args.encodings.split(","):
@@ -171,7 +177,8 @@ def main() -> None:
                                              feedback), truth)
                 report(key, s)
     args.out.mkdir(parents=True, exist_ok=True)
-    name = f"results_{args.size}_{args.encodings}_{args.feedback}_{shared.GRADIENT_SCALE:g}.json"
+    name = (f"results_{args.size}_{args.encodings}_{args.feedback}_{shared.GRADIENT_SCALE:g}"
+            + "".join(f"_{k}={v}" for k, v in changes.items()) + ".json")
     name = name.replace(",", "+")
     (args.out / name).write_text(json.dumps(results, indent=1))
 
@@ -189,7 +196,7 @@ def timing(ctx, scene, size: int, repeats: int) -> None:
                 for r in renderers.values():
                     r.render(i / scene.settings.fps)
             for temporal, names in parts.items():
-                for frame in renderers[temporal].timers.frames[1:]:
+                for frame in list(renderers[temporal].timers.frames)[1:]:  # a deque
                     for name in (*names, "lighting"):
                         per_frame[temporal].setdefault(name, []).append(frame[name])
                     per_frame[temporal].setdefault("part", []).append(

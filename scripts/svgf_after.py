@@ -36,13 +36,18 @@ from scripts.denoiser_stages import OUT_CACHE, atrous_chain, regions, render, sc
 ENCODINGS = ("t", "rgb")  # each with the default projection, hemisphere_ring
 
 
-def _value(text: str):
+def _value(text: str) -> int | float | str:
     for kind in (int, float):
         try:
             return kind(text)
         except ValueError:
             pass
     return text
+
+
+def setting_changes(items: list[str]) -> dict:
+    """--set NAME=VALUE items as settings changes (numbers where they parse)."""
+    return {k: _value(v) for k, v in (item.split("=", 1) for item in items)}
 
 
 def box_truth(ctx, name: str, scene, time: float, size: int, frames: int, spp: int
@@ -123,7 +128,7 @@ def main() -> None:
     parser.add_argument("--box-truth", action="store_true",
                         help="also score against a box-filtered (pixel-area) truth")
     args = parser.parse_args()
-    changes = {k: _value(v) for k, v in (s.split("=", 1) for s in args.set)}
+    changes = setting_changes(args.set)
     ctx = create_context("auto")
     result: dict = {"size": args.size, "changes": changes}
     runs = [("animated", 16, True), ("sponza", 16, False), ("sponza", 64, False)]

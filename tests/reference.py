@@ -188,6 +188,37 @@ def temporal_accumulate(cur: dict[str, np.ndarray], prev: dict[str, np.ndarray],
     return {"v_I": out_v, "CoCg": out_c, "moments": moments, "history_length": length}
 
 
+def spatial_moment_variance(moments: np.ndarray, gbuffer: dict[str, np.ndarray],
+                            sigma_z: float, sigma_n: float, radius: int) -> np.ndarray:
+    """shaders/variance/variance_estimate.comp spatial_moment_variance: E[l^2] - E[l]^2 of
+    the moments over the (2 radius + 1)^2 window on the same mesh, edge-stopped by depth,
+    normal and a wide luminance phi (10 x the centre's mean luma)."""
+    h, w = moments.shape[:2]
+    ng = gbuffer["normal_geometric"][..., :3]
+    mesh = gbuffer["position"][..., 3]
+    depth = gbuffer["linear_depth"]
+    out = np.zeros((h, w))
+    for y in range(h):
+        for x in range(w):
+            total, weight_sum = np.zeros(2), 0.0
+            centre = moments[y, x, 0]
+            for dy in range(-radius, radius + 1):
+                for dx in range(-radius, radius + 1):
+                    qx, qy = x + dx, y + dy
+                    if not (0 <= qx < w and 0 <= qy < h) or mesh[qy, qx] != mesh[y, x]:
+                        continue
+                    phi_z = max(depth[y, x, 1], 1e-8) * sigma_z * np.hypot(dx, dy)
+                    wz = abs(depth[y, x, 0] - depth[qy, qx, 0]) / phi_z if phi_z > 0 else 0.0
+                    wl = abs(centre - moments[qy, qx, 0]) / (10.0 * (centre + 1e-4))
+                    wn = min(max(float(np.dot(ng[y, x], ng[qy, qx])), 0.0), 1.0) ** sigma_n
+                    k = np.exp(-max(wl, 0.0) - max(wz, 0.0)) * wn
+                    total += k * moments[qy, qx, :2]
+                    weight_sum += k
+            mean = total / max(weight_sum, 1e-12)
+            out[y, x] = max(mean[1] - mean[0] ** 2, 0.0)
+    return out
+
+
 B3 = np.array([1 / 16, 1 / 4, 3 / 8, 1 / 4, 1 / 16])
 
 

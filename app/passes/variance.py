@@ -21,7 +21,8 @@ class VariancePass(Pass):
     # the blend's alpha floor.
     compiled_out = {
         "temporal_v_I": "VARIANCE_SOURCE == VARIANCE_SOURCE_MOMENTS",
-        **dict.fromkeys(("u_sigma_n", "u_sigma_z", "moments_in", "gb_linear_depth",
+        **dict.fromkeys(("u_sigma_n", "u_sigma_z", "u_fallback_radius", "moments_in",
+                         "gb_linear_depth",
                          "gb_normal_geometric"), "VARIANCE_SOURCE == VARIANCE_SOURCE_T"),
         **dict.fromkeys(("u_alpha", "u_alpha_motion"), "VARIANCE_SCALE == VARIANCE_SCALE_SAMPLE"),
         "history_length_in": "VARIANCE_SOURCE == VARIANCE_SOURCE_T and "
@@ -49,7 +50,8 @@ class VariancePass(Pass):
              "history_length": "r32f", "motion": "rg16f", **gbuffer})
         self._uniforms = {"u_sigma_n": settings.sigma_n, "u_sigma_z": settings.sigma_z,
                           "u_alpha": settings.alpha, "u_alpha_motion": settings.alpha_motion,
-                          "u_motion_scale": settings.variance_motion_scale}
+                          "u_motion_scale": settings.variance_motion_scale,
+                          "u_fallback_radius": settings.variance_fallback_radius}
 
     def run(self, pool: TexturePool, frame: FrameState) -> None:
         set_uniforms(self.shader, self._uniforms, self.compiled_out)

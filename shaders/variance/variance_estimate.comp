@@ -1,7 +1,8 @@
 #version 430
 // Variance that guides the a-trous filter, VARIANCE_SOURCE:
-//   0: SVGF's (section 4.2): temporal moments of the luminance, E[l^2] - E[l]^2, and a 7x7
-//      edge-aware spatial estimate while the history is shorter than 4 frames.
+//   0: SVGF's (section 4.2): temporal moments of the luminance, E[l^2] - E[l]^2, and an
+//      edge-aware spatial estimate over (2 u_fallback_radius + 1)^2 pixels (SVGF's 7x7 at
+//      3; 3x3 by default, docs/denoiser.md "Motion") while the history is shorter than 4.
 //   1: the document's estimate from T alone (ALGORITHM.md section 5), on the averaged T:
 //      D = Y^2 - |v|^2, a lower bound on the trace of the sample covariance.
 // Both estimate the spread of ONE sample; the a-trous filters the temporally blended signal,
@@ -31,6 +32,7 @@ uniform float u_sigma_n;
 uniform float u_sigma_z;
 uniform float u_alpha;  // the temporal blend's floor (the signal's, not the moments')
 uniform float u_motion_scale;
+uniform int u_fallback_radius;  // the spatial estimate's window: (2r + 1)^2 (SVGF: 7x7)
 uniform float u_alpha_motion;  // the temporal blend's floor where the pixel moved
 
 // The blended mean's variance per unit of one sample's variance, after n frames.
@@ -57,8 +59,8 @@ float spatial_moment_variance(ivec2 pixel, ivec2 size) {
     vec2 centre = texelFetch(moments_in, pixel, 0).xy;
     vec2 sum = vec2(0.0);
     float weight_sum = 0.0;
-    for (int dy = -3; dy <= 3; ++dy)
-        for (int dx = -3; dx <= 3; ++dx) {
+    for (int dy = -u_fallback_radius; dy <= u_fallback_radius; ++dy)
+        for (int dx = -u_fallback_radius; dx <= u_fallback_radius; ++dx) {
             ivec2 q = pixel + ivec2(dx, dy);
             if (any(lessThan(q, ivec2(0))) || any(greaterThanEqual(q, size))) continue;
             if (texelFetch(gb_position, q, 0).w != mesh) continue;

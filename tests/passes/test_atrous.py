@@ -180,3 +180,27 @@ def test_moment_variance_of_the_mean_uses_alpha_motion_where_the_pixel_moved(ctx
     np.testing.assert_allclose(harness.read(pool, "variance")[..., 0], expected, rtol=1e-4,
                                atol=1e-6)
     pool.release()
+
+
+@pytest.mark.parametrize("radius", [1, 3])
+def test_short_history_uses_the_spatial_estimate_over_its_window(ctx, radius: int) -> None:
+    """History < 4 frames: the moments' edge-aware spatial variance over a (2r + 1)^2
+    window (variance_fallback_radius; SVGF's 7x7 at 3), boosted by 4 / n."""
+    rng = np.random.default_rng(11)
+    gbuffer = _gbuffer(rng)
+    m1 = rng.uniform(0.2, 1.0, SIZE[::-1])
+    moments = np.stack([m1, m1 ** 2 + rng.uniform(0.0, 0.3, m1.shape)], -1)
+    history = 2.0
+    s = dataclasses.replace(RenderSettings(), precision="fp32", variance="moments",
+                            variance_scale="sample", variance_fallback_radius=radius)
+    variance = VariancePass(ctx, ProgramCache(ctx), s)
+    pool = harness.allocate(ctx, SIZE, variance)
+    harness.run(pool, variance, {"moments": moments,
+                                 "history_length": np.full((*SIZE[::-1], 1), history),
+                                 **gbuffer})
+    expected = reference.spatial_moment_variance(moments, gbuffer, s.sigma_z, s.sigma_n,
+                                                 radius) * (4.0 / history)
+    expected = np.where(gbuffer["position"][..., 3] > 0, expected, 0)
+    np.testing.assert_allclose(harness.read(pool, "variance")[..., 0], expected, rtol=1e-4,
+                               atol=1e-6)
+    pool.release()
