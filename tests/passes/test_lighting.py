@@ -115,7 +115,7 @@ REACHES = {
     "alpha": (0.5, {("temporal", "u_alpha"), ("variance", "u_alpha")}),
     "variance_scale": ("sample", {("variance", "VARIANCE_SCALE")}),
     "variance_motion_scale": (0.5, {("variance", "u_motion_scale")}),
-    "variance_fallback_radius": (1, {("variance", "u_fallback_radius")}),
+    "variance_fallback_radius": (3, {("variance", "u_fallback_radius")}),
     "moments_reprojection": ("bilinear", {("temporal", "u_moments_nearest")}),
     "history_resampling": ("catmull_rom", {("temporal", "u_catmull_rom")}),
     "history_clamp": (3.5, {("temporal", "u_history_clamp")}),
