@@ -58,6 +58,9 @@ T_STORAGE_ULP = {"fp16": 4.88e-4, "fp32": 5.96e-8}
 T_LENGTH_MARGIN = 4.8e-7
 # Temporal accumulation keeps at most this many frames of history per pixel.
 MAX_HISTORY = 64.0
+# A pixel whose motion vector is longer than this (pixels) moved: alpha_motion and
+# variance_motion_scale act on it (docs/denoiser.md, "Motion").
+MOVED_MIN_PIXELS = 1e-3
 # A-SVGF (--temporal asvgf, app/passes/gradient.py): one gradient sample per stratum of
 # GRADIENT_STRATUM x GRADIENT_STRATUM pixels, GRADIENT_ATROUS_STEPS a-trous steps over the
 # stratum grid, alpha = clamp(GRADIENT_SCALE x filtered |delta luma| / filtered
@@ -119,6 +122,7 @@ def glsl_defines() -> dict[str, int | float | str]:
         **{f"T_STORAGE_MAX_{p.upper()}": v for p, v in T_STORAGE_MAX.items()},
         **{f"T_STORAGE_ULP_{p.upper()}": v for p, v in T_STORAGE_ULP.items()},
         "T_LENGTH_MARGIN": T_LENGTH_MARGIN, "MAX_HISTORY": MAX_HISTORY,
+        "MOVED_MIN_PIXELS": MOVED_MIN_PIXELS,
         "GRADIENT_STRATUM": GRADIENT_STRATUM, "GRADIENT_SCALE": GRADIENT_SCALE,
         "ASVGF_ALPHA_MIN": ASVGF_ALPHA_MIN,
         "LUMA_WEIGHTS": _vec3(LUMA),

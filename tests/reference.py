@@ -11,7 +11,7 @@ import numpy as np
 
 from app import tmath
 from app.settings import default
-from app.shared import MAX_HISTORY
+from app.shared import MAX_HISTORY, MOVED_MIN_PIXELS
 from app.tmath import LUMA
 
 DEFAULT_PROJECTION = default("projection")  # the passes under test use the defaults
@@ -151,7 +151,7 @@ def temporal_accumulate(cur: dict[str, np.ndarray], prev: dict[str, np.ndarray],
             def gather(name: str, taps=taps, total=total) -> np.ndarray:
                 return sum(wt * prev[name][q[1], q[0]] for q, wt in taps) / total
             n = min(float(gather("history_length")[0]) + 1.0, MAX_HISTORY)
-            moved = float(np.dot(cur["motion"][y, x, :2], cur["motion"][y, x, :2])) > 1e-6
+            moved = float(np.linalg.norm(cur["motion"][y, x, :2])) > MOVED_MIN_PIXELS
             a = max(1.0 / n, max(alpha, alpha_motion) if moved else alpha)
             am = max(1.0 / n, alpha_moments)
             hv, hc = gather("v_I"), gather("CoCg")

@@ -194,7 +194,7 @@ void main() {
         }
 #endif
         vec2 motion = texelFetch(gb_motion, pixel, 0).xy;
-        if (dot(motion, motion) > 1e-6) alpha_floor = max(alpha_floor, u_alpha_motion);
+        if (length(motion) > MOVED_MIN_PIXELS) alpha_floor = max(alpha_floor, u_alpha_motion);
         float alpha = max(1.0 / history_length, alpha_floor);
         float alpha_m = max(1.0 / history_length, u_alpha_moments);
         blended = mix_T(history, current, alpha);

@@ -99,7 +99,7 @@ void main() {
 #error unknown VARIANCE_SOURCE (app/shared.py ENUMS names the values)
 #endif
         vec2 motion = texelFetch(gb_motion, pixel, 0).xy;
-        bool moved = dot(motion, motion) > 1e-6;
+        bool moved = length(motion) > MOVED_MIN_PIXELS;
 #if VARIANCE_SCALE == VARIANCE_SCALE_MEAN
         variance *= blend_variance_factor(texelFetch(history_length_in, pixel, 0).x, moved);
 #endif
