@@ -106,8 +106,21 @@ class RenderSettings:
     variance_scale: str = _setting("mean", "the a-trous luminance stop's variance: of the "
                                    "temporally blended mean (x 1/n, then x alpha/(2-alpha)) "
                                    "or of one sample (SVGF's)", choices=VARIANCE_SCALES)
+    variance_fallback_radius: int = _setting(1, "the moments' spatial estimate while the "
+                                             "history is shorter than 4 frames: a (2r + "
+                                             "1)^2 window (3: SVGF's 7x7)",
+                                             bounds=Bounds(1, 3))
+    variance_motion_scale: float = _setting(0.12, "the a-trous variance x this where the pixel "
+                                            "moved: reprojected moments there hold the "
+                                            "signal's spread over the pixel, not only noise "
+                                            "(1: off)", bounds=Bounds(0.0, 1.0,
+                                                                      low_open=True))
     alpha: float = _setting(0.2, "temporal blend floor for the signal, as in the SVGF paper",
                             bounds=Bounds(0.0, 1.0, low_open=True))
+    alpha_motion: float = _setting(0.7, "temporal blend floor where the pixel moved: its "
+                                   "history is resampled at a sub-pixel shift, which "
+                                   "spreads it over the pixel (0: alpha's)",
+                                   bounds=UNIT_INTERVAL)
     temporal: str = _setting("svgf", "temporal blend floor: svgf, the constant alpha; asvgf, "
                              "a per-pixel alpha from temporal gradients (A-SVGF, HPG 2018): "
                              "1/64 where nothing changes, up to 1 where the light changed",
@@ -126,6 +139,11 @@ class RenderSettings:
                                          "valid tap of largest bilinear weight, or the "
                                          "bilinear mix (SVGF's)",
                                          choices=("nearest", "bilinear"))
+    history_resampling: str = _setting("bilinear", "the reprojected history's filter: the "
+                                       "2x2 bilinear taps, or the 4x4 Catmull-Rom taps "
+                                       "clamped to the bilinear taps' range where all pass "
+                                       "the reprojection tests (sharper under motion)",
+                                       choices=("bilinear", "catmull_rom"))
     history_clamp: float = _setting(0.0, "history rectification: the reprojected history's "
                                     "linear luma clamped to the current 3x3 mean +- this "
                                     "many standard deviations (0: off)", bounds=NON_NEGATIVE)

@@ -11,7 +11,7 @@ import numpy as np
 
 from app import tmath
 from app.settings import default
-from app.shared import MAX_HISTORY
+from app.shared import MAX_HISTORY, MOVED_MIN_PIXELS
 from app.tmath import LUMA
 
 DEFAULT_PROJECTION = default("projection")  # the passes under test use the defaults
@@ -65,16 +65,55 @@ def _neighbours(luma: np.ndarray, linear: np.ndarray, mesh: np.ndarray, x: int,
             [float(linear[y + dy, x + dx]) for dx, dy in taps])
 
 
+def catmull_rom_weights(f: float) -> np.ndarray:
+    """include/history_resample.glsl: the weights of the taps at -1, 0, 1, 2 around f."""
+    return np.array([-0.5 * f ** 3 + f ** 2 - 0.5 * f, 1.5 * f ** 3 - 2.5 * f ** 2 + 1.0,
+                     -1.5 * f ** 3 + 2.0 * f ** 2 + 0.5 * f, 0.5 * f ** 3 - 0.5 * f ** 2])
+
+
+def _catmull_rom_history(prev: dict[str, np.ndarray], corner: np.ndarray, f: np.ndarray,
+                         valid) -> tuple[np.ndarray, np.ndarray] | None:
+    """The temporal pass's catmull_rom_history: the 4x4 taps' blend clamped to the range of
+    the bilinear taps and |v| <= Y (t), or None where a tap of non-zero weight is invalid."""
+    wx, wy = catmull_rom_weights(float(f[0])), catmull_rom_weights(float(f[1]))
+    v, c, inner = np.zeros(4), np.zeros(2), []
+    for j in range(4):
+        for i in range(4):
+            weight = wx[i] * wy[j]
+            if weight == 0:
+                continue
+            q = (corner[0] + i - 1, corner[1] + j - 1)
+            if not valid(q):
+                return None
+            v = v + weight * prev["v_I"][q[1], q[0]]
+            c = c + weight * prev["CoCg"][q[1], q[0]]
+            if i in (1, 2) and j in (1, 2):
+                inner.append(q)
+    taps_v = np.array([prev["v_I"][q[1], q[0]] for q in inner])
+    taps_c = np.array([prev["CoCg"][q[1], q[0]] for q in inner])
+    v = np.clip(v, taps_v.min(0), taps_v.max(0))
+    c = np.clip(c, taps_c.min(0), taps_c.max(0))
+    length = np.linalg.norm(v[:3])
+    if length > v[3]:
+        v[:3] *= max(v[3], 0.0) / length
+    return v, c
+
+
 def temporal_accumulate(cur: dict[str, np.ndarray], prev: dict[str, np.ndarray],
                         alpha: float, alpha_moments: float, encoding: str = "t",
                         projection: str = DEFAULT_PROJECTION, reset: bool = False,
                         history_clamp: float = 0.0, firefly_clamp: float = 0.0,
-                        moments_nearest: bool = True) -> dict[str, np.ndarray]:
+                        moments_nearest: bool = True,
+                        catmull_rom: bool = False,
+                        alpha_motion: float = default("alpha_motion")
+                        ) -> dict[str, np.ndarray]:
     """cur: T_noisy v_I/CoCg, linear_depth, normal_geometric, position, motion;
     prev: T_history v_I/CoCg, moments, history_length and the previous G-buffer.
     history_clamp: the history's linear luma clamped to the current 3x3's mean +- k sigma;
     firefly_clamp: the sample's luma to c x max(history luma, 8-neighbour mean);
-    moments_nearest: the moments of the valid bilinear tap of largest weight."""
+    moments_nearest: the moments of the valid bilinear tap of largest weight;
+    catmull_rom: the history (not the moments) through the 4x4 Catmull-Rom taps (t only);
+    alpha_motion: the signal's blend floor where the motion vector is not zero."""
     h, w = cur["v_I"].shape[:2]
     out_v, out_c = cur["v_I"].copy(), cur["CoCg"].copy()
     ng = cur["normal_geometric"][..., :3]
@@ -112,8 +151,15 @@ def temporal_accumulate(cur: dict[str, np.ndarray], prev: dict[str, np.ndarray],
             def gather(name: str, taps=taps, total=total) -> np.ndarray:
                 return sum(wt * prev[name][q[1], q[0]] for q, wt in taps) / total
             n = min(float(gather("history_length")[0]) + 1.0, MAX_HISTORY)
-            a, am = max(1.0 / n, alpha), max(1.0 / n, alpha_moments)
+            moved = float(np.linalg.norm(cur["motion"][y, x, :2])) > MOVED_MIN_PIXELS
+            a = max(1.0 / n, max(alpha, alpha_motion) if moved else alpha)
+            am = max(1.0 / n, alpha_moments)
             hv, hc = gather("v_I"), gather("CoCg")
+            sharp = (_catmull_rom_history(prev, corner, f,
+                                          lambda q, args=args: _valid(q, (w, h), *args))
+                     if catmull_rom and bilinear else None)
+            if sharp is not None:
+                hv, hc = sharp
             sv, sc, sl = cur["v_I"][y, x], cur["CoCg"][y, x], float(luma[y, x])
             near, near_linear = _neighbours(luma, linear, cur["position"][..., 3], x, y)
             if history_clamp > 0:
@@ -142,6 +188,37 @@ def temporal_accumulate(cur: dict[str, np.ndarray], prev: dict[str, np.ndarray],
     return {"v_I": out_v, "CoCg": out_c, "moments": moments, "history_length": length}
 
 
+def spatial_moment_variance(moments: np.ndarray, gbuffer: dict[str, np.ndarray],
+                            sigma_z: float, sigma_n: float, radius: int) -> np.ndarray:
+    """shaders/variance/variance_estimate.comp spatial_moment_variance: E[l^2] - E[l]^2 of
+    the moments over the (2 radius + 1)^2 window on the same mesh, edge-stopped by depth,
+    normal and a wide luminance phi (10 x the centre's mean luma)."""
+    h, w = moments.shape[:2]
+    ng = gbuffer["normal_geometric"][..., :3]
+    mesh = gbuffer["position"][..., 3]
+    depth = gbuffer["linear_depth"]
+    out = np.zeros((h, w))
+    for y in range(h):
+        for x in range(w):
+            total, weight_sum = np.zeros(2), 0.0
+            centre = moments[y, x, 0]
+            for dy in range(-radius, radius + 1):
+                for dx in range(-radius, radius + 1):
+                    qx, qy = x + dx, y + dy
+                    if not (0 <= qx < w and 0 <= qy < h) or mesh[qy, qx] != mesh[y, x]:
+                        continue
+                    phi_z = max(depth[y, x, 1], 1e-8) * sigma_z * np.hypot(dx, dy)
+                    wz = abs(depth[y, x, 0] - depth[qy, qx, 0]) / phi_z if phi_z > 0 else 0.0
+                    wl = abs(centre - moments[qy, qx, 0]) / (10.0 * (centre + 1e-4))
+                    wn = min(max(float(np.dot(ng[y, x], ng[qy, qx])), 0.0), 1.0) ** sigma_n
+                    k = np.exp(-max(wl, 0.0) - max(wz, 0.0)) * wn
+                    total += k * moments[qy, qx, :2]
+                    weight_sum += k
+            mean = total / max(weight_sum, 1e-12)
+            out[y, x] = max(mean[1] - mean[0] ** 2, 0.0)
+    return out
+
+
 B3 = np.array([1 / 16, 1 / 4, 3 / 8, 1 / 4, 1 / 16])
 
 
@@ -158,37 +235,6 @@ def pack_edges(gbuffer: dict[str, np.ndarray]) -> np.ndarray:
     return np.concatenate([gbuffer["linear_depth"][..., :1].astype(np.float32),
                            words.view(np.float32),
                            gbuffer["position"][..., 3:4].astype(np.float32)], -1)
-
-
-def spatial_moment_variance(moments: np.ndarray, gbuffer: dict[str, np.ndarray],
-                            sigma_z: float, sigma_n: float) -> np.ndarray:
-    """variance_estimate.comp's 7x7 edge-stopped estimate E[l^2] - E[l]^2 (short history),
-    over taps on the same mesh; 0 where there is no surface."""
-    h, w = moments.shape[:2]
-    ng, depth = gbuffer["normal_geometric"][..., :3], gbuffer["linear_depth"]
-    mesh = gbuffer["position"][..., 3]
-    out = np.zeros((h, w))
-    for y in range(h):
-        for x in range(w):
-            if mesh[y, x] <= 0:
-                continue
-            centre, total, weights = moments[y, x], np.zeros(2), 0.0
-            for dy in range(-3, 4):
-                for dx in range(-3, 4):
-                    qx, qy = x + dx, y + dy
-                    if not (0 <= qx < w and 0 <= qy < h) or mesh[qy, qx] != mesh[y, x]:
-                        continue
-                    m = moments[qy, qx]
-                    pz = max(depth[y, x, 1], 1e-8) * sigma_z * np.hypot(dx, dy)
-                    wz = abs(depth[y, x, 0] - depth[qy, qx, 0]) / pz if pz > 0 else 0.0
-                    wl = abs(centre[0] - m[0]) / (10.0 * (centre[0] + 1e-4))
-                    wn = max(float(np.dot(ng[y, x], ng[qy, qx])), 0.0) ** sigma_n
-                    k = np.exp(-wl - wz) * wn
-                    total += k * m
-                    weights += k
-            mean = total / max(weights, 1e-12)
-            out[y, x] = max(mean[1] - mean[0] ** 2, 0.0)
-    return out
 
 
 def atrous_step(v_I: np.ndarray, CoCg: np.ndarray, variance: np.ndarray,

@@ -21,9 +21,9 @@ class VariancePass(Pass):
     # the blend's alpha floor.
     compiled_out = {
         "temporal_v_I": "VARIANCE_SOURCE == VARIANCE_SOURCE_MOMENTS",
-        **dict.fromkeys(("u_sigma_n", "u_sigma_z", "moments_in", "gb_linear_depth",
-                         "gb_edges"), "VARIANCE_SOURCE == VARIANCE_SOURCE_T"),
-        "u_alpha": "VARIANCE_SCALE == VARIANCE_SCALE_SAMPLE",
+        **dict.fromkeys(("u_sigma_n", "u_sigma_z", "u_fallback_radius", "moments_in",
+                         "gb_linear_depth", "gb_edges"), "VARIANCE_SOURCE == VARIANCE_SOURCE_T"),
+        **dict.fromkeys(("u_alpha", "u_alpha_motion"), "VARIANCE_SCALE == VARIANCE_SCALE_SAMPLE"),
         "history_length_in": "VARIANCE_SOURCE == VARIANCE_SOURCE_T and "
                              "VARIANCE_SCALE == VARIANCE_SCALE_SAMPLE"}
 
@@ -44,11 +44,14 @@ class VariancePass(Pass):
         gbuffer = {"linear_depth": "rg32f", "edges": "rgba32f", "position": "rgba32f"}
         self.declare_reads(
             {"temporal_v_I": f"{source}.v_I", "moments_in": "moments",
-             "history_length_in": "history_length", **{f"gb_{name}": name for name in gbuffer}},
+             "history_length_in": "history_length", "gb_motion": "motion",
+             **{f"gb_{name}": name for name in gbuffer}},
             {**signal_inputs(source, enc, prec), "moments": "rg32f",
-             "history_length": "r32f", **gbuffer})
+             "history_length": "r32f", "motion": "rg16f", **gbuffer})
         self._uniforms = {"u_sigma_n": settings.sigma_n, "u_sigma_z": settings.sigma_z,
-                          "u_alpha": settings.alpha}
+                          "u_alpha": settings.alpha, "u_alpha_motion": settings.alpha_motion,
+                          "u_motion_scale": settings.variance_motion_scale,
+                          "u_fallback_radius": settings.variance_fallback_radius}
 
     def run(self, pool: TexturePool, frame: FrameState) -> None:
         set_uniforms(self.shader, self._uniforms, self.compiled_out)

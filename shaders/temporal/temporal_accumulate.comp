@@ -14,6 +14,10 @@
 // The moments come from the valid tap of largest bilinear weight (u_moments_nearest): a
 // bilinear mix of moments across a lighting edge is variance w (1 - w) (l_a - l_b)^2 that
 // no sample has, and it opens the a-trous luminance stop along the edge (docs/denoiser.md).
+// u_alpha_motion: the blend floor where the pixel moved (a history resampled at sub-pixel
+// shifts every frame stands for the light around the pixel, not at its centre).
+// u_catmull_rom: the history itself through the 4x4 Catmull-Rom taps where they all pass
+// the tests (include/history_resample.glsl); the moments and the length stay bilinear.
 #if TEMPORAL_FALLBACK
 layout(local_size_x = FALLBACK_GROUP) in;  // WORKGROUP_SIZE^2, as a literal
 #else
@@ -23,6 +27,7 @@ layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 #include "include/signal_io.glsl"
 #include "include/rectify.glsl"
 #include "include/edges.glsl"
+#include "include/history_resample.glsl"
 
 uniform sampler2D current_v_I;
 uniform sampler2D current_CoCg;
@@ -52,6 +57,8 @@ uniform bool u_reset;          // camera cut or resize: every pixel starts over
 uniform float u_history_clamp; // k of mean +- k sigma (0: off)
 uniform float u_firefly_clamp; // c of the sample's luma <= c x reference (0: off)
 uniform bool u_moments_nearest;
+uniform float u_alpha_motion;
+uniform bool u_catmull_rom;
 // The pixels whose bilinear taps all failed, for the search's dispatch; the main dispatch
 // appends them and counts its workgroups (the indirect dispatch's arguments): the pass
 // zeroes count and groups.x (groups.yz = 1) before it.
@@ -76,6 +83,30 @@ bool history_valid(ivec2 q, float depth, float depth_derivative, vec3 normal, fl
     // Depth within a tolerance scaled by the depth derivative (Falcor: 10 derivatives).
     if (abs(depth - previous_depth) > 10.0 * (depth_derivative + 1e-2 * depth)) return false;
     return dot(normal, previous.normal) > 0.9;
+}
+
+// The history at the bilinear footprint's corner + f through the Catmull-Rom taps; false
+// (and the bilinear history stays) where a tap of non-zero weight fails history_valid.
+bool catmull_rom_history(ivec2 corner, vec2 f, vec2 depth, vec3 normal, float mesh,
+                         out T sharp) {
+    vec4 wx = catmull_rom_weights(f.x), wy = catmull_rom_weights(f.y);
+    sharp = init_T();
+    T low = T(vec4(3.4e38), vec2(3.4e38)), high = T(vec4(-3.4e38), vec2(-3.4e38));
+    for (int j = 0; j < 4; ++j)
+        for (int i = 0; i < 4; ++i) {
+            float w = wx[i] * wy[j];
+            if (w == 0.0) continue;
+            ivec2 q = corner + ivec2(i - 1, j - 1);
+            if (!history_valid(q, depth.x, depth.y, normal, mesh)) return false;
+            T tap = fetch_signal(history_v_I, history_CoCg, q);
+            accumulate_T(sharp, tap, w);
+            if (i == 1 || i == 2) if (j == 1 || j == 2) {  // a bilinear tap
+                low = T(min(low.v_I, tap.v_I), min(low.CoCg, tap.CoCg));
+                high = T(max(high.v_I, tap.v_I), max(high.CoCg, tap.CoCg));
+            }
+        }
+    sharp = clamp_to_taps(sharp, low, high);
+    return true;
 }
 
 void temporal(ivec2 pixel, ivec2 size) {
@@ -126,6 +157,10 @@ void temporal(ivec2 pixel, ivec2 size) {
             length_sum += w * texelFetch(history_length_in, q, 0).x;
             weight_sum += w;
         }
+        T sharp;
+        if (u_catmull_rom && weight_sum >= 1e-3
+            && catmull_rom_history(corner, f, depth, ng, mesh, sharp))
+            history = scaleT(sharp, weight_sum);  // normalised again below
 #if TEMPORAL_FALLBACK
         if (weight_sum < 1e-3) {  // no bilinear tap fits: search the 3x3 around it
             ivec2 nearest = ivec2(floor(previous));
@@ -183,6 +218,8 @@ void temporal(ivec2 pixel, ivec2 size) {
             history_length = min(history_length, 1.0 / adaptive);
         }
 #endif
+        vec2 motion = texelFetch(gb_motion, pixel, 0).xy;
+        if (length(motion) > MOVED_MIN_PIXELS) alpha_floor = max(alpha_floor, u_alpha_motion);
         float alpha = max(1.0 / history_length, alpha_floor);
         float alpha_m = max(1.0 / history_length, u_alpha_moments);
         blended = mix_T(history, current, alpha);

@@ -1,13 +1,18 @@
 #version 430
 // Variance that guides the a-trous filter, VARIANCE_SOURCE:
-//   0: SVGF's (section 4.2): temporal moments of the luminance, E[l^2] - E[l]^2, and a 7x7
-//      edge-aware spatial estimate while the history is shorter than 4 frames.
+//   0: SVGF's (section 4.2): temporal moments of the luminance, E[l^2] - E[l]^2, and an
+//      edge-aware spatial estimate over (2 u_fallback_radius + 1)^2 pixels (SVGF's 7x7 at
+//      3; 3x3 by default, docs/denoiser.md "Motion") while the history is shorter than 4.
 //   1: the document's estimate from T alone (ALGORITHM.md section 5), on the averaged T:
 //      D = Y^2 - |v|^2, a lower bound on the trace of the sample covariance.
 // Both estimate the spread of ONE sample; the a-trous filters the temporally blended signal,
 // whose variance is lower. VARIANCE_SCALE_MEAN scales the estimate to that of the blend
 // (issue 12, docs/denoiser.md): for n frames of i.i.d. samples the running mean's 1/n, and
 // once the blend's floor alpha is reached, the exponential average's alpha / (2 - alpha).
+// u_motion_scale: where the pixel moved, its history was resampled at a sub-pixel shift, so
+// the moments also hold the spread of the signal over the pixel (w (1 - w) (l_lit -
+// l_shadow)^2 at a moving shadow's edge): noise-free input still has it and the a-trous
+// then blurs the edge (docs/denoiser.md, "Motion (this session)").
 layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 #include "include/t_storage.glsl"
 #include "include/signal_io.glsl"
@@ -21,17 +26,22 @@ uniform sampler2D history_length_in;
 uniform sampler2D gb_linear_depth;  // the centre's depth derivative (.y)
 uniform sampler2D gb_edges;         // the taps' depth, normal and mesh (include/edges.glsl)
 uniform sampler2D gb_position;
+uniform sampler2D gb_motion;
 layout(r32f) writeonly uniform image2D out_variance;
 
 uniform float u_sigma_n;
 uniform float u_sigma_z;
 uniform float u_alpha;  // the temporal blend's floor (the signal's, not the moments')
+uniform float u_motion_scale;
+uniform int u_fallback_radius;  // the spatial estimate's window: (2r + 1)^2 (SVGF: 7x7)
+uniform float u_alpha_motion;  // the temporal blend's floor where the pixel moved
 
 // The blended mean's variance per unit of one sample's variance, after n frames.
-float blend_variance_factor(float n) {
+float blend_variance_factor(float n, bool moved) {
 #if VARIANCE_SCALE == VARIANCE_SCALE_MEAN
     n = max(n, 1.0);
-    return 1.0 / n >= u_alpha ? 1.0 / n : u_alpha / (2.0 - u_alpha);
+    float alpha = moved ? max(u_alpha, u_alpha_motion) : u_alpha;
+    return 1.0 / n >= alpha ? 1.0 / n : alpha / (2.0 - alpha);
 #elif VARIANCE_SCALE == VARIANCE_SCALE_SAMPLE
     return 1.0;
 #else
@@ -49,8 +59,8 @@ float spatial_moment_variance(ivec2 pixel, ivec2 size) {
     vec2 centre = texelFetch(moments_in, pixel, 0).xy;
     vec2 sum = vec2(0.0);
     float weight_sum = 0.0;
-    for (int dy = -3; dy <= 3; ++dy)
-        for (int dx = -3; dx <= 3; ++dx) {
+    for (int dy = -u_fallback_radius; dy <= u_fallback_radius; ++dy)
+        for (int dx = -u_fallback_radius; dx <= u_fallback_radius; ++dx) {
             ivec2 q = pixel + ivec2(dx, dy);
             if (any(lessThan(q, ivec2(0))) || any(greaterThanEqual(q, size))) continue;
             Edge e = fetch_edge(gb_edges, q);
@@ -87,9 +97,12 @@ void main() {
 #else
 #error unknown VARIANCE_SOURCE (app/shared.py ENUMS names the values)
 #endif
+        vec2 motion = texelFetch(gb_motion, pixel, 0).xy;
+        bool moved = length(motion) > MOVED_MIN_PIXELS;
 #if VARIANCE_SCALE == VARIANCE_SCALE_MEAN
-        variance *= blend_variance_factor(texelFetch(history_length_in, pixel, 0).x);
+        variance *= blend_variance_factor(texelFetch(history_length_in, pixel, 0).x, moved);
 #endif
+        if (moved) variance *= u_motion_scale;
     }
     imageStore(out_variance, pixel, vec4(isnan(variance) || isinf(variance) ? 0.0 : variance));
 }

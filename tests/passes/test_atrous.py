@@ -92,9 +92,9 @@ def test_document_variance_pass_matches_numpy(ctx) -> None:
                             variance_scale="sample")
     variance = VariancePass(ctx, ProgramCache(ctx), s)
     pool = harness.allocate(ctx, SIZE, variance)
-    # The document's estimate of one sample reads only v_I and the mesh id (the pass
-    # declares no more; scaled to the blend's, it reads the history length too).
-    assert set(variance.inputs) == {"T_temporal.v_I", "position"}
+    # The document's estimate of one sample reads only v_I, the mesh id and the motion (for
+    # variance_motion_scale); scaled to the blend's, it reads the history length too.
+    assert set(variance.inputs) == {"T_temporal.v_I", "position", "motion"}
     harness.run(pool, variance, {"T_temporal.v_I": v_I, "position": gbuffer["position"]})
     expected = np.where(gbuffer["position"][..., 3] > 0, tmath.variance_estimate(v_I), 0)
     np.testing.assert_allclose(harness.read(pool, "variance")[..., 0], expected, rtol=1e-5,
@@ -133,27 +133,87 @@ def test_moment_variance_uses_temporal_moments_once_history_is_long(
     pool.release()
 
 
-@pytest.mark.parametrize("history", [1.0, 2.0])
-def test_short_history_variance_is_the_spatial_estimate(ctx, history: float) -> None:
-    """History < 4: the 7x7 edge-stopped estimate from the moments (its taps' depth, normal
-    and mesh read from the packed edges), boosted by 4 / n."""
+@pytest.mark.parametrize("variance_source", ["moments", "t"])
+def test_variance_is_scaled_where_the_pixel_moved(ctx, variance_source: str) -> None:
+    """variance_motion_scale: the estimate times the scale where the motion vector is not
+    zero (a sub-pixel reprojection), as it was elsewhere."""
+    rng = np.random.default_rng(9)
+    gbuffer = _gbuffer(rng)
+    v_I, CoCg = _signal(rng)
+    m1 = rng.uniform(0.5, 1.0, SIZE[::-1])
+    moments = np.stack([m1, m1 ** 2 + rng.uniform(0.0, 0.3, m1.shape)], -1)
+    motion = np.zeros((*SIZE[::-1], 2))
+    motion[:, : SIZE[0] // 2] = [0.25, -0.125]  # exact in rg16f
+    inputs = {"T_temporal.v_I": v_I, "moments": moments,
+              "history_length": np.full((*SIZE[::-1], 1), 8.0), **gbuffer,
+              "edges": reference.pack_edges(gbuffer)}
+    out = []
+    for scale, frame_motion in ((1.0, motion), (0.3, motion), (0.3, 0.0 * motion)):
+        s = dataclasses.replace(RenderSettings(), precision="fp32", variance=variance_source,
+                                variance_motion_scale=scale, alpha_motion=0.0)
+        variance = VariancePass(ctx, ProgramCache(ctx), s)
+        pool = harness.allocate(ctx, SIZE, variance)
+        harness.run(pool, variance, {**{k: inputs[k] for k in variance.inputs
+                                        if k != "motion"}, "motion": frame_motion})
+        out.append(harness.read(pool, "variance")[..., 0])
+        pool.release()
+    moved = np.zeros(SIZE[::-1], bool)
+    moved[:, : SIZE[0] // 2] = True
+    assert (out[0][moved] > 1e-3).sum() > 10
+    np.testing.assert_allclose(out[1][moved], 0.3 * out[0][moved], rtol=1e-5, atol=1e-7)
+    np.testing.assert_array_equal(out[1][~moved], out[0][~moved])
+    np.testing.assert_array_equal(out[2], out[0])
+
+
+def test_moment_variance_of_the_mean_uses_alpha_motion_where_the_pixel_moved(ctx) -> None:
+    """variance_scale = mean: a moving pixel's blend floor is alpha_motion, so its mean's
+    variance is alpha_motion / (2 - alpha_motion) of one sample's once the history is long."""
+    rng = np.random.default_rng(10)
+    gbuffer = _gbuffer(rng)
+    m1 = rng.uniform(0.5, 1.0, SIZE[::-1])
+    moments = np.stack([m1, m1 ** 2 + rng.uniform(0.0, 0.3, m1.shape)], -1)
+    motion = np.zeros((*SIZE[::-1], 2))
+    motion[:, : SIZE[0] // 2] = [0.25, -0.125]
+    s = dataclasses.replace(RenderSettings(), precision="fp32", variance="moments",
+                            variance_scale="mean", alpha=0.2, alpha_motion=0.6,
+                            variance_motion_scale=1.0)
+    variance = VariancePass(ctx, ProgramCache(ctx), s)
+    pool = harness.allocate(ctx, SIZE, variance)
+    inputs = {"moments": moments, "motion": motion,
+              "history_length": np.full((*SIZE[::-1], 1), 8.0), **gbuffer,
+              "edges": reference.pack_edges(gbuffer)}
+    harness.run(pool, variance, {k: inputs[k] for k in variance.inputs})
+    factor = np.where(np.abs(motion).sum(-1) > 0, 0.6 / (2 - 0.6), 0.2 / (2 - 0.2))
+    expected = np.where(gbuffer["position"][..., 3] > 0,
+                        (moments[..., 1] - m1 ** 2) * factor, 0)
+    np.testing.assert_allclose(harness.read(pool, "variance")[..., 0], expected, rtol=1e-4,
+                               atol=1e-6)
+    pool.release()
+
+
+@pytest.mark.parametrize("radius", [1, 3])
+def test_short_history_uses_the_spatial_estimate_over_its_window(ctx, radius: int) -> None:
+    """History < 4 frames: the moments' edge-aware spatial variance over a (2r + 1)^2
+    window (variance_fallback_radius; SVGF's 7x7 at 3), boosted by 4 / n; its taps' depth,
+    normal and mesh come from the packed edges."""
     rng = np.random.default_rng(11)
     gbuffer = _gbuffer(rng)
     gbuffer["position"][:, 7:, 3] = 2.0  # a second mesh: its taps are left out
-    m1 = rng.uniform(0.5, 1.0, SIZE[::-1])
+    m1 = rng.uniform(0.2, 1.0, SIZE[::-1])
     moments = np.stack([m1, m1 ** 2 + rng.uniform(0.0, 0.3, m1.shape)], -1)
+    history = 2.0
     s = dataclasses.replace(RenderSettings(), precision="fp32", variance="moments",
-                            variance_scale="sample", sigma_z=1.0, sigma_n=16.0)
+                            variance_scale="sample", variance_fallback_radius=radius)
     variance = VariancePass(ctx, ProgramCache(ctx), s)
     pool = harness.allocate(ctx, SIZE, variance)
-    harness.run(pool, variance, {"moments": moments,
-                                 "history_length": np.full((*SIZE[::-1], 1), history),
-                                 "position": gbuffer["position"],
-                                 "linear_depth": gbuffer["linear_depth"],
-                                 "edges": reference.pack_edges(gbuffer)})
-    expected = reference.spatial_moment_variance(moments, gbuffer, 1.0, 16.0) * 4 / history
+    inputs = {"moments": moments, "history_length": np.full((*SIZE[::-1], 1), history),
+              "motion": np.zeros((*SIZE[::-1], 2)), **gbuffer,
+              "edges": reference.pack_edges(gbuffer)}
+    harness.run(pool, variance, {k: inputs[k] for k in variance.inputs})
+    expected = reference.spatial_moment_variance(moments, gbuffer, s.sigma_z, s.sigma_n,
+                                                 radius) * (4.0 / history)
+    expected = np.where(gbuffer["position"][..., 3] > 0, expected, 0)
     # llvmpipe's pow() and exp() are approximate (test_atrous_step_matches_numpy)
     np.testing.assert_allclose(harness.read(pool, "variance")[..., 0], expected, rtol=2e-3,
                                atol=1e-5)
     pool.release()
-

@@ -106,6 +106,36 @@ def test_edges_pack_what_the_atrous_taps_read(ctx) -> None:
                                   reference.pack_edges(current).view(np.uint32))
 
 
+def test_catmull_rom_history_matches_numpy(ctx) -> None:
+    """history_resampling = catmull_rom (include/history_resample.glsl): the 4x4 taps where
+    all pass the tests, else bilinear; clamped to the bilinear taps' range with |v| <= Y."""
+    current, previous = _scene_images(np.random.default_rng(3))
+    gpu = _run(ctx, current, previous, alpha=0.2, alpha_moments=0.3,
+               history_resampling="catmull_rom")
+    ref = reference.temporal_accumulate(current, previous, 0.2, 0.3, catmull_rom=True)
+    plain = reference.temporal_accumulate(current, previous, 0.2, 0.3)
+    changed = np.abs(plain["v_I"] - ref["v_I"]).max(-1) > 1e-3
+    assert changed.sum() >= 4, "the Catmull-Rom path must act on this data"
+    assert (~changed).sum() >= 10, "and fall back to bilinear near invalid taps"
+    for key in ("v_I", "CoCg", "moments", "history_length"):
+        np.testing.assert_allclose(gpu[key], ref[key], rtol=1e-5, atol=1e-5, err_msg=key)
+    assert (np.linalg.norm(gpu["v_I"][..., :3], axis=-1) <= gpu["v_I"][..., 3] * (1 + 1e-6)
+            + 1e-7).all()
+
+
+def test_alpha_motion_is_the_floor_where_the_pixel_moved(ctx) -> None:
+    """alpha_motion: the blend floor of moving pixels only; a still pixel keeps alpha."""
+    current, previous = _scene_images(np.random.default_rng(4))
+    current["motion"][:, :4] = 0.0  # the left columns did not move
+    gpu = _run(ctx, current, previous, alpha=0.2, alpha_moments=0.3, alpha_motion=0.6)
+    ref = reference.temporal_accumulate(current, previous, 0.2, 0.3, alpha_motion=0.6)
+    plain = reference.temporal_accumulate(current, previous, 0.2, 0.3, alpha_motion=0.0)
+    changed = np.abs(plain["v_I"] - ref["v_I"]).max(-1) > 1e-3
+    assert changed[:, 4:].sum() >= 10 and not changed[:, :4].any()
+    for key in ("v_I", "CoCg", "moments", "history_length"):
+        np.testing.assert_allclose(gpu[key], ref[key], rtol=1e-5, atol=1e-5, err_msg=key)
+
+
 def test_disocclusion_restarts_history(ctx) -> None:
     current, previous = _scene_images(np.random.default_rng(2))
     gpu = _run(ctx, current, previous)
@@ -156,7 +186,9 @@ def test_reprojection_follows_a_known_camera_motion(ctx) -> None:
     ys, xs = np.mgrid[0:h, 0:w] + 0.5
     Y = 1e4
     history = np.stack([xs, ys, np.zeros_like(xs), np.full_like(xs, Y)], -1)
-    s = dataclasses.replace(RenderSettings(), precision="fp32", alpha=1e-3, alpha_moments=1e-3)
+    # (alpha_motion 0: the history alone, though every pixel moved)
+    s = dataclasses.replace(RenderSettings(), precision="fp32", alpha=1e-3, alpha_moments=1e-3,
+                            alpha_motion=0.0)
     temporal = TemporalPass(ctx, ProgramCache(ctx), s, "T_temporal")
     pool = harness.allocate(ctx, size, temporal)
     temporal.begin_frame(pool, reset=True)
