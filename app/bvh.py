@@ -14,6 +14,22 @@ Leaf triangles are the slots a .. a + b - 1 of the triangle buffer; slot s holds
 triangle `order[s]`. No leaf is deeper than MAX_DEPTH (the root is depth 0), which is the
 traversal stack size BVH_STACK_SIZE in bvh.glsl.
 
+The GPU traverses a 4-wide tree collapsed from this binary one (`Bvh.wide`, see collapse_wide):
+each wide node's children are binary nodes below it, up to two levels down, the child of
+largest area opened first. `Bvh.wide` (W, 16) uint32 = 64 bytes per node, wide node 0 is the
+root, children's boxes quantised to 8 bits per axis against the node's own box:
+
+    word 0-2   origin.xyz (float bits): the node's box minimum
+    word 3     bytes 0-2: per axis the biased float exponent E of the step 2**(E - 127)
+    word 4-9   lo.x, lo.y, lo.z, hi.x, hi.y, hi.z: byte i = child i's bound in steps
+    word 10-13 child i's link (int32): >= 0 a wide node; WIDE_EMPTY no child; else a leaf,
+               ~(first slot << WIDE_COUNT_BITS | triangle count)
+    word 14-15 0
+
+A child's bound decodes as origin + q * step in float32; q * step is exact (a power of two
+times a byte), so the one rounding is the add's, and the builder picks each q so that the
+decoded box contains the child's box (conservative in float32, as bvh.glsl computes it).
+
 Triangle buffer: three std430 vec4 per slot, (v0.xyz, material as int bits), (v1 - v0, 0),
 (v2 - v0, 0). (bvh.glsl reads both buffers through dvec4 views of the same bytes, which is
 faster on llvmpipe; the layout is as above.)
@@ -33,6 +49,10 @@ _KEY_BITS = 20  # centroid position quantised to 2**20 steps per node; bin = key
 _BIN_SHIFT = _KEY_BITS - (SAH_BINS.bit_length() - 1)
 DET_EPSILON = BVH_DET_EPSILON  # |det| at or below: parallel ray or degenerate triangle
 _BRUTE_CHUNK = 1 << 16  # ray-triangle pairs per step of intersect_brute (cache-sized)
+WIDE = 4  # children per node of the GPU's tree
+WIDE_COUNT_BITS = 4  # a leaf link's triangle count field: leaves hold at most 15
+WIDE_EMPTY = -1  # link of an unused child slot (= ~0: a leaf of no triangles at slot 0)
+_QUANT_STEPS = 255  # a child bound is 0 .. 255 steps from the node's origin
 
 
 @dataclass(frozen=True)
@@ -42,6 +62,7 @@ class Bvh:
     nodes: np.ndarray  # (M, 8) float32, int32 bits in columns 3 and 7
     order: np.ndarray  # (F,) int32: BVH triangle slot -> original triangle index
     triangles: np.ndarray  # (F, 3, 3) float32, original order
+    wide: np.ndarray  # (W, 16) uint32: the 4-wide tree that bvh.glsl traverses
 
     @property
     def link_a(self) -> np.ndarray:
@@ -62,7 +83,8 @@ class Bvh:
         return self.nodes[:, 4:7]
 
     def node_buffer(self) -> bytes:
-        return np.ascontiguousarray(self.nodes, np.float32).tobytes()
+        """The 4-wide nodes, bvh.glsl's node buffer."""
+        return np.ascontiguousarray(self.wide, np.uint32).tobytes()
 
     def triangle_buffer(self, materials: np.ndarray | None = None) -> bytes:
         """Three vec4 per slot in BVH order; materials is (F,) int per original triangle."""
@@ -208,7 +230,106 @@ def build_bvh(triangles: np.ndarray, leaf_size: int = 4) -> Bvh:
     nodes = np.empty((n_nodes, 8), np.float32)
     nodes[:, 0:3], nodes[:, 4:7] = node_lo[:n_nodes], node_hi[:n_nodes]
     nodes[:, 3], nodes[:, 7] = link_a[:n_nodes].view(np.float32), link_b[:n_nodes].view(np.float32)
-    return Bvh(nodes=nodes, order=perm.astype(np.int32), triangles=tris)
+    return Bvh(nodes=nodes, order=perm.astype(np.int32), triangles=tris,
+               wide=collapse_wide(nodes, leaf_size))
+
+
+def _wide_children(link_a: np.ndarray, link_b: np.ndarray, area: np.ndarray,
+                   parents: np.ndarray) -> np.ndarray:
+    """(P, WIDE) binary nodes under each binary interior node of parents, -1 padded: its two
+    children, then twice the interior child of largest area replaced by its two children."""
+    children = np.full((len(parents), WIDE), -1, np.int64)
+    children[:, 0] = link_a[parents]
+    children[:, 1] = children[:, 0] + 1
+    rows = np.arange(len(parents))
+    for count in range(2, WIDE):
+        valid = children >= 0
+        inner = valid & (link_b[np.where(valid, children, 0)] == 0)
+        score = np.where(inner, area[np.where(valid, children, 0)], -1.0)
+        pick = score.argmax(axis=1)
+        opens = score[rows, pick] >= 0
+        r, c = rows[opens], pick[opens]
+        left = link_a[children[r, c]].astype(np.int64)
+        children[r, c], children[r, count] = left, left + 1
+    return children
+
+
+def _quantise(origin: np.ndarray, step: np.ndarray, bound: np.ndarray, up: bool) -> np.ndarray:
+    """Steps q in 0 .. 255 whose float32 decoding origin + q * step lies at or below bound
+    (up: at or above), the nearest such; origin, step (..., 3) broadcast against bound."""
+    q = (bound.astype(np.float64) - origin) / step
+    q = np.clip(np.ceil(q) if up else np.floor(q), 0, _QUANT_STEPS)
+    for _ in range(4):  # the float64 guess is within one step of the answer
+        decoded = origin + (q * step).astype(np.float32)
+        wrong = decoded < bound if up else decoded > bound
+        if not wrong.any():
+            return q.astype(np.uint32)
+        q = np.clip(q + np.where(wrong, 1 if up else -1, 0), 0, _QUANT_STEPS)
+    raise AssertionError("BVH quantisation did not converge")
+
+
+def collapse_wide(nodes: np.ndarray, leaf_size: int) -> np.ndarray:
+    """The (W, 16) uint32 4-wide tree of a binary one (layout: module docstring), level by
+    level. Every wide node stands for a binary interior node (the root for a binary root
+    that is a leaf: then it has that one leaf child)."""
+    if leaf_size >= 1 << WIDE_COUNT_BITS:
+        raise ValueError(f"leaf_size: at most {(1 << WIDE_COUNT_BITS) - 1} for the 4-wide "
+                         f"tree, got {leaf_size}")
+    link_a, link_b = nodes[:, 3].view(np.int32), nodes[:, 7].view(np.int32)
+    lo, hi = nodes[:, 0:3], nodes[:, 4:7]
+    area = _half_area(lo, hi)
+    rows = []  # per level: (binary parents, their children)
+    if link_b[0] > 0:
+        level_parents, level_children = np.zeros(1, np.int64), np.array([[0, -1, -1, -1]])
+    else:
+        level_parents = np.zeros(1, np.int64)
+        level_children = _wide_children(link_a, link_b, area, level_parents)
+    while True:
+        rows.append((level_parents, level_children))
+        inner = (level_children >= 0) & (link_b[np.maximum(level_children, 0)] == 0)
+        if not inner.any():
+            break
+        level_parents = level_children[inner]
+        level_children = _wide_children(link_a, link_b, area, level_parents)
+    parents = np.concatenate([p for p, _ in rows])
+    children = np.concatenate([c for _, c in rows])
+    # Wide node ids in this breadth-first order: interior children, row-major, are the
+    # next ones after the root, which is what the level loop appended.
+    valid = children >= 0
+    safe = np.maximum(children, 0)
+    inner = valid & (link_b[safe] == 0)
+    links = np.full(children.shape, WIDE_EMPTY, np.int64)
+    links[inner] = np.arange(1, inner.sum() + 1)
+    leaf = valid & ~inner
+    links[leaf] = ~((link_a[safe[leaf]].astype(np.int64) << WIDE_COUNT_BITS) | link_b[safe[leaf]])
+
+    # The node's box: its binary node's (for a leaf root, the leaf's); step = 2**(E - 127),
+    # the least with 255 steps reaching the box's maximum in float32.
+    origin, top = lo[parents], hi[parents]
+    extent = top.astype(np.float64) - origin
+    exponent = np.ceil(np.log2(np.maximum(extent / _QUANT_STEPS, 2.0 ** -126)))
+    exponent = np.clip(exponent, -126, 127)
+    for _ in range(4):
+        step = np.exp2(exponent).astype(np.float32)
+        short = origin + np.float32(_QUANT_STEPS) * step < top
+        if not short.any():
+            break
+        exponent = np.minimum(exponent + short, 127)
+    else:
+        raise AssertionError("BVH quantisation step did not converge")
+    child_lo = np.where(valid[..., None], lo[safe], origin[:, None])
+    child_hi = np.where(valid[..., None], hi[safe], origin[:, None])
+    q_lo = _quantise(origin[:, None], step[:, None], child_lo, up=False)
+    q_hi = _quantise(origin[:, None], step[:, None], child_hi, up=True)
+    shifts = np.arange(WIDE, dtype=np.uint32) * 8
+    wide = np.zeros((len(parents), 16), np.uint32)
+    wide[:, 0:3] = origin.view(np.uint32)
+    wide[:, 3] = ((exponent.astype(np.int64) + 127).astype(np.uint32) << shifts[:3]).sum(axis=1)
+    for axis in range(3):
+        wide[:, 4 + axis] = (q_lo[..., axis] << shifts).sum(axis=1)
+        wide[:, 7 + axis] = (q_hi[..., axis] << shifts).sum(axis=1)
+    wide[:, 10:14] = links.astype(np.int32).view(np.uint32)
+    return wide
 
 
 def node_depths(bvh: Bvh) -> np.ndarray:

@@ -141,12 +141,59 @@ def _assert_valid_tree(bvh: Bvh, leaf_size: int) -> None:
     assert np.all(lo[slots_leaf, None] <= verts) and np.all(hi[slots_leaf, None] >= verts)
     depths = node_depths(bvh)
     assert depths.min() == 0 and depths.max() <= MAX_DEPTH
+    _assert_valid_wide(bvh)
+
+
+def _decode_wide(wide: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Children's boxes (W, 4, 3) lo and hi as float32 decodes them, and links (W, 4)."""
+    origin = wide[:, 0:3].view(np.float32)
+    exponent = (wide[:, 3:4] >> np.uint32([0, 8, 16])) & 0xFF
+    step = (exponent << 23).astype(np.uint32).view(np.float32)
+    q = (wide[:, 4:10, None] >> np.uint32([0, 8, 16, 24])) & 0xFF  # (W, 6, 4)
+    bounds = origin[:, None].repeat(2, axis=1).reshape(-1, 6)[..., None] \
+        + q.astype(np.float32) * np.tile(step, 2)[..., None]
+    bounds = bounds.transpose(0, 2, 1)  # (W, 4, 6)
+    return bounds[..., 0:3], bounds[..., 3:6], wide[:, 10:14].view(np.int32)
+
+
+def _assert_valid_wide(bvh: Bvh) -> None:
+    """The 4-wide tree: every wide node but the root is one node's child, every leaf of the
+    binary tree is exactly one child, and a leaf child's decoded box contains its triangles
+    (an interior child's box may not hold its own children's decoded boxes: those round up
+    on a finer grid, which can end past it; only triangles need to be inside)."""
+    lo, hi, links = _decode_wide(bvh.wide)
+    n_wide = len(bvh.wide)
+    inner = links >= 0
+    np.testing.assert_array_equal(np.sort(links[inner]), np.arange(1, n_wide),
+                                  err_msg="wide child links")
+    leaf = links < bvh_module.WIDE_EMPTY
+    code = ~links[leaf]
+    first, count = code >> bvh_module.WIDE_COUNT_BITS, code & 15
+    binary_leaf = bvh.link_b > 0
+    np.testing.assert_array_equal(np.sort(first), np.sort(bvh.link_a[binary_leaf]))
+    assert np.all(count >= 1) and count.sum() == len(bvh.order)
+    leaf_w, leaf_c = np.nonzero(leaf)
+    slots = np.repeat(first, count) + np.concatenate([np.arange(c) for c in count])
+    verts = bvh.triangles[bvh.order[slots]]
+    owner = np.repeat(np.arange(len(first)), count)
+    assert np.all(lo[leaf_w, leaf_c][owner, None] <= verts)
+    assert np.all(hi[leaf_w, leaf_c][owner, None] >= verts)
+    parent_w, parent_c = np.nonzero(inner)
+    target = links[inner]
+    # Breadth-first ids: a child's id is larger than its parent's, and depth <= MAX_DEPTH.
+    assert np.all(target > parent_w)
+    depth = np.zeros(n_wide, np.int64)
+    for w, t in zip(parent_w, target, strict=True):  # ascending parents: depths known
+        depth[t] = depth[w] + 1
+    assert depth.max() <= MAX_DEPTH
 
 
 def test_stack_size_is_max_depth() -> None:
     """The builder's limits are the ones every program is compiled with."""
     glsl = (SHADER_DIR / "include/bvh.glsl").read_text()
-    assert "#define BVH_STACK_SIZE BVH_MAX_DEPTH" in glsl
+    assert "#define BVH_STACK_SIZE (3 * BVH_MAX_DEPTH)" in glsl
+    assert f"#define BVH_EMPTY ({bvh_module.WIDE_EMPTY})" in glsl
+    assert f"#define BVH_COUNT_BITS {bvh_module.WIDE_COUNT_BITS}" in glsl
     text = compose("tests/bvh_trace.comp").text
     assert int(re.search(r"#define BVH_MAX_DEPTH (\d+)", text).group(1)) == MAX_DEPTH
     det = float(re.search(r"#define BVH_DET_EPSILON (\S+)", text).group(1))

@@ -1,22 +1,26 @@
 // Ray casts against the BVH built by app/bvh.py (build_bvh, Bvh.node_buffer/triangle_buffer).
 //
-// Nodes, 32 bytes = 2 vec4 each, node 0 is the root:
-//   [min.xyz, a] [max.xyz, b]            a, b: int bits (floatBitsToInt)
-//   leaf:     a = first triangle slot, b = triangle count (> 0)
-//   interior: a = left child, right child = a + 1, b = 0
+// Nodes: the 4-wide tree (app/bvh.py collapse_wide), 64 bytes = 16 words each, node 0 is the
+// root; children's boxes in 8-bit steps of 2^(E - 127) per axis from the node's origin:
+//   [origin.xyz, exponents E.xyz in bytes 0-2] [lo.x, lo.y, lo.z, hi.x] [hi.y, hi.z,
+//   link0, link1] [link2, link3, 0, 0]      bounds: byte i = child i's
+//   link >= 0: a wide node; BVH_EMPTY: no child; else a leaf, ~(first slot << 4 | count)
 // Triangles, 48 bytes = 3 vec4 per slot: [v0.xyz, material bits] [v1 - v0, 0] [v2 - v0, 0].
 // A slot is the BVH's triangle order; Bvh.order maps it to the original triangle.
 //
 // BVH_NODES_BINDING, BVH_TRIANGLES_BINDING, BVH_MAX_DEPTH and BVH_DET_EPSILON come from
 // app/shared.py (the builder in app/bvh.py reads the same values).
-// The builder keeps every leaf within BVH_MAX_DEPTH of the root, and a push happens at
-// most once per level of the current path, so the stack never holds more.
-#define BVH_STACK_SIZE BVH_MAX_DEPTH
+// No wide node is deeper than the binary tree's BVH_MAX_DEPTH; the stack holds the entered
+// siblings (at most 3) of each node on the current path, so never more than 3 per level.
+#define BVH_STACK_SIZE (3 * BVH_MAX_DEPTH)
+#define BVH_EMPTY (-1)
+#define BVH_COUNT_BITS 4
 
 // The buffers are read through dvec4 views (bit patterns only, no double arithmetic):
 // llvmpipe runs every SSBO load with a per-invocation index as a scalar loop over the SIMD
 // lanes, at a cost per load that hardly depends on its width, and loads dominate traversal.
-// A dvec4 fetches a whole node, and a triangle takes two loads instead of three.
+// Two dvec4 fetch a whole node with its four children's boxes, and a triangle takes two
+// loads instead of three.
 layout(std430, binding = BVH_NODES_BINDING) readonly buffer BvhNodes { dvec4 bvh_nodes[]; };
 layout(std430, binding = BVH_TRIANGLES_BINDING) readonly buffer BvhTriangles {
     vec4 bvh_triangles[];
@@ -26,15 +30,6 @@ layout(std430, binding = BVH_TRIANGLES_BINDING) readonly buffer BvhTrianglePairs
 };
 
 vec2 bvh_floats(double bits) { return uintBitsToFloat(unpackDouble2x32(bits)); }
-
-struct BvhNode { vec3 lo; vec3 hi; ivec2 links; };  // links = (a, b) of the layout above
-
-BvhNode bvh_node(int index) {
-    dvec4 d = bvh_nodes[index];
-    uvec2 lo_zw = unpackDouble2x32(d.y), hi_zw = unpackDouble2x32(d.w);
-    return BvhNode(vec3(bvh_floats(d.x), uintBitsToFloat(lo_zw.x)),
-                   vec3(bvh_floats(d.z), uintBitsToFloat(hi_zw.x)), ivec2(lo_zw.y, hi_zw.y));
-}
 
 // A slot's 48 bytes start 32-byte aligned for even slots and 16 bytes later for odd ones:
 // one dvec4 load covers the aligned 32 bytes, one vec4 load the other 16.
@@ -73,18 +68,6 @@ vec3 bvh_inverse_direction(vec3 dir) {
     return 1.0 / mix(dir, tiny, lessThan(abs(dir), vec3(1e-20)));
 }
 
-// Entry distance of the ray into a node's box clipped to [0, t_max], or BVH_MISS.
-// (lo - origin) * inv_dir rather than a multiply-add with origin * inv_dir: the latter cancels
-// catastrophically for boxes near a far-from-zero origin, which the exit widening can't absorb.
-float bvh_box_entry(BvhNode node, vec3 origin, vec3 inv_dir, float t_max) {
-    vec3 t0 = (node.lo - origin) * inv_dir;
-    vec3 t1 = (node.hi - origin) * inv_dir;
-    vec3 near = min(t0, t1), far = max(t0, t1);
-    float enter = max(max(near.x, near.y), max(near.z, 0.0));
-    float exit = min(min(far.x, far.y), min(far.z, t_max)) * BVH_EXIT_SCALE;
-    return enter <= exit ? enter : BVH_MISS;
-}
-
 // Two-sided Möller–Trumbore: true with t and (u, v) for a hit with 0 < t < t_max.
 bool bvh_hit_triangle(int slot, vec3 origin, vec3 dir, float t_max, out float t, out vec2 uv) {
     vec3 v0, e1, e2;
@@ -101,22 +84,59 @@ bool bvh_hit_triangle(int slot, vec3 origin, vec3 dir, float t_max, out float t,
     return uv.x >= 0.0 && uv.y >= 0.0 && uv.x + uv.y <= 1.0 && t > 0.0 && t < t_max;
 }
 
-const ivec2 BVH_DONE = ivec2(0, -1);  // links of "no node left"
+vec4 bvh_bytes(uint word) { return vec4((uvec4(word) >> uvec4(0, 8, 16, 24)) & 0xFFu); }
 
-// One interior step: links becomes the child that the ray enters first (before t_max); the
-// other one comes back in far / far_enter, BVH_MISS if it is not entered. False when
-// neither child is entered.
-bool bvh_enter_children(inout ivec2 links, vec3 origin, vec3 inv_dir, float t_max,
-                        out ivec2 far, out float far_enter) {
-    BvhNode left = bvh_node(links.x), right = bvh_node(links.x + 1);
-    float l_enter = bvh_box_entry(left, origin, inv_dir, t_max);
-    float r_enter = bvh_box_entry(right, origin, inv_dir, t_max);
-    bool left_first = l_enter <= r_enter;
-    links = left_first ? left.links : right.links;
-    far = left_first ? right.links : left.links;
-    far_enter = max(l_enter, r_enter);
-    return min(l_enter, r_enter) != BVH_MISS;
+// One axis of the slab test for the four children: their bounds decoded exactly as the
+// builder did (origin + q * step, q * step exact), then entry and exit distances.
+// (lo - origin) * inv_dir rather than a multiply-add with origin * inv_dir: the latter cancels
+// catastrophically for boxes near a far-from-zero origin, which the exit widening can't absorb.
+void bvh_slabs(float node_origin, float step, uint lo_bytes, uint hi_bytes, float origin,
+               float inv_dir, inout vec4 enter, inout vec4 exit) {
+    vec4 t0 = (node_origin + bvh_bytes(lo_bytes) * step - origin) * inv_dir;
+    vec4 t1 = (node_origin + bvh_bytes(hi_bytes) * step - origin) * inv_dir;
+    enter = max(enter, min(t0, t1));
+    exit = min(exit, max(t0, t1));
 }
+
+// Node `index`'s children: their links, and the ray's entry distances into their boxes
+// clipped to [0, t_max], BVH_MISS for a box missed or no child.
+void bvh_children(int index, vec3 origin, vec3 inv_dir, float t_max, out vec4 enter,
+                  out ivec4 links) {
+    dvec4 a = bvh_nodes[2 * index], b = bvh_nodes[2 * index + 1];
+    uvec2 ax = unpackDouble2x32(a.x), ay = unpackDouble2x32(a.y), az = unpackDouble2x32(a.z),
+          aw = unpackDouble2x32(a.w), bx = unpackDouble2x32(b.x);
+    links = ivec4(unpackDouble2x32(b.y), unpackDouble2x32(b.z));
+    vec3 node_origin = uintBitsToFloat(uvec3(ax, ay.x));
+    vec3 step = uintBitsToFloat(((uvec3(ay.y) >> uvec3(0, 8, 16)) & 0xFFu) << 23);
+    enter = vec4(0.0);
+    vec4 exit = vec4(t_max);
+    bvh_slabs(node_origin.x, step.x, az.x, aw.y, origin.x, inv_dir.x, enter, exit);
+    bvh_slabs(node_origin.y, step.y, az.y, bx.x, origin.y, inv_dir.y, enter, exit);
+    bvh_slabs(node_origin.z, step.z, aw.x, bx.y, origin.z, inv_dir.z, enter, exit);
+    uvec4 hit = uvec4(lessThanEqual(enter, exit * BVH_EXIT_SCALE))
+              & uvec4(notEqual(links, ivec4(BVH_EMPTY)));
+    enter = mix(vec4(BVH_MISS), enter, bvec4(hit));
+}
+
+// Swaps entries i and j of (enter, links) where j's is nearer.
+#define BVH_ORDER(i, j) { \
+    bool swap = enter.j < enter.i; \
+    float e = enter.i; int l = links.i; \
+    enter.i = swap ? enter.j : e; links.i = swap ? links.j : l; \
+    enter.j = swap ? e : enter.j; links.j = swap ? l : links.j; }
+
+// One interior step: link becomes the child that the ray enters first (BVH_EMPTY if none);
+// the others, entered, go on the stack farthest first, so that they pop nearest first.
+// The stores are unconditional and only the pointer's increments depend on the entry: no
+// branch for llvmpipe to run all ways of.
+#define BVH_EXPAND(link, t_max, stack_links, stack_enter, sp) { \
+    vec4 enter; ivec4 links; \
+    bvh_children(link, origin, inv_dir, t_max, enter, links); \
+    BVH_ORDER(x, y) BVH_ORDER(z, w) BVH_ORDER(x, z) BVH_ORDER(y, w) BVH_ORDER(y, z) \
+    stack_links[sp] = links.w; stack_enter[sp] = enter.w; sp += int(enter.w != BVH_MISS); \
+    stack_links[sp] = links.z; stack_enter[sp] = enter.z; sp += int(enter.z != BVH_MISS); \
+    stack_links[sp] = links.y; stack_enter[sp] = enter.y; sp += int(enter.y != BVH_MISS); \
+    link = enter.x != BVH_MISS ? links.x : BVH_EMPTY; }
 
 // Both traversals run one flat loop whose every iteration may expand one interior node AND
 // test one triangle of the leaf reached last: llvmpipe executes all branches of a loop body
@@ -124,31 +144,22 @@ bool bvh_enter_children(inout ivec2 links, vec3 origin, vec3 inv_dir, float t_ma
 bool trace_closest(vec3 origin, vec3 dir, float t_max, out Hit hit) {
     hit = Hit(t_max, -1, vec2(0.0));
     vec3 inv_dir = bvh_inverse_direction(dir);
-    BvhNode root = bvh_node(0);
-    ivec2 links = bvh_box_entry(root, origin, inv_dir, t_max) == BVH_MISS ? BVH_DONE : root.links;
-    // Far children's links and entry distances: a pop skips boxes that start beyond the
+    // Entered children's links and entry distances: a pop skips boxes that start beyond the
     // closest hit found since the push.
-    ivec2 stack_links[BVH_STACK_SIZE];
+    int stack_links[BVH_STACK_SIZE];
     float stack_enter[BVH_STACK_SIZE];
     int sp = 0;
+    int link = 0;
     int slot = 0, slot_end = 0;  // triangles of the current leaf still to test
-    while (links.y >= 0 || slot < slot_end) {
-        bool pop = false;
-        if (links.y > 0) {
+    while (link != BVH_EMPTY || slot < slot_end) {
+        if (link < BVH_EMPTY) {
             if (slot == slot_end) {  // else the leaf waits for the previous one
-                slot = links.x;
-                slot_end = links.x + links.y;
-                pop = true;
+                slot = ~link >> BVH_COUNT_BITS;
+                slot_end = slot + (~link & ((1 << BVH_COUNT_BITS) - 1));
+                link = BVH_EMPTY;
             }
-        } else if (links.y == 0) {
-            ivec2 far;
-            float far_enter;
-            pop = !bvh_enter_children(links, origin, inv_dir, hit.t, far, far_enter);
-            if (far_enter != BVH_MISS) {
-                stack_links[sp] = far;
-                stack_enter[sp] = far_enter;
-                ++sp;
-            }
+        } else if (link >= 0) {
+            BVH_EXPAND(link, hit.t, stack_links, stack_enter, sp)
         }
         if (slot < slot_end) {
             float t;
@@ -158,15 +169,9 @@ bool trace_closest(vec3 origin, vec3 dir, float t_max, out Hit hit) {
             }
             ++slot;
         }
-        if (pop) {
-            links = BVH_DONE;
-            while (sp > 0) {
-                --sp;
-                if (stack_enter[sp] < hit.t) {
-                    links = stack_links[sp];
-                    break;
-                }
-            }
+        while (link == BVH_EMPTY && sp > 0) {
+            --sp;
+            if (stack_enter[sp] < hit.t) link = stack_links[sp];
         }
     }
     return hit.triangle >= 0;
@@ -176,24 +181,20 @@ bool trace_closest(vec3 origin, vec3 dir, float t_max, out Hit hit) {
 // occluders sooner here too.
 bool trace_any(vec3 origin, vec3 dir, float t_max) {
     vec3 inv_dir = bvh_inverse_direction(dir);
-    BvhNode root = bvh_node(0);
-    ivec2 links = bvh_box_entry(root, origin, inv_dir, t_max) == BVH_MISS ? BVH_DONE : root.links;
-    ivec2 stack_links[BVH_STACK_SIZE];
+    int stack_links[BVH_STACK_SIZE];
+    float stack_enter[BVH_STACK_SIZE];
     int sp = 0;
+    int link = 0;
     int slot = 0, slot_end = 0;
-    while (links.y >= 0 || slot < slot_end) {
-        bool pop = false;
-        if (links.y > 0) {
+    while (link != BVH_EMPTY || slot < slot_end) {
+        if (link < BVH_EMPTY) {
             if (slot == slot_end) {
-                slot = links.x;
-                slot_end = links.x + links.y;
-                pop = true;
+                slot = ~link >> BVH_COUNT_BITS;
+                slot_end = slot + (~link & ((1 << BVH_COUNT_BITS) - 1));
+                link = BVH_EMPTY;
             }
-        } else if (links.y == 0) {
-            ivec2 far;
-            float far_enter;
-            pop = !bvh_enter_children(links, origin, inv_dir, t_max, far, far_enter);
-            if (far_enter != BVH_MISS) stack_links[sp++] = far;
+        } else if (link >= 0) {
+            BVH_EXPAND(link, t_max, stack_links, stack_enter, sp)
         }
         if (slot < slot_end) {
             float t;
@@ -203,7 +204,7 @@ bool trace_any(vec3 origin, vec3 dir, float t_max) {
             }
             ++slot;
         }
-        if (pop) links = sp > 0 ? stack_links[--sp] : BVH_DONE;
+        if (link == BVH_EMPTY && sp > 0) link = stack_links[--sp];
     }
     return false;
 }
