@@ -293,13 +293,17 @@ def collapse_wide(nodes: np.ndarray, leaf_size: int) -> np.ndarray:
         level_children = _wide_children(link_a, link_b, area, level_parents)
     parents = np.concatenate([p for p, _ in rows])
     children = np.concatenate([c for _, c in rows])
-    # Wide node ids in this breadth-first order: interior children, row-major, are the
-    # next ones after the root, which is what the level loop appended.
+    # Rows are in breadth-first order: interior children, row-major, are the rows after
+    # the root, which is what the level loop appended. The nodes are stored depth-first
+    # (preorder), the order in which a traversal meets them: fewer cache misses.
     valid = children >= 0
     safe = np.maximum(children, 0)
     inner = valid & (link_b[safe] == 0)
+    bfs = np.zeros(children.shape, np.int64)
+    bfs[inner] = np.arange(1, inner.sum() + 1)
+    preorder = _preorder(bfs, inner, np.cumsum([0] + [len(p) for p, _ in rows]))
     links = np.full(children.shape, WIDE_EMPTY, np.int64)
-    links[inner] = np.arange(1, inner.sum() + 1)
+    links[inner] = preorder[bfs[inner]]
     leaf = valid & ~inner
     links[leaf] = ~((link_a[safe[leaf]].astype(np.int64) << WIDE_COUNT_BITS) | link_b[safe[leaf]])
 
@@ -322,14 +326,31 @@ def collapse_wide(nodes: np.ndarray, leaf_size: int) -> np.ndarray:
     q_lo = _quantise(origin[:, None], step[:, None], child_lo, up=False)
     q_hi = _quantise(origin[:, None], step[:, None], child_hi, up=True)
     shifts = np.arange(WIDE, dtype=np.uint32) * 8
-    wide = np.zeros((len(parents), 16), np.uint32)
-    wide[:, 0:3] = origin.view(np.uint32)
-    wide[:, 3] = ((exponent.astype(np.int64) + 127).astype(np.uint32) << shifts[:3]).sum(axis=1)
+    wide_bfs = np.zeros((len(parents), 16), np.uint32)
+    wide_bfs[:, 0:3] = origin.view(np.uint32)
+    wide_bfs[:, 3] = ((exponent.astype(np.int64) + 127).astype(np.uint32) << shifts[:3]).sum(axis=1)
     for axis in range(3):
-        wide[:, 4 + axis] = (q_lo[..., axis] << shifts).sum(axis=1)
-        wide[:, 7 + axis] = (q_hi[..., axis] << shifts).sum(axis=1)
-    wide[:, 10:14] = links.astype(np.int32).view(np.uint32)
+        wide_bfs[:, 4 + axis] = (q_lo[..., axis] << shifts).sum(axis=1)
+        wide_bfs[:, 7 + axis] = (q_hi[..., axis] << shifts).sum(axis=1)
+    wide_bfs[:, 10:14] = links.astype(np.int32).view(np.uint32)
+    wide = np.empty_like(wide_bfs)
+    wide[preorder] = wide_bfs
     return wide
+
+
+def _preorder(children: np.ndarray, inner: np.ndarray, level_starts: np.ndarray) -> np.ndarray:
+    """Depth-first (preorder) ids of a tree given breadth-first: children (W, WIDE) ids where
+    inner, each level the rows level_starts[k] .. level_starts[k + 1]."""
+    levels = [np.arange(a, b) for a, b in zip(level_starts[:-1], level_starts[1:], strict=True)]
+    sizes = np.ones(len(children), np.int64)
+    for rows in reversed(levels):  # subtree sizes, deepest level first
+        sizes[rows] += np.where(inner[rows], sizes[children[rows]], 0).sum(axis=1)
+    preorder = np.zeros(len(children), np.int64)
+    for rows in levels:  # a child follows its parent and its earlier siblings' subtrees
+        sub = np.where(inner[rows], sizes[children[rows]], 0)
+        first = preorder[rows, None] + 1 + np.cumsum(sub, axis=1) - sub
+        preorder[children[rows][inner[rows]]] = first[inner[rows]]
+    return preorder
 
 
 def node_depths(bvh: Bvh) -> np.ndarray:

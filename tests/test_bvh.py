@@ -180,8 +180,12 @@ def _assert_valid_wide(bvh: Bvh) -> None:
     assert np.all(hi[leaf_w, leaf_c][owner, None] >= verts)
     parent_w, parent_c = np.nonzero(inner)
     target = links[inner]
-    # Breadth-first ids: a child's id is larger than its parent's, and depth <= MAX_DEPTH.
+    # Depth-first (preorder) ids: a node's first interior child comes right after it, each
+    # later one after the subtree of the one before; depth <= MAX_DEPTH.
     assert np.all(target > parent_w)
+    has_inner = inner.any(axis=1)
+    first_child = np.where(inner, links, n_wide).min(axis=1)
+    np.testing.assert_array_equal(first_child[has_inner], np.flatnonzero(has_inner) + 1)
     depth = np.zeros(n_wide, np.int64)
     for w, t in zip(parent_w, target, strict=True):  # ascending parents: depths known
         depth[t] = depth[w] + 1
