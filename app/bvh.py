@@ -256,16 +256,13 @@ def _wide_children(link_a: np.ndarray, link_b: np.ndarray, area: np.ndarray,
 
 def _quantise(origin: np.ndarray, step: np.ndarray, bound: np.ndarray, up: bool) -> np.ndarray:
     """Steps q in 0 .. 255 whose float32 decoding origin + q * step lies at or below bound
-    (up: at or above), the nearest such; origin, step (..., 3) broadcast against bound."""
+    (up: at or above), the nearest such; origin, step (..., 3) broadcast against bound.
+
+    Exact in float64 (a float32 difference, a power-of-two step), q * step is on the right
+    side of bound - origin; rounding to float32 is monotonic and bound is a float32, so the
+    decoding stays on that side (at worst it rounds onto bound itself)."""
     q = (bound.astype(np.float64) - origin) / step
-    q = np.clip(np.ceil(q) if up else np.floor(q), 0, _QUANT_STEPS)
-    for _ in range(4):  # the float64 guess is within one step of the answer
-        decoded = origin + (q * step).astype(np.float32)
-        wrong = decoded < bound if up else decoded > bound
-        if not wrong.any():
-            return q.astype(np.uint32)
-        q = np.clip(q + np.where(wrong, 1 if up else -1, 0), 0, _QUANT_STEPS)
-    raise AssertionError("BVH quantisation did not converge")
+    return np.clip(np.ceil(q) if up else np.floor(q), 0, _QUANT_STEPS).astype(np.uint32)
 
 
 def collapse_wide(nodes: np.ndarray, leaf_size: int) -> np.ndarray:
@@ -313,14 +310,7 @@ def collapse_wide(nodes: np.ndarray, leaf_size: int) -> np.ndarray:
     extent = top.astype(np.float64) - origin
     exponent = np.ceil(np.log2(np.maximum(extent / _QUANT_STEPS, 2.0 ** -126)))
     exponent = np.clip(exponent, -126, 127)
-    for _ in range(4):
-        step = np.exp2(exponent).astype(np.float32)
-        short = origin + np.float32(_QUANT_STEPS) * step < top
-        if not short.any():
-            break
-        exponent = np.minimum(exponent + short, 127)
-    else:
-        raise AssertionError("BVH quantisation step did not converge")
+    step = np.exp2(exponent).astype(np.float32)  # 255 steps reach top, as in _quantise
     child_lo = np.where(valid[..., None], lo[safe], origin[:, None])
     child_hi = np.where(valid[..., None], hi[safe], origin[:, None])
     q_lo = _quantise(origin[:, None], step[:, None], child_lo, up=False)

@@ -1,6 +1,7 @@
 """BVH benchmark: CPU build time for >= 100k triangles and GPU traversal throughput in Sponza.
 
-Build: Sponza (66,454 triangles) plus the 69,451-triangle Stanford bunny scaled into its
+Build: the binary SAH tree and its collapse into the 4-wide tree that the GPU traverses.
+Scenes: Sponza (66,454 triangles) plus the 69,451-triangle Stanford bunny scaled into its
 courtyard, 135,905 triangles; median of 3 builds. Traversal: 256 x 256 rays in Sponza alone
 through shaders/tests/bvh_trace.comp (which also loads each ray, the hit's material and normal,
 and stores a 48-byte result): incoherent closest-hit rays (random origins in the courtyard,
@@ -80,6 +81,7 @@ def build_report(name: str, triangles: np.ndarray) -> tuple[dict, Bvh]:
     return {
         "scene": name, "triangles": len(triangles), "build_s": times,
         "build_s_median": statistics.median(times), "nodes": stats.node_count,
+        "wide_nodes": len(bvh.wide),
         "leaves": stats.leaf_count, "depth": stats.depth,
         "leaf_size_mean": stats.leaf_size_mean, "sah_cost": stats.sah_cost,
     }, bvh
@@ -103,7 +105,8 @@ def main() -> None:
 
     for build in report["build"]:
         print(f"build {build['scene']}: {build['triangles']} triangles, median "
-              f"{build['build_s_median']:.3f} s of {BUILDS}, {build['nodes']} nodes, depth "
+              f"{build['build_s_median']:.3f} s of {BUILDS}, {build['nodes']} binary nodes "
+              f"collapsed into {build['wide_nodes']} 4-wide ones, binary depth "
               f"{build['depth']}, SAH cost {build['sah_cost']:.1f}")
     trav = report["traversal_sponza"]
     print(f"traversal in Sponza, {trav['rays']} rays on {report['renderer']}:")

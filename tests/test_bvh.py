@@ -274,6 +274,18 @@ def test_random_soup_matches_brute_force(ctx, programs) -> None:
     assert 0.2 < np.mean(gpu["triangle"] >= 0) < 0.9, "rays should both hit and miss"
 
 
+def test_far_from_origin_matches_brute_force(ctx, programs) -> None:
+    """Triangles at coordinates around 3000: a child box's decoded bounds round at
+    that magnitude, and must still contain the box (else rays grazing it lose hits)."""
+    rng = np.random.default_rng(17)
+    tris = (_soup(rng, 2000) + np.float32(3000.0)).astype(np.float32)
+    materials = np.zeros(len(tris), np.int32)
+    origins, dirs, t_max = _mixed_rays(rng, tris.min(axis=(0, 1)), tris.max(axis=(0, 1)), 4096)
+    gpu = _trace_gpu(ctx, programs, build_bvh(tris), materials, origins, dirs, t_max)
+    _assert_matches_brute(tris, materials, origins, dirs, t_max, gpu)
+    assert np.mean(gpu["triangle"] >= 0) > 0.1
+
+
 def test_bunny_matches_brute_force(ctx, programs) -> None:
     rng = np.random.default_rng(13)
     tris = _bunny()

@@ -92,8 +92,12 @@ vec4 bvh_bytes(uint word) { return vec4((uvec4(word) >> uvec4(0, 8, 16, 24)) & 0
 // catastrophically for boxes near a far-from-zero origin, which the exit widening can't absorb.
 void bvh_slabs(float node_origin, float step, uint lo_bytes, uint hi_bytes, float origin,
                float inv_dir, inout vec4 enter, inout vec4 exit) {
-    vec4 t0 = (node_origin + bvh_bytes(lo_bytes) * step - origin) * inv_dir;
-    vec4 t1 = (node_origin + bvh_bytes(hi_bytes) * step - origin) * inv_dir;
+    // precise: the compiler may neither reassociate nor drop the decode's rounding, which
+    // must be the builder's (a fused multiply-add would round alike: q * step is exact).
+    precise vec4 lo = node_origin + bvh_bytes(lo_bytes) * step;
+    precise vec4 hi = node_origin + bvh_bytes(hi_bytes) * step;
+    vec4 t0 = (lo - origin) * inv_dir;
+    vec4 t1 = (hi - origin) * inv_dir;
     enter = max(enter, min(t0, t1));
     exit = min(exit, max(t0, t1));
 }
