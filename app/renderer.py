@@ -16,9 +16,10 @@ from app.gl.shaders import ProgramCache
 from app.gpu_scene import GpuScene
 from app.passes.accumulate import AccumulatePass
 from app.passes.atrous import AtrousStep
-from app.passes.base import FrameState, GpuTimers, Pass, RunningStat, TexturePool, frame_bytes
+from app.passes.base import FrameState, GpuTimers, Pass, RunningStat, TexturePool, texture_bytes
 from app.passes.gbuffer import GBufferPass
 from app.passes.gradient import GradientPass
+from app.passes.lifetimes import aliases
 from app.passes.lighting import LightingPass, SampleBudgetError, auto_exposure
 from app.passes.project import ProjectPass
 from app.passes.resolve import ResolvePass
@@ -26,6 +27,12 @@ from app.passes.temporal import TemporalPass
 from app.passes.variance import VariancePass
 from app.scene import Scene
 from app.settings import RenderSettings
+
+# Textures that layers() reads whatever the frame (besides the T signal it holds), and
+# the signals of the denoiser's stage layers (stage_layers).
+BASE_LAYER_TEXTURES = ("beauty", "irradiance", "albedo", "normal_shading", "normal_geometric",
+                       "position", "linear_depth", "motion")
+STAGE_SIGNALS = ("T_noisy", "T_temporal")
 
 
 class RenderError(RuntimeError):
@@ -45,14 +52,18 @@ class FrameStats:
 class Renderer:
     def __init__(self, ctx: moderngl.Context, scene: Scene, settings: RenderSettings,
                  accumulate: bool = False, interactive: bool = False,
-                 jitter: bool | None = None, max_memory: int = DEFAULT_MAX_MEMORY) -> None:
+                 jitter: bool | None = None, max_memory: int = DEFAULT_MAX_MEMORY,
+                 stage_layers: bool = True) -> None:
         """interactive: the camera may move at any time (the viewer), so motion vectors
         are always computed. jitter: each frame samples its own point of every pixel (a box
         filter over frames); by default only where frames are averaged and the encoding is
         rgb (features.default_jitter); the denoised path samples pixel centres. max_memory:
         bytes the frame's textures may take (estimated from the passes' declared formats
-        before anything is allocated)."""
+        before anything is allocated). stage_layers: layers() has the denoiser's stages
+        (noisy, temporal, variance, history length), whose textures then live to the frame's
+        end; without, a later pass may reuse their memory (app/passes/lifetimes.py)."""
         self.max_memory = max_memory
+        self.stage_layers = stage_layers
         self.ctx = ctx
         self.scene = scene
         self.accumulate = accumulate
@@ -132,10 +143,22 @@ class Renderer:
         """The signal the EXR's T layers hold (None: no stochastic light)."""
         return self.plan.signal_source
 
+    def kept(self) -> set[str]:
+        """The textures the host reads after the frame (layers()): they live to its end."""
+        signal = [] if self.t_source is None else [f"{self.t_source}.{part}"
+                                                   for part in ("v_I", "CoCg")]
+        kept = {*BASE_LAYER_TEXTURES, *signal}
+        if self.stage_layers:
+            kept |= {f"{name}.{part}" for name in STAGE_SIGNALS for part in ("v_I", "CoCg")}
+            kept |= {"variance", "history_length"}
+        return kept
+
     def _allocate_and_check(self) -> None:
-        """Allocate every declared output; every input must have a producer of its format."""
+        """Allocate every declared output, aliased where lifetimes allow; every input must
+        have a producer of its format."""
         produced: dict[str, str] = {}
-        _check_memory(self.passes, self.size, self.max_memory)
+        alias = aliases(self.passes, self.kept())
+        _check_memory(self.passes, alias, self.size, self.max_memory)
         try:
             for p in self.passes:
                 for name, fmt in p.inputs.items():
@@ -143,7 +166,7 @@ class Renderer:
                         raise RuntimeError(f"pass {p.name}: input {name} ({fmt}) has no producer "
                                            f"(have {produced.get(name)})")
                 for name, resource in {**p.outputs, **p.history}.items():
-                    self.pool.allocate(name, resource.format)
+                    self.pool.allocate(name, resource.format, alias.get(name))
                     produced[name] = resource.format
         except moderngl.Error as exc:
             raise RenderError(f"--size {self.size[0]}x{self.size[1]}: the GL implementation "
@@ -212,8 +235,11 @@ class Renderer:
     def read(self, name: str) -> np.ndarray:
         """A pool texture as a float32 (H, W, C) array, top row first."""
         texture = self.pool[name]
-        dtype = np.float16 if texture.dtype == "f2" else np.float32
-        data = np.frombuffer(texture.read(), dtype).astype(np.float32)
+        if texture.dtype == "f1":  # unsigned normalised
+            data = np.frombuffer(texture.read(), np.uint8).astype(np.float32) / 255.0
+        else:
+            dtype = np.float16 if texture.dtype == "f2" else np.float32
+            data = np.frombuffer(texture.read(), dtype).astype(np.float32)
         w, h = self.size
         return data.reshape(h, w, texture.components)[::-1]
 
@@ -224,7 +250,7 @@ class Renderer:
             return np.zeros((h, w, 4), np.float32), np.zeros((h, w, 2), np.float32)
         v_I = self.read(f"{name}.v_I") / self.exposure
         cocg = f"{name}.CoCg"
-        CoCg = (self.read(cocg) / self.exposure if cocg in self.pool.textures
+        CoCg = (self.read(cocg) / self.exposure if cocg in self.pool
                 else np.zeros((h, w, 2), np.float32))
         return v_I, CoCg
 
@@ -248,7 +274,7 @@ class Renderer:
         }
         # Stages of the denoiser, as irradiance on the shading normal.
         stages = {"noisy": "T_noisy", "temporal": "T_temporal", "denoised": self.t_source}
-        if self.plan.has("temporal"):
+        if self.plan.has("temporal") and self.stage_layers:
             for layer, name in stages.items():
                 layers[layer] = (self.project_signal(name), None)
             layers["variance"] = (read("variance"), None)
@@ -289,9 +315,13 @@ def _check_size(ctx: moderngl.Context, size: tuple[int, int]) -> None:
                           "implementation (GL_MAX_TEXTURE_SIZE, GL_MAX_FRAMEBUFFER_WIDTH/HEIGHT)")
 
 
-def _check_memory(passes: list[Pass], size: tuple[int, int], limit: int) -> None:
-    """Refuse a frame whose declared textures would take more than `limit` bytes."""
-    estimate = frame_bytes(passes, size)
+def _check_memory(passes: list[Pass], alias: dict[str, str], size: tuple[int, int],
+                  limit: int) -> None:
+    """Refuse a frame whose declared textures (outputs and history, those that alias
+    another counted once) would take more than `limit` bytes."""
+    formats = {name: resource.format for p in passes
+               for name, resource in {**p.outputs, **p.history}.items() if name not in alias}
+    estimate = sum(texture_bytes(fmt, size) for fmt in formats.values())
     if estimate > limit:
         raise RenderError(f"--size {size[0]}x{size[1]}: the frame's textures would take "
                           f"{_bytes_text(estimate)}, over the limit of {_bytes_text(limit)} "

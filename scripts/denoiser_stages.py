@@ -65,7 +65,7 @@ class Frame:
         self.settings = r.settings
         self.exposure = r.exposure
         self.stage = {name: r.project_signal(name) for name in stages if r.pool is not None
-                      and f"{name}.v_I" in r.pool.textures}
+                      and f"{name}.v_I" in r.pool}
         self.source = r.t_source
         if r.t_source is not None:
             self.stage["final"] = r.project_signal(r.t_source)
@@ -75,11 +75,11 @@ class Frame:
         self.covered = g["position"][..., 3] > 0
         self.raw = {}
         for name in ("variance", "history_length", "moments"):
-            if name in r.pool.textures:
+            if name in r.pool:
                 self.raw[name] = r.read(name)
         for sig in ("T_temporal", "T_noisy", "T_feedback"):
-            if f"{sig}.v_I" in r.pool.textures:
-                cocg = (r.read(f"{sig}.CoCg") if f"{sig}.CoCg" in r.pool.textures
+            if f"{sig}.v_I" in r.pool:
+                cocg = (r.read(f"{sig}.CoCg") if f"{sig}.CoCg" in r.pool
                         else np.zeros(r.read(f"{sig}.v_I").shape[:2] + (2,), np.float32))
                 self.raw[sig] = tmath.T(r.read(f"{sig}.v_I"), cocg)
 
@@ -499,7 +499,7 @@ def firefly(ctx, size: int, truth_frames: int, truth_spp: int) -> dict:
     keep: dict[int, Frame] = {}
 
     def grab(index: int) -> None:
-        cocg = r.read("T_noisy.CoCg") if "T_noisy.CoCg" in r.pool.textures else None
+        cocg = r.read("T_noisy.CoCg") if "T_noisy.CoCg" in r.pool else None
         noisy.append(tmath.T(r.read("T_noisy.v_I"), cocg))
         if index + 1 in (16, 64):
             keep[index + 1] = Frame(r, ("T_temporal",))

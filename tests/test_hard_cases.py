@@ -169,7 +169,7 @@ def _poison_run(ctx, poison: float) -> tuple[dict[str, np.ndarray], dict[str, np
     renderer = Renderer(ctx, scene, settings)
     try:
         renderer.run(1)
-        buffers = {name: renderer.read(name) for name in renderer.pool.textures}
+        buffers = {name: renderer.read(name) for name in renderer.pool.names}
         return buffers, {k: v for k, (v, _) in renderer.layers().items()}
     finally:
         renderer.release()
@@ -517,7 +517,7 @@ def test_thousand_animated_frames_no_drift_no_growth(ctx) -> None:
     renderer = Renderer(ctx, scene, settings)
     try:
         renderer.run(100)
-        rss, textures = _rss_bytes(), dict(renderer.pool.textures)
+        rss, textures = _rss_bytes(), list(renderer.pool.names)
         programs = len(renderer.programs._programs)
         tracemalloc.start()
         python_heap = tracemalloc.get_traced_memory()[0]
@@ -527,7 +527,7 @@ def test_thousand_animated_frames_no_drift_no_growth(ctx) -> None:
         tracemalloc.stop()
         growth = _rss_bytes() - rss
         final = renderer.read("irradiance")[..., :3]
-        assert set(renderer.pool.textures) == set(textures)
+        assert set(renderer.pool.names) == set(textures)
         assert len(renderer.programs._programs) == programs
     finally:
         renderer.release()
@@ -617,7 +617,7 @@ def test_resize_reallocates_and_resets(ctx) -> None:
         renderer.render(0.0)
         covered = renderer.read("position")[..., 3] > 0
         assert (renderer.read("history_length")[covered] == 2.0).all()
-        assert all(np.isfinite(renderer.read(n)).all() for n in renderer.pool.textures)
+        assert all(np.isfinite(renderer.read(n)).all() for n in renderer.pool.names)
     finally:
         renderer.release()
 
@@ -723,18 +723,23 @@ def test_variance_pass_scales_with_lambda_squared_and_is_never_negative(
 
 
 @pytest.mark.parametrize("size", [(1, 1), (3, 1), (1, 5), (13, 11), (4096, 16)])
-def test_any_size_renders_with_correct_edges(ctx, size: tuple[int, int]) -> None:
+def test_any_size_renders_with_correct_edges(ctx, monkeypatch,
+                                            size: tuple[int, int]) -> None:
     """The whole pipeline at sizes that are not multiples of the 8x8 workgroup: finite, and
     the last a-trous step equals the numpy reference on the border pixels."""
+    import app.renderer
     from tests import reference
     from tests.passes import harness
+
+    # The last step's inputs are read after the frame: no later pass may reuse their memory.
+    monkeypatch.setattr(app.renderer, "aliases", lambda passes, keep: {})
 
     scene = load_scene(SCENE_DIR / "normalmap.toml")
     renderer = Renderer(ctx, scene, dataclasses.replace(
         scene.settings, width=size[0], height=size[1], precision="fp32", bounces=0))
     try:
         renderer.run(2)
-        for name in renderer.pool.textures:
+        for name in renderer.pool.names:
             assert np.isfinite(renderer.read(name)).all(), name
         last = renderer.passes[-2]  # atrous[4]
         pool = renderer.pool

@@ -180,11 +180,16 @@ def write_report(out: Path, results: dict[str, list[dict]], truths: dict[str, Re
               "| mesh | triangles | lighting ms |", "|---|---|---|"]
     for name, t in scaling_results["triangles"].items():
         lines.append(f"| {name} | {t['triangles']} | {t['lighting_ms']:.1f} |")
-    lines += ["", "Memory per pixel (bytes): the signal's textures (noisy, history, "
-              "temporal, a-trous ping-pong) and every texture of the frame:", "",
-              "| encoding/precision | signal | all |", "|---|---|---|"]
+    lines += ["", "Memory per pixel (bytes; textures whose lifetimes do not overlap share "
+              "memory, app/passes/lifetimes.py): the signal's textures (noisy, history, "
+              "temporal, a-trous ping-pong), those and the denoiser's own (moments, "
+              "variance, history length, edges), every texture of the frame, and every "
+              "texture when the EXR's denoiser stage layers are kept (tlight render):", "",
+              "| encoding/precision | signal | signal + denoiser | all | all, with stage "
+              "layers |", "|---|---|---|---|---|"]
     for key, m in scaling_results["memory_per_pixel"].items():
-        lines.append(f"| {key} | {m['signal_bytes']} | {m['all_bytes']} |")
+        lines.append(f"| {key} | {m['signal_bytes']} | {m['denoiser_bytes']} | "
+                     f"{m['all_bytes']} | {m['all_with_stages_bytes']} |")
     (out / "report.md").write_text("\n".join(lines) + "\n")
     return head
 

@@ -66,7 +66,9 @@ def run_config(ctx, scene: Scene, size, config: Config, flicker_reference: list[
     settings = dataclasses.replace(scene.settings, width=size[0], height=size[1],
                                    **config.settings_changes())
     # Pixel centres, as the truth (app/reference.py) samples them.
-    renderer = Renderer(ctx, scene, settings, accumulate=accumulate, jitter=False)
+    # No stage layers: the bench reads the final layers, G-buffer and irradiance only.
+    renderer = Renderer(ctx, scene, settings, accumulate=accumulate, jitter=False,
+                        stage_layers=False)
     fps = scene.settings.fps
     kept: list[np.ndarray] = []
     try:
@@ -83,8 +85,7 @@ def run_config(ctx, scene: Scene, size, config: Config, flicker_reference: list[
         layers = {k: v for k, (v, _) in renderer.layers().items()}
         per_pass = renderer.timers.median_ms(skip_warmup=False)
         wall_ms = renderer.stats.wall_ms.median()
-        memory = sum(t.width * t.height * t.components * (2 if t.dtype == "f2" else 4)
-                     for t in renderer.pool.textures.values()) / (size[0] * size[1])
+        memory = renderer.pool.bytes_per_pixel()
     finally:
         renderer.release()
     beauty, irradiance = layers["beauty"], layers["irradiance"]

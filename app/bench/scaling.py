@@ -72,6 +72,42 @@ def subdivided(source: Path, splits: int, out: Path) -> Path:
     return out.resolve()
 
 
+# The passes whose textures are the denoiser's own (moments, variance, history length,
+# edges, gradients), counted with the signal's.
+DENOISER_PASSES = ("gradient", "temporal", "variance", "atrous")
+
+
+def memory_per_pixel(ctx, scene: Scene) -> dict[str, dict[str, int]]:
+    """Per encoding/precision, the bytes per pixel of the frame's textures (each texture
+    once, aliases sharing it not counted again): the signal's (T_*), the signal's and the
+    denoiser's own, and every texture, with the frame as the bench and the viewer's display
+    render it, and every texture when the EXR's denoiser stage layers are kept."""
+    memory = {}
+    for encoding in AXES["encoding"]:
+        for precision in AXES["precision"]:
+            sizes = {}
+            for stage_layers in (False, True):
+                renderer = Renderer(ctx, scene, dataclasses.replace(
+                    scene.settings, width=8, height=8, encoding=encoding, precision=precision),
+                    stage_layers=stage_layers)
+                pool = renderer.pool
+                denoiser = {name for p, spec in zip(renderer.passes, renderer.plan.passes,
+                                                    strict=True)
+                            if spec.kind in DENOISER_PASSES for name in {*p.outputs, *p.history}}
+                sizes[stage_layers] = (
+                    pool.bytes_per_pixel(n for n in pool.names if n.startswith("T_")),
+                    pool.bytes_per_pixel(n for n in pool.names
+                                         if n.startswith("T_") or n in denoiser),
+                    pool.bytes_per_pixel())
+                renderer.release()
+            signal, denoised, total = sizes[False]
+            memory[f"{encoding}/{precision}"] = {"signal_bytes": signal,
+                                                 "denoiser_bytes": denoised,
+                                                 "all_bytes": total,
+                                                 "all_with_stages_bytes": sizes[True][2]}
+    return memory
+
+
 def scaling(ctx, quick: bool, work: Path) -> dict:
     """Frame time against pixel count (Cornell box) and the lighting pass against triangle
     count (one mesh on a floor under sun and sky, one bounce)."""
@@ -92,16 +128,6 @@ def scaling(ctx, quick: bool, work: Path) -> dict:
         triangles[name] = {"triangles": scene.triangle_count,
                            "lighting_ms": _frame_ms(ctx, scene, (128, 128), denoise="none")[
                                "lighting"]}
-    memory = {}
-    for encoding in AXES["encoding"]:
-        for precision in AXES["precision"]:
-            renderer = Renderer(ctx, cornell, dataclasses.replace(
-                cornell.settings, width=8, height=8, encoding=encoding, precision=precision))
-            signal = sum(renderer.pool[n].components * (2 if renderer.pool[n].dtype == "f2"
-                                                         else 4)
-                         for n in renderer.pool.textures if n.startswith("T_"))
-            total = sum(t.components * (2 if t.dtype == "f2" else 4)
-                        for t in renderer.pool.textures.values())
-            memory[f"{encoding}/{precision}"] = {"signal_bytes": signal, "all_bytes": total}
-            renderer.release()
+    memory = memory_per_pixel(ctx, cornell)
     return {"pixels": pixels, "triangles": triangles, "memory_per_pixel": memory}
+

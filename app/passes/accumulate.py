@@ -22,6 +22,7 @@ class AccumulatePass(Pass):
             **signal_outputs(target, encoding, "fp32", "running mean, fp32"),
             f"{target}_frames": Resource("r32f", "frames whose sample hit a surface, the "
                                          "mean's count (exact in fp32 to 2^24)")}
+        self.carried = frozenset(self.outputs)  # the mean so far, read next frame
         self.images = {**signal_uniforms("mean", target, encoding),
                        "mean_frames": f"{target}_frames"}
         self.ctx = ctx

@@ -18,7 +18,7 @@ from app.shared import WORKGROUP_SIZE
 # Texture formats by name: (components, moderngl dtype).
 FORMATS: dict[str, tuple[int, str]] = {
     "rgba32f": (4, "f4"), "rgba16f": (4, "f2"), "rg32f": (2, "f4"), "rg16f": (2, "f2"),
-    "r32f": (1, "f4"), "depth": (1, "depth"),
+    "r32f": (1, "f4"), "r16f": (1, "f2"), "rgba8": (4, "f1"), "depth": (1, "depth"),
 }
 WORKGROUP = WORKGROUP_SIZE  # compute passes' local_size, square (app/shared.py)
 
@@ -33,18 +33,28 @@ class Resource:
 
 @dataclass
 class TexturePool:
-    """Named textures of one size; passes look inputs up by name."""
+    """Named textures of one size; passes look inputs up by name. A name may alias an
+    earlier one (app/passes/lifetimes.py): it is backed by that name's texture, and
+    follows it through swaps."""
 
     ctx: moderngl.Context
     size: tuple[int, int]
-    textures: dict[str, moderngl.Texture] = field(default_factory=dict)
-    formats: dict[str, str] = field(default_factory=dict)
+    textures: dict[str, moderngl.Texture] = field(default_factory=dict)  # own memory
+    formats: dict[str, str] = field(default_factory=dict)  # every name, aliases too
+    aliases: dict[str, str] = field(default_factory=dict)  # name -> the name it borrows
 
-    def allocate(self, name: str, fmt: str) -> moderngl.Texture:
-        if name in self.textures:
+    def allocate(self, name: str, fmt: str, alias_of: str | None = None) -> moderngl.Texture:
+        if name in self.formats:
             if self.formats[name] != fmt:
                 raise ValueError(f"texture {name}: declared as {self.formats[name]} and {fmt}")
-            return self.textures[name]
+            return self[name]
+        if alias_of is not None:
+            if self.formats[alias_of] != fmt or alias_of in self.aliases:
+                raise ValueError(f"texture {name} ({fmt}): cannot alias {alias_of} "
+                                 f"({self.formats[alias_of]})")
+            self.aliases[name] = alias_of
+            self.formats[name] = fmt
+            return self[name]
         components, dtype = FORMATS[fmt]
         if dtype == "depth":
             texture = self.ctx.depth_texture(self.size)
@@ -57,16 +67,33 @@ class TexturePool:
         return texture
 
     def __getitem__(self, name: str) -> moderngl.Texture:
-        return self.textures[name]
+        return self.textures[self.aliases.get(name, name)]
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.formats
+
+    @property
+    def names(self) -> list[str]:
+        """Every texture name, aliases included."""
+        return list(self.formats)
 
     def swap(self, a: str, b: str) -> None:
-        """Ping-pong by swapping references, never by copying."""
+        """Ping-pong by swapping references, never by copying; the names that alias each
+        follow it (their lifetimes never overlap theirs, in either texture)."""
+        a, b = self.aliases.get(a, a), self.aliases.get(b, b)
         self.textures[a], self.textures[b] = self.textures[b], self.textures[a]
+
+    def bytes_per_pixel(self, names: Iterable[str] | None = None) -> int:
+        """Bytes per pixel of the memory behind `names` (default all), each texture once."""
+        owners = {self.aliases.get(n, n) for n in (self.names if names is None else names)}
+        return sum(texture_bytes(self.formats[n], (1, 1)) for n in owners)
 
     def release(self) -> None:
         for texture in self.textures.values():
             texture.release()
         self.textures.clear()
+        self.formats.clear()
+        self.aliases.clear()
 
 
 GlProgram = moderngl.ComputeShader | moderngl.Program
@@ -84,6 +111,9 @@ class Pass:
     inputs: Mapping[str, str] = {}
     outputs: Mapping[str, Resource] = {}
     history: Mapping[str, Resource] = {}  # kept between frames, allocated (zeroed) once
+    # Textures (this pass's outputs or another's) whose content this pass reads next frame:
+    # swapped into its history or accumulated in place. They are never aliased.
+    carried: frozenset[str] = frozenset()
     samplers: Mapping[str, str] = {}
     # Sampler uniform -> a texture that is not the pool's (the scene's own, e.g. albedo
     # textures), bound beside `samplers`.
@@ -235,16 +265,6 @@ def texture_bytes(fmt: str, size: tuple[int, int]) -> int:
     components, dtype = FORMATS[fmt]
     per_component = 4 if dtype in ("f4", "depth") else int(dtype[1:])
     return components * per_component * size[0] * size[1]
-
-
-def frame_bytes(passes: Iterable[Pass], size: tuple[int, int]) -> int:
-    """The textures the passes declare (outputs and history, each name once) at `size`:
-    what the frame will allocate, estimated before allocating."""
-    formats: dict[str, str] = {}
-    for p in passes:
-        for name, resource in {**p.outputs, **p.history}.items():
-            formats.setdefault(name, resource.format)
-    return sum(texture_bytes(fmt, size) for fmt in formats.values())
 
 
 # How many frames running statistics keep: a median over the last 256 frames.

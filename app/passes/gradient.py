@@ -57,6 +57,7 @@ class GradientPass(Pass):
             "gradient1": Resource("rgba32f", "a-trous ping-pong"),
             ALPHA: Resource("r32f", "per stratum the temporal blend floor, or -1"),
         }
+        self.carried = frozenset({GRADIENT_LUMA})  # begin_frame swaps it into history
         self.samplers = {"gradient_luma": GRADIENT_LUMA,
                          "gradient_luma_history": f"{GRADIENT_LUMA}_history",
                          "gb_motion": "motion", "gb_position": "position"}

@@ -52,6 +52,8 @@ class ResolvePass(Pass):
             "HAS_ENVIRONMENT": int(environment),
             "RUNNING_MEAN": int(running_mean)})
         self.running_mean = running_mean
+        # A running mean reads the mean so far next frame.
+        self.carried = frozenset(self.outputs if running_mean else ())
         self.frames = 0
         inputs = {"position": "rgba32f", "normal_geometric": "rgba16f",
                   "normal_shading": "rgba16f", "albedo": "rgba16f", "emission": "rgba16f"}

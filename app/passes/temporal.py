@@ -58,6 +58,9 @@ class TemporalPass(Pass):
         self.images = {**signal_uniforms("out", target, enc), "out_moments": "moments",
                        "out_history_length": "history_length", "out_edges": "edges"}
         self.feedback = feedback
+        # What begin_frame swaps into history: read next frame.
+        self.carried = frozenset({*signal_inputs(feedback, enc, prec), "moments",
+                                  "history_length", "edges"})
         self.ctx = ctx
         # A-SVGF (--temporal asvgf): the blend floor is the gradient pass's per-pixel alpha.
         adaptive = settings.temporal == "asvgf"

@@ -55,7 +55,7 @@ class Display:
             return False
         if view.directional and renderer.settings.encoding == "rgb":
             return False
-        return (f"{name}.v_I" if view.signal else name) in renderer.pool.textures
+        return (f"{name}.v_I" if view.signal else name) in renderer.pool
 
     @staticmethod
     def _source(view: View, renderer: Renderer) -> str | None:

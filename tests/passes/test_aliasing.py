@@ -1,0 +1,99 @@
+"""Texture aliasing over a frame's lifetimes (app/passes/lifetimes.py): textures alive at
+the same time never share memory, a texture read next frame never shares it, and every
+EXR layer is the same with aliasing on as with every texture its own."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import app.renderer
+from app.paths import shipped_scene
+from app.renderer import Renderer
+from app.scene import load_scene
+
+SIZE = 24
+CHANGES = {"t_fp16": {}, "sh_fp32": {"encoding": "sh", "precision": "fp32"},
+           "rgb": {"encoding": "rgb"}, "feedback_atrous": {"feedback": "atrous"},
+           "asvgf": {"temporal": "asvgf"}, "one_step": {"atrous_iterations": 1}}
+# What the temporal and gradient passes read next frame, whatever the settings.
+READ_NEXT_FRAME = ("moments", "history_length", "edges", "gradient_luma")
+
+
+def _renderer(ctx, changes: dict, stage_layers: bool, accumulate: bool = False) -> Renderer:
+    scene = load_scene(shipped_scene("cornell"))
+    settings = dataclasses.replace(scene.settings, width=SIZE, height=SIZE, spp=1, **changes)
+    return Renderer(ctx, scene, settings, accumulate=accumulate, stage_layers=stage_layers)
+
+
+def _uses(renderer: Renderer) -> dict[str, set[int]]:
+    """Per texture the indices of the passes that read or write it; -1 stands for last
+    frame (history), len(passes) for after the frame (read next frame or by layers())."""
+    uses: dict[str, set[int]] = {}
+    end = len(renderer.passes)
+    for index, p in enumerate(renderer.passes):
+        for name in (*p.inputs, *p.outputs, *p.samplers.values(), *p.images.values()):
+            uses.setdefault(name, set()).add(index)
+        for name in p.history:
+            uses.setdefault(name, set()).update((-1, index))
+    for name in renderer.kept() | _read_next_frame(renderer):
+        uses.setdefault(name, set()).update((-1, end) if name in _read_next_frame(renderer)
+                                            else (end,))
+    return {name: indices for name, indices in uses.items() if name in renderer.pool}
+
+
+def _read_next_frame(renderer: Renderer) -> set[str]:
+    feedback = renderer.plan.history_source
+    signals = ([f"{feedback}.v_I", f"{feedback}.CoCg"] if feedback else []) + (
+        [f"T_mean.{part}" for part in ("v_I", "CoCg")] + ["T_mean_frames"]
+        if renderer.plan.has("accumulate") else [])
+    return {n for n in (*READ_NEXT_FRAME, *signals) if n in renderer.pool}
+
+
+def _sharing(renderer: Renderer) -> list[tuple[str, str]]:
+    pool = renderer.pool
+    names = pool.names
+    return [(a, b) for i, a in enumerate(names) for b in names[i + 1:]
+            if pool[a].glo == pool[b].glo]
+
+
+@pytest.mark.parametrize("stage_layers", [True, False])
+@pytest.mark.parametrize("case", [*CHANGES, "accumulate"])
+def test_textures_alive_together_never_share(ctx, case, stage_layers) -> None:
+    renderer = _renderer(ctx, CHANGES.get(case, {}), stage_layers, accumulate=case == "accumulate")
+    try:
+        for frame in range(3):  # the swaps move textures between names: check after each
+            uses, carried = _uses(renderer), _read_next_frame(renderer)
+            shared = _sharing(renderer)
+            for a, b in shared:
+                assert a not in carried and b not in carried, (frame, a, b)
+                assert max(uses[a]) < min(uses[b]) or max(uses[b]) < min(uses[a]), (frame, a, b)
+            renderer.render(frame / 24.0)
+        if case in ("t_fp16", "sh_fp32") and not stage_layers:
+            assert shared, "nothing aliased: the test would pass without aliasing"
+    finally:
+        renderer.release()
+
+
+@pytest.mark.parametrize("stage_layers", [True, False])
+@pytest.mark.parametrize("case", ["t_fp16", "feedback_atrous", "asvgf"])
+def test_layers_are_the_same_with_aliasing(ctx, monkeypatch, case, stage_layers) -> None:
+    """Three frames (history read, swapped and aliased) give the same layers as a pool
+    where every texture has memory of its own."""
+    def render() -> dict[str, np.ndarray]:
+        renderer = _renderer(ctx, CHANGES[case], stage_layers)
+        try:
+            renderer.run(3)
+            return {k: v for k, (v, _) in renderer.layers().items()}
+        finally:
+            renderer.release()
+
+    aliased = render()
+    monkeypatch.setattr(app.renderer, "aliases", lambda passes, keep: {})
+    separate = render()
+    assert aliased.keys() == separate.keys()
+    assert {"noisy", "temporal", "variance"} <= aliased.keys() or not stage_layers
+    for layer, pixels in separate.items():
+        np.testing.assert_array_equal(aliased[layer], pixels, err_msg=layer)
