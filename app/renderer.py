@@ -235,11 +235,8 @@ class Renderer:
     def read(self, name: str) -> np.ndarray:
         """A pool texture as a float32 (H, W, C) array, top row first."""
         texture = self.pool[name]
-        if texture.dtype == "f1":  # unsigned normalised
-            data = np.frombuffer(texture.read(), np.uint8).astype(np.float32) / 255.0
-        else:
-            dtype = np.float16 if texture.dtype == "f2" else np.float32
-            data = np.frombuffer(texture.read(), dtype).astype(np.float32)
+        dtype = np.float16 if texture.dtype == "f2" else np.float32
+        data = np.frombuffer(texture.read(), dtype).astype(np.float32)
         w, h = self.size
         return data.reshape(h, w, texture.components)[::-1]
 

@@ -15,11 +15,15 @@ import numpy as np
 from app.camera import CameraState
 from app.shared import WORKGROUP_SIZE
 
-# Texture formats by name: (components, moderngl dtype).
+# Texture formats by name: (components, moderngl dtype): the dtype the host reads them as.
 FORMATS: dict[str, tuple[int, str]] = {
     "rgba32f": (4, "f4"), "rgba16f": (4, "f2"), "rg32f": (2, "f4"), "rg16f": (2, "f2"),
-    "r32f": (1, "f4"), "r16f": (1, "f2"), "rgba8": (4, "f1"), "depth": (1, "depth"),
+    "r32f": (1, "f4"), "rgb10_a2": (4, "f4"), "depth": (1, "depth"),
 }
+# Formats whose GL internal format is not the one moderngl derives from the dtype, and
+# their bytes per texel: 10-bit unsigned normalised RGB in 32 bits (read as float32).
+INTERNAL_FORMATS = {"rgb10_a2": 0x8059}  # GL_RGB10_A2
+PACKED_BYTES = {"rgb10_a2": 4}
 WORKGROUP = WORKGROUP_SIZE  # compute passes' local_size, square (app/shared.py)
 
 
@@ -59,7 +63,8 @@ class TexturePool:
         if dtype == "depth":
             texture = self.ctx.depth_texture(self.size)
         else:
-            texture = self.ctx.texture(self.size, components, dtype=dtype)
+            texture = self.ctx.texture(self.size, components, dtype=dtype,
+                                       internal_format=INTERNAL_FORMATS.get(fmt))
         texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
         texture.repeat_x = texture.repeat_y = False
         self.textures[name] = texture
@@ -264,7 +269,7 @@ def texture_bytes(fmt: str, size: tuple[int, int]) -> int:
     """Bytes of one texture of format `fmt` (FORMATS) at `size`."""
     components, dtype = FORMATS[fmt]
     per_component = 4 if dtype in ("f4", "depth") else int(dtype[1:])
-    return components * per_component * size[0] * size[1]
+    return PACKED_BYTES.get(fmt, components * per_component) * size[0] * size[1]
 
 
 # How many frames running statistics keep: a median over the last 256 frames.

@@ -20,8 +20,13 @@ class GBufferPass(Pass):
                              "them by centimetres; w = mesh id + 1 (exact in fp32)"),
         "normal_geometric": Resource("rgba16f", "unit vector: fp16 is ample"),
         "normal_shading": Resource("rgba16f", "unit vector, with normal-map detail"),
-        "albedo": Resource("rgba16f", "linear reflectance in [0, 1]"),
-        "emission": Resource("rgba16f", "linear radiance (HDR)"),
+        "albedo": Resource("rgb10_a2", "reflectance in [0, 1], read only by the resolve's "
+                           "product (and the EXR): 10 bits linear, rounded by the shader (a "
+                           "truncating driver darkened the helmet 1.5%), within 0.1% at 0.5 "
+                           "and 2.4% at 0.02; sRGB 8 bits was 0.6% off at 0.5"),
+        "emission": Resource("rgba16f", "linear radiance (HDR), added as is by the resolve; "
+                             "not r11f_g11f_b10f: llvmpipe truncates to it (0.5-1.1% dark "
+                             "on average, 2.7% at worst)"),
         "linear_depth": Resource("rg32f", "view depth and its screen derivative, for SVGF's "
                                  "depth test: fp32 keeps far depth differences"),
         "motion": Resource("rg16f", "pixel offsets, |x| < 65504"),

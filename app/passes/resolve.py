@@ -56,7 +56,8 @@ class ResolvePass(Pass):
         self.carried = frozenset(self.outputs if running_mean else ())
         self.frames = 0
         inputs = {"position": "rgba32f", "normal_geometric": "rgba16f",
-                  "normal_shading": "rgba16f", "albedo": "rgba16f", "emission": "rgba16f"}
+                  "normal_shading": "rgba16f", "albedo": "rgb10_a2",
+                  "emission": "rgba16f"}
         samplers = {f"gb_{name}": name for name in inputs}
         if t_source is not None:
             inputs |= signal_inputs(t_source, settings.encoding, source_precision)
