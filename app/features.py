@@ -64,7 +64,7 @@ class PassSpec:
 # What the passes with fixed inputs and outputs read and write, for --explain.
 _FIXED_INPUTS = {"gbuffer": "scene", "lighting": "G-buffer, scene",
                  "gradient": "gradient_luma (lighting), last frame's"}
-_FIXED_OUTPUTS = {"gbuffer": "G-buffer", "resolve": "beauty, irradiance",
+_FIXED_OUTPUTS = {"gbuffer": "G-buffer", "resolve": "beauty (and irradiance as a running mean)",
                   "gradient": "asvgf_alpha (temporal)"}
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import time as wallclock
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import moderngl
@@ -53,7 +53,7 @@ class Renderer:
     def __init__(self, ctx: moderngl.Context, scene: Scene, settings: RenderSettings,
                  accumulate: bool = False, interactive: bool = False,
                  jitter: bool | None = None, max_memory: int = DEFAULT_MAX_MEMORY,
-                 stage_layers: bool = True) -> None:
+                 stage_layers: bool = True, keep: Iterable[str] = ()) -> None:
         """interactive: the camera may move at any time (the viewer), so motion vectors
         are always computed. jitter: each frame samples its own point of every pixel (a box
         filter over frames); by default only where frames are averaged and the encoding is
@@ -61,9 +61,11 @@ class Renderer:
         bytes the frame's textures may take (estimated from the passes' declared formats
         before anything is allocated). stage_layers: layers() has the denoiser's stages
         (noisy, temporal, variance, history length), whose textures then live to the frame's
-        end; without, a later pass may reuse their memory (app/passes/lifetimes.py)."""
+        end; without, a later pass may reuse their memory (app/passes/lifetimes.py). keep:
+        other textures the caller reads after the frame (a pass's intermediate)."""
         self.max_memory = max_memory
         self.stage_layers = stage_layers
+        self._keep = frozenset(keep)
         self.ctx = ctx
         self.scene = scene
         self.accumulate = accumulate
@@ -147,7 +149,7 @@ class Renderer:
         """The textures the host reads after the frame (layers()): they live to its end."""
         signal = [] if self.t_source is None else [f"{self.t_source}.{part}"
                                                    for part in ("v_I", "CoCg")]
-        kept = {*BASE_LAYER_TEXTURES, *signal}
+        kept = {*BASE_LAYER_TEXTURES, *signal, *self._keep}
         if self.stage_layers:
             kept |= {f"{name}.{part}" for name in STAGE_SIGNALS for part in ("v_I", "CoCg")}
             kept |= {"variance", "history_length"}
@@ -260,7 +262,7 @@ class Renderer:
             "beauty": (read("beauty")[..., :3], None),
             "T.v_I": (v_I, ("X", "Y", "Z", "W")),
             "T.CoCg": (CoCg, ("Co", "Cg")),
-            "irradiance": (read("irradiance")[..., :3], None),
+            "irradiance": (self.irradiance(), None),
             "albedo": (read("albedo")[..., :3], None),
             "normal": (read("normal_shading")[..., :3], ("X", "Y", "Z")),
             "normal_geometric": (read("normal_geometric")[..., :3], ("X", "Y", "Z")),
@@ -277,6 +279,18 @@ class Renderer:
             layers["variance"] = (read("variance"), None)
             layers["history_length"] = (read("history_length"), None)
         return layers
+
+    def irradiance(self) -> np.ndarray:
+        """The last frame's demodulated lighting, (H, W, 3) float32 in physical units, top
+        row first, 0 where no surface: the resolve's running mean where it keeps one, else
+        the projection of the signal it resolved (the resolve's, run now)."""
+        if "irradiance" in self.pool:
+            return self.read("irradiance")[..., :3]
+        h, w = self.size[1], self.size[0]
+        if self.t_source is None:
+            return np.zeros((h, w, 3), np.float32)
+        covered = self.read("position")[..., 3:4] > 0.0
+        return np.where(covered, self.project_signal(self.t_source), 0.0).astype(np.float32)
 
     def project_signal(self, name: str) -> np.ndarray:
         """A signal of the last frame (T_noisy, T_temporal, ...) as irradiance on the shading

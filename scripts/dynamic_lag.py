@@ -75,7 +75,7 @@ def truths(ctx, scene, size: int, frames: int, spp: int, out: Path) -> np.ndarra
         r = Renderer(ctx, scene, settings, accumulate=True, jitter=False)
         try:
             r.run(frames, time=i / scene.settings.fps)
-            result.append(r.read("irradiance")[..., :3])
+            result.append(r.irradiance())
         finally:
             r.release()
     out.mkdir(parents=True, exist_ok=True)
@@ -91,7 +91,7 @@ def run(ctx, scene, size: int, temporal: str, encoding: str, feedback: str) -> d
     try:
         for i in range(FRAMES):
             r.render(i / scene.settings.fps)
-            irradiance.append(r.read("irradiance")[..., :3])
+            irradiance.append(r.irradiance())
             mesh.append(r.read("position")[..., 3] - 1.0)
         timers = r.timers.median_ms()
     finally:

@@ -129,7 +129,7 @@ def test_explain_prints_the_wiring(capsys) -> None:
     assert passes["temporal"].startswith("T_noisy -> T_temporal; next frame's history "
                                          "T_history <- T_temporal")
     assert passes["atrous[1]"].startswith("T_atrous0, variance_atrous0 -> T_atrous1")
-    assert passes["resolve"].startswith("T_atrous1 -> beauty, irradiance")
+    assert passes["resolve"].startswith("T_atrous1 -> beauty (and irradiance as a running mean)")
 
 
 def test_zero_bounces_and_no_sky_compile_out_hemisphere_rays() -> None:

@@ -526,9 +526,9 @@ def test_thousand_animated_frames_no_drift_no_growth(ctx) -> None:
         python_growth = tracemalloc.get_traced_memory()[0] - python_heap
         tracemalloc.stop()
         growth = _rss_bytes() - rss
-        final = renderer.read("irradiance")[..., :3]
         assert set(renderer.pool.names) == set(textures)
         assert len(renderer.programs._programs) == programs
+        final = renderer.irradiance()  # after: its projection adds a texture and a program
     finally:
         renderer.release()
     # 900 frames after warm-up: Python's heap (tracemalloc: RSS is too coarse for this)
@@ -565,7 +565,7 @@ def _errors_per_frame(ctx, scene, frames: range, reference: np.ndarray, size: in
                 renderer.reset_history()
             renderer.render(frame / 30.0)
             covered = renderer.read("position")[..., 3] > 0
-            image = renderer.read("irradiance")[..., :3]
+            image = renderer.irradiance()
             errors.append(float(np.mean((image - reference)[covered] ** 2
                                         / (reference[covered] ** 2 + 0.01))))
     finally:

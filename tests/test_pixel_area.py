@@ -60,7 +60,8 @@ def test_edge_pixels_converge_to_the_covered_fraction(ctx, tmp_path) -> None:
     irradiance = layers["irradiance"][..., 1]
     beauty = layers["beauty"][..., 1]
     plane_irradiance = math.pi * SKY_L
-    plane_beauty = ALBEDO * SKY_L  # albedo / pi * pi L
+    # albedo / pi * pi L, the albedo as the G-buffer stores it: 10 bits (app/passes/gbuffer.py)
+    plane_beauty = round(ALBEDO * 1023) / 1023 * SKY_L
     # Edge columns: the box filter's weights, within the jitter sequence's discrepancy
     # (0.003-0.02 at 128 frames, depending on the seed; below 0.005 at 256 here).
     np.testing.assert_allclose(irradiance / plane_irradiance,

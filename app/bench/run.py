@@ -82,10 +82,10 @@ def run_config(ctx, scene: Scene, size, config: Config, flicker_reference: list[
             renderer.render(truth_time if config.method != "svgf" else index / fps)
             if index >= config.frames - FLICKER_FRAMES:
                 kept.append(renderer.read("beauty")[..., :3])
+        memory = renderer.pool.bytes_per_pixel()  # before layers() adds its projection's
         layers = {k: v for k, (v, _) in renderer.layers().items()}
         per_pass = renderer.timers.median_ms(skip_warmup=False)
         wall_ms = renderer.stats.wall_ms.median()
-        memory = renderer.pool.bytes_per_pixel()
     finally:
         renderer.release()
     beauty, irradiance = layers["beauty"], layers["irradiance"]

@@ -20,12 +20,11 @@ from app.settings import RenderSettings
 
 class ResolvePass(Pass):
     name = "resolve"
-    outputs = {
-        "beauty": Resource("rgba32f", "final linear radiance, written to the EXR as is; "
-                           "fp32 also for the running mean over frames (--accumulate)"),
-        "irradiance": Resource("rgba32f", "demodulated lighting, for error metrics"),
-    }
-    images = {f"out_{name}": name for name in outputs}
+    BEAUTY = Resource("rgba32f", "final linear radiance, written to the EXR as is; fp32 also "
+                      "for the running mean over frames (--accumulate)")
+    # Only as a running mean: otherwise the signal's projection, computed when asked for.
+    IRRADIANCE = Resource("rgba32f", "the mean of each frame's demodulated lighting (error "
+                          "metrics, the EXR)")
     # What a permutation compiles out: the sky's ray needs the inverse matrix; without
     # stochastic light only position and emission are read; the normals only by the
     # projections that use them (rgb uses none, sh and the T projections but one Ng).
@@ -52,6 +51,9 @@ class ResolvePass(Pass):
             "HAS_ENVIRONMENT": int(environment),
             "RUNNING_MEAN": int(running_mean)})
         self.running_mean = running_mean
+        self.outputs = ({"beauty": self.BEAUTY, "irradiance": self.IRRADIANCE} if running_mean
+                        else {"beauty": self.BEAUTY})
+        self.images = {f"out_{name}": name for name in self.outputs}
         # A running mean reads the mean so far next frame.
         self.carried = frozenset(self.outputs if running_mean else ())
         self.frames = 0

@@ -107,7 +107,7 @@ void main() {
     out_normal_shading = vec4(ns, 0.0);
     // The albedo target is 10-bit unorm (app/passes/gbuffer.py): rounded here to the level
     // plus a quarter, so that a driver that truncates (llvmpipe) stores the nearest level.
-    out_albedo = vec4((round(clamp(albedo, 0.0, 1.0) * 1023.0) + 0.25) / 1023.0, 1.0);
+    out_albedo = vec4((roundEven(clamp(albedo, 0.0, 1.0) * 1023.0) + 0.25) / 1023.0, 1.0);
     out_emission = vec4(emits ? emission : vec3(0.0), 1.0);
     out_linear_depth = vec2(v_view_depth, max(abs(dFdx(v_view_depth)), abs(dFdy(v_view_depth))));
 #if MOTION_VECTORS

@@ -4,7 +4,8 @@
 // radiance = albedo / pi * irradiance + emission. Sky pixels show the sky.
 // RUNNING_MEAN (--accumulate): the outputs hold the mean of every frame's result so far,
 // each frame projected on its own (jittered) G-buffer, so that the mean is each pixel's
-// box-filtered average.
+// box-filtered average; the irradiance is written only then (otherwise it is the signal's
+// projection, which the renderer computes on demand: app/renderer.py irradiance).
 layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 #include "include/t_storage.glsl"
 #include "include/signal_io.glsl"
@@ -27,7 +28,6 @@ layout(rgba32f) uniform image2D out_irradiance;
 uniform float u_weight;  // 1 / frames so far
 #else
 layout(rgba32f) writeonly uniform image2D out_beauty;
-layout(rgba32f) writeonly uniform image2D out_irradiance;
 #endif
 
 uniform float u_inverse_exposure;
@@ -65,5 +65,7 @@ void main() {
     }
 #endif
     imageStore(out_beauty, pixel, vec4(beauty, 1.0));
+#if RUNNING_MEAN
     imageStore(out_irradiance, pixel, vec4(irradiance, 1.0));
+#endif
 }

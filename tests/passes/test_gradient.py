@@ -69,7 +69,7 @@ def test_a_light_switched_off_gives_alpha_1_where_it_lit_and_the_floor_elsewhere
     half, lit only by the light that went off, alpha 1; before and after the switch every
     stratum is at the floor. The temporal pass then restarts the left half's history."""
     scene = load_scene(write_scene(tmp_path, SWITCH_OFF))
-    renderer = Renderer(ctx, scene, dataclasses.replace(scene.settings, frames=5))
+    renderer = Renderer(ctx, scene, dataclasses.replace(scene.settings, frames=5), keep={ALPHA})
     try:
         alphas, lengths = [], []
         for frame in range(5):

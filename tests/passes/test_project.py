@@ -57,10 +57,13 @@ def test_stage_layers_agree_with_the_numpy_mirror(ctx, encoding: str, projection
             assert mirror.max() > 0.0, layer
             np.testing.assert_allclose(layers[layer], mirror, rtol=1e-6,
                                        atol=1e-6 * mirror.max(), err_msg=layer)
-        # The resolve projects in physical units too: the denoised layer is its irradiance.
+        # The resolve projects in physical units too: its beauty is albedo / pi times the
+        # irradiance layer (the denoised signal's projection) plus emission.
         covered = layers["mesh_id"][..., 0] >= 0
-        np.testing.assert_allclose(layers["denoised"][covered], layers["irradiance"][covered],
-                                   rtol=1e-5, atol=1e-6 * layers["irradiance"].max())
+        expected = (layers["albedo"] / np.pi * layers["irradiance"]
+                    + renderer.read("emission")[..., :3])
+        np.testing.assert_allclose(layers["beauty"][covered], expected[covered], rtol=1e-5,
+                                   atol=1e-6 * expected.max())
     finally:
         renderer.release()
 
@@ -79,7 +82,7 @@ def test_the_image_does_not_depend_on_the_pre_exposure(ctx, projection: str) -> 
         renderer = Renderer(ctx, scene, settings)
         try:
             renderer.run(1)
-            images.append(renderer.read("irradiance")[..., :3])
+            images.append(renderer.irradiance())
         finally:
             renderer.release()
     for image in images[1:]:
