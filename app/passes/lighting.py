@@ -101,6 +101,8 @@ class LightingPass(Pass):
             self.outputs = {**self.outputs, **dict(self.GUIDE.values())}
             self.history = {f"{name}_history": Resource(r.format, f"last frame's {name}")
                             for name, r in self.GUIDE.values()}
+            # this frame's guide is next frame's history (begin_frame swaps it in)
+            self.carried = frozenset(name for name, _ in self.GUIDE.values())
         self._guide_reset = True
         self.ctx = ctx
         self.scene = scene

@@ -17,9 +17,12 @@ from app.scene import load_scene
 SIZE = 24
 CHANGES = {"t_fp16": {}, "sh_fp32": {"encoding": "sh", "precision": "fp32"},
            "rgb": {"encoding": "rgb"}, "feedback_atrous": {"feedback": "atrous"},
-           "asvgf": {"temporal": "asvgf"}, "one_step": {"atrous_iterations": 1}}
-# What the temporal and gradient passes read next frame, whatever the settings.
-READ_NEXT_FRAME = ("moments", "history_length", "edges", "gradient_luma")
+           "asvgf": {"temporal": "asvgf"}, "one_step": {"atrous_iterations": 1},
+           "guided": {"sampling": "guided"}}
+# What the temporal, gradient and lighting (--sampling guided) passes read next frame,
+# whatever the settings.
+READ_NEXT_FRAME = ("moments", "history_length", "edges", "gradient_luma", "sampling_guide",
+                   "sampling_guide_moment", "sampling_guide_surface")
 
 
 def _renderer(ctx, changes: dict, stage_layers: bool, accumulate: bool = False) -> Renderer:
