@@ -248,7 +248,8 @@ def test_guided_keeps_asvgf_gradients_exact_where_nothing_changed(ctx, tmp_path)
     switch (frames 1 and 2 at 30 fps)."""
     text = SWITCH_OFF + '[sky]\ntype = "constant"\nradiance = [0.3, 0.3, 0.3]\n'
     scene = load_scene(write_scene(tmp_path, text))
-    renderer = Renderer(ctx, scene, dataclasses.replace(scene.settings, sampling="guided"))
+    renderer = Renderer(ctx, scene, dataclasses.replace(scene.settings, sampling="guided"),
+                        keep={ALPHA})  # read after each frame
     try:
         assert renderer.plan.lighting_defines["SAMPLING"] == SAMPLINGS.index("guided")
         alphas = []
@@ -277,7 +278,7 @@ def test_guided_in_chunks_keeps_its_guide_and_mean(ctx, monkeypatch) -> None:
         renderer = Renderer(ctx, scene, dataclasses.replace(scene.settings, **settings))
         try:
             renderer.run(settings["frames"])
-            return (renderer.read("irradiance")[..., :3],
+            return (renderer.irradiance()[..., :3],
                     renderer.read("sampling_guide_surface")[..., 3], renderer.lighting.chunks)
         finally:
             renderer.release()
