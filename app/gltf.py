@@ -12,11 +12,11 @@ and lights from it itself. Every problem is one SceneError line naming the glTF 
 What a diffuse-only renderer does with the metallic-roughness model (assets/README.md
 "glTF scenes"): albedo = baseColor x (1 - metallic) (a metal reflects no diffuse light);
 alphaMode MASK cuts holes where the base colour's alpha is below alphaCutoff (BLEND is
-drawn opaque); roughness, occlusion and doubleSided (every surface is two-sided) are
-ignored; emission = emissiveFactor (x KHR_materials_emissive_strength) x the
-emissiveTexture, which the camera sees and whose mean colour rays see (emissive meshes
-emit one radiance per material: lighting.comp's hits read the material row); spot lights
-are refused.
+drawn opaque); doubleSided false (the default) culls the back faces in the G-buffer, as
+a rasteriser does, while rays hit both sides; roughness and occlusion are ignored;
+emission = emissiveFactor (x KHR_materials_emissive_strength) x the emissiveTexture,
+which the camera sees and whose mean colour rays see (emissive meshes emit one radiance
+per material: lighting.comp's hits read the material row); spot lights are refused.
 """
 
 from __future__ import annotations
@@ -336,7 +336,7 @@ def _alpha_cutoff(material: dict[str, Any], alpha: float, textured: bool,
 def _material(header: dict[str, Any], index: int | None, images: _Images) -> Material:
     if index is None:
         return Material("default", np.array(_DEFAULT_ALBEDO, np.float32),
-                        np.zeros(3, np.float32), None, None)
+                        np.zeros(3, np.float32), None, None, double_sided=False)
     where = f"materials[{index}]"
     material = _item(header, "materials", index, where)
     pbr = material.get("pbrMetallicRoughness", {})
@@ -372,6 +372,7 @@ def _material(header: dict[str, Any], index: int | None, images: _Images) -> Mat
                                    where),
         emission_texture=(images.texture(*infos["emissiveTexture"])
                           if "emissiveTexture" in infos and emission.any() else None),
+        double_sided=bool(material.get("doubleSided", False)),
     )
 
 
@@ -548,6 +549,8 @@ def _world_mesh(name: str, geometry: trimesh.Trimesh, matrix: np.ndarray,
             and (uvs is None or np.isfinite(uvs).all())):
         _fail(where, "non-finite vertex data (NaN or Inf)")
     indices = np.asarray(geometry.faces, np.int64)
+    if np.linalg.det(matrix[:3, :3]) < 0:  # a mirroring node: its front faces turn around
+        indices = indices[:, ::-1]
     if len(indices) and (indices.min() < 0 or indices.max() >= len(positions)):
         _fail(where, "an index beyond the vertices")
     _, areas = _face_normals_and_areas(positions, indices)

@@ -92,6 +92,9 @@ class Material:
     # sRGB image multiplying emission (glTF emissiveTexture): drawn by the G-buffer; rays
     # that hit the mesh see emission x its mean colour (app/gpu_scene.py).
     emission_texture: Path | TextureImage | None = None
+    # False (glTF doubleSided false, its default): the camera does not see the back faces,
+    # as a rasteriser culls them; rays still hit both sides (a closed mesh looks the same).
+    double_sided: bool = True
 
 
 @dataclass(frozen=True, eq=False)

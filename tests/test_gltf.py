@@ -403,3 +403,23 @@ def test_shipped_gltf_scenes_keep_their_materials() -> None:
     assert len(truck.meshes) == 1 + 5  # the ground, the body's 3 primitives, 2 wheel pairs
     spot = load_scene(shipped_scene("spot"))
     assert spot.has_albedo_textures and spot.quad_lights
+
+
+BOTTOM_UP = TOP_DOWN.replace("position = [0.0, 3.0, 0.001]", "position = [0.0, -3.0, 0.001]")
+
+
+@pytest.mark.parametrize(("double_sided", "scale_y"), [(False, 1.0), (True, 1.0),
+                                                      (False, -1.0)])
+def test_single_sided_material_hides_its_back_faces(ctx, tmp_path, double_sided: bool,
+                                                    scale_y: float) -> None:
+    """doubleSided false (glTF's default): the G-buffer culls the quad's back faces, so the
+    camera below the quad (its front faces +y) sees nothing; doubleSided true draws it. A
+    mirroring node (scale y = -1) turns the quad's front faces down: then the camera below
+    sees them."""
+    gltf = GltfFile()
+    gltf.node(mesh=gltf.quad(1.0, gltf.material(doubleSided=double_sided)),
+              scale=[1.0, scale_y, 1.0])
+    path = gltf.write(tmp_path / "quad.gltf")
+    layers = render_layers(ctx, write_scene(tmp_path, BOTTOM_UP.format(file=path.name)))
+    covered = (layers["mesh_id"][..., 0] >= 0).mean()
+    assert covered > 0.05 if (double_sided or scale_y < 0) else covered == 0.0

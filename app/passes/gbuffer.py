@@ -76,12 +76,19 @@ class GBufferPass(Pass):
         fbo.use()
         fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         self.ctx.enable(moderngl.DEPTH_TEST)
-        self.ctx.disable(moderngl.CULL_FACE)
+        self.ctx.cull_face, self.ctx.front_face = "back", "ccw"
         for mesh, program, vao in self._vaos:
+            # a single-sided material's back faces are culled (glTF doubleSided false); mesh
+            # transforms never mirror (app/scene.py refuses it), so the winding holds
+            if mesh.material.double_sided:
+                self.ctx.disable(moderngl.CULL_FACE)
+            else:
+                self.ctx.enable(moderngl.CULL_FACE)
             set_uniforms(program, self._uniforms(mesh, frame, pool.size), self.compiled_out)
             bind_samplers(program, self._mesh_textures(mesh))
             vao.render(moderngl.TRIANGLES)
         self.ctx.disable(moderngl.DEPTH_TEST)
+        self.ctx.disable(moderngl.CULL_FACE)
 
     # Uniforms set for every mesh that its permutation may not use.
     compiled_out = {"u_viewport": "MOTION_VECTORS == 0",
