@@ -67,11 +67,10 @@ def _rgb(channels: dict[str, np.ndarray], name: str) -> np.ndarray:
 
 
 def _read_exr(path: Path) -> np.ndarray:
-    import OpenEXR
+    from app.output import read_exr  # OpenEXR is imported only where an EXR is read
 
     try:
-        with OpenEXR.File(str(path), separate_channels=True) as exr:
-            channels = {name: np.array(ch.pixels) for name, ch in exr.parts[0].channels.items()}
+        channels = read_exr(path)
     except Exception as error:  # OpenEXR raises RuntimeError and others for broken files
         raise EnvironmentImageError(f"cannot read {path.name}: {_one_line(error)}") from None
     return _rgb(channels, path.name)

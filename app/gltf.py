@@ -47,8 +47,8 @@ from app.scene import (
     Sun,
     TextureImage,
     Transform,
-    _face_normals_and_areas,
     _unit_normals,
+    nonzero_area_faces,
 )
 from app.settings import RenderSettings
 from app.shared import linear_to_srgb, srgb_to_linear
@@ -553,9 +553,7 @@ def _world_mesh(name: str, geometry: trimesh.Trimesh, matrix: np.ndarray,
         indices = indices[:, ::-1]
     if len(indices) and (indices.min() < 0 or indices.max() >= len(positions)):
         _fail(where, "an index beyond the vertices")
-    _, areas = _face_normals_and_areas(positions, indices)
-    extent = float(np.ptp(positions, axis=0).max()) if len(positions) else 0.0
-    indices = indices[areas > 1e-12 * extent * extent]  # as app/scene.py's mesh files
+    indices = nonzero_area_faces(positions, indices)
     if len(indices) == 0:
         return None
     positions = positions.astype(np.float32)

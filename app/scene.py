@@ -650,6 +650,16 @@ def _unit_normals(normals: np.ndarray, positions: np.ndarray,
     return fallback.astype(np.float32)
 
 
+def nonzero_area_faces(positions: np.ndarray, indices: np.ndarray) -> np.ndarray:
+    """The faces whose area is not "zero" relative to the mesh size: float32 rounding makes
+    collinear corners span a tiny area rather than exactly none."""
+    if len(indices) == 0:
+        return indices
+    _, areas = _face_normals_and_areas(positions, indices)
+    extent = float(np.ptp(positions, axis=0).max())
+    return indices[areas > 1e-12 * extent * extent]
+
+
 def _geometry_from_file(path: Path, where: str) -> Geometry:
     """Vertices, smooth normals, UVs and faces; zero-area faces are dropped.
 
@@ -668,11 +678,7 @@ def _geometry_from_file(path: Path, where: str) -> Geometry:
 
     positions = np.asarray(mesh.vertices, dtype=np.float32)
     indices = np.asarray(mesh.faces, dtype=np.int64)
-    _, areas = _face_normals_and_areas(positions, indices)
-    extent = float(np.ptp(positions, axis=0).max())
-    # "Zero" relative to the mesh size: float32 rounding makes collinear corners
-    # span a tiny area rather than exactly none.
-    indices = indices[areas > 1e-12 * extent * extent]
+    indices = nonzero_area_faces(positions, indices)
     if len(indices) == 0:
         fail(where, f"every face of {path.name} has zero area")
 
