@@ -202,3 +202,27 @@ def test_peers_refuses_the_accuracy_bench_options(tmp_path, capsys) -> None:
     readme.write_text("<!-- bench:begin -->\n<!-- bench:end -->\n")
     assert main(["bench", "--peers", "--out", str(tmp_path), "--readme", str(readme)]) == 2
     assert "no <!-- peers:begin --> ... <!-- peers:end --> section" in capsys.readouterr().err
+
+
+def test_denoiser_criteria_reads_the_ratios_off_the_rows() -> None:
+    from app.bench.configs import DEFAULTS
+    from app.bench.report import denoiser_criteria
+
+    def row(method: str = "svgf", final: float = 0.01, lighting: float = 0.1,
+            **changes: object) -> dict:
+        values = {**DEFAULTS, **changes}
+        return {**values, "method": method, "final_rel_mse": final,
+                "lighting_rel_mse": lighting}
+
+    t = {"encoding": "t"}
+    rows = [row(**t, lighting=0.4, final=0.02), row("accumulate", encoding="rgb", frames=1,
+                                                    lighting=1.0),
+            row("oidn", encoding="rgb", frames=1, final=0.01, lighting=float("nan")),
+            row(**t, atrous_iterations=2, lighting=0.3),
+            row(**t, frames=64, final=0.03),
+            row(**t, projection="document", lighting=9.0)]  # not the default projection
+    table = denoiser_criteria({"scene": rows})
+    assert len(table) == 3  # header, rule, the one encoding with a default row
+    cells = [c.strip() for c in table[2].strip("|").split("|")]
+    assert cells == ["scene", "t", "0.40 met", "1.33 **not met**", "2.00 **not met**",
+                     "1.50 **not met**"]

@@ -99,6 +99,58 @@ def truth_lines(truth: Reference, rows: list[dict]) -> list[str]:
                f"{NOISE_MARGIN:.0f}x the noise are not resolved.")]
 
 
+def _is_default(row: dict, **allowed: object) -> bool:
+    """Whether a row is the default configuration but for its encoding (with the projection
+    the bench gives it, configs.py) and `allowed`."""
+    projection = DEFAULTS["projection"] if row["encoding"] == "t" else "document"
+    values = {**DEFAULTS, "projection": projection, "encoding": row["encoding"], **allowed}
+    return all(str(row[k]) == str(v) for k, v in values.items())
+
+
+def _verdict(value: float | None, limit: float, strict: bool = False) -> str:
+    if value is None or not np.isfinite(value):
+        return "-"
+    met = value < limit if strict else value <= limit
+    return f"{value:.2f} {'met' if met else '**not met**'}"
+
+
+def denoiser_criteria(results: dict[str, list[dict]]) -> list[str]:
+    """Issue 12's criteria, per scene and encoding, from the rows measured: the default's
+    denoised lighting against the noisy input (rgb, one frame, no denoiser), the most that
+    more a-trous steps raise it over fewer, the 16-frame final image against the one-frame
+    OIDN peer and (static scenes) 64 frames against 16, these two for the default encoding
+    (the issue's "default configuration")."""
+    lines = ["| scene | encoding | lighting: default / noisy (<= 0.5) | a-trous: most a step "
+             "count exceeds a smaller one (<= 1.05) | final 16f / OIDN 1f (<= 1) | "
+             "final 64f / 16f (< 1) |", "|---|---|---|---|---|---|"]
+    for scene, rows in results.items():
+        noisy = next((r for r in rows if r["method"] == "accumulate" and r["frames"] == 1),
+                     None)
+        oidn = next((r for r in rows if r["method"] == "oidn"), None)
+        for encoding in ENCODINGS:
+            mine = [r for r in rows if r["encoding"] == encoding and r["method"] == "svgf"]
+            default = next((r for r in mine if _is_default(r)), None)
+            if default is None:
+                continue
+            steps = sorted((int(r["atrous_iterations"]), r["lighting_rel_mse"]) for r in mine
+                            if _is_default(r, atrous_iterations=r["atrous_iterations"]))
+            rise = max((b / min(a for _, a in steps[:i]) for i, (_, b) in
+                        enumerate(steps) if i), default=float("nan"))
+            long = next((r for r in mine if _is_default(r, frames=64)), None)
+            headline_encoding = encoding == DEFAULTS["encoding"]  # the peer's criteria
+
+            lines.append(
+                f"| {scene} | {encoding} | "
+                + _verdict(default["lighting_rel_mse"] / noisy["lighting_rel_mse"]
+                       if noisy else None, 0.5) + " | "
+                + _verdict(rise if len(steps) > 1 else None, 1.05) + " | "
+                + _verdict(default["final_rel_mse"] / oidn["final_rel_mse"]
+                       if oidn and headline_encoding else None, 1.0) + " | "
+                + _verdict(long["final_rel_mse"] / default["final_rel_mse"]
+                       if long and headline_encoding else None, 1.0, strict=True) + " |")
+    return lines
+
+
 PASS_COLUMNS = ("gbuffer", "lighting", "temporal", "variance", "atrous", "accumulate",
                 "resolve", "oidn (CPU)")
 
@@ -138,7 +190,13 @@ def write_report(out: Path, results: dict[str, list[dict]], truths: dict[str, Re
              "is given per scene); times are medians over the measured frames after warm-up "
              "frames on the same renderer, wall clock per frame and GL timer queries per "
              "pass. relMSE and PSNR on covered pixels, SSIM on the tonemapped image, FLIP "
-             "(HDR) on the linear image.", "", "## Headline", "", *head, ""]
+             "(HDR) on the linear image.", "", "## Headline", "", *head, "",
+             "## The denoiser's criteria (issue 12)", "",
+             "Ratios of the relMSEs in the scenes' tables below; the noisy input is the rgb "
+             "encoding's single frame without a denoiser; a step count's rise is against "
+             "the smallest error of any smaller step count (only the encodings whose step "
+             "counts were measured); animated scenes are measured at the default frame "
+             "count only.", "", *denoiser_criteria(results), ""]
     for scene, scene_rows in results.items():
         truth = truths[scene]
         biases = ", ".join(f"{k} {v:.5f}" for k, v in truth.biases().items())
