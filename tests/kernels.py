@@ -73,3 +73,32 @@ def run_hard_cases(ctx: moderngl.Context, programs: ProgramCache, *, a_v_I, a_Co
     return HardCaseResult({name: projected[:, k].astype(np.float64)
                            for k, name in enumerate(PROJECTION_ORDER)},
                           stored_v[0], stored_c[0], stored_v[1], stored_c[1])
+
+
+@dataclass
+class EdgePacking:
+    encoded: np.ndarray  # octahedral_encode: (n, 2)
+    texels: np.ndarray  # pack_edge: (n, 2) float32 (depth i + 0.5, the word's bits)
+    normals: np.ndarray  # unpack_edge's normal: (n, 3)
+    mesh: np.ndarray  # unpack_edge's mesh class: (n,)
+
+
+def run_edge_packing(ctx: moderngl.Context, programs: ProgramCache, normals: np.ndarray,
+                     mesh: np.ndarray) -> EdgePacking:
+    """shaders/tests/edge_packing.comp on n normals (n, 3) and position.w values (n,)."""
+    n = len(normals)
+    items = np.concatenate([normals, mesh[:, None]], -1).astype(np.float32)
+    program = programs.compute("tests/edge_packing.comp", {})
+    source, result = ctx.buffer(items.tobytes()), ctx.buffer(reserve=n * 32)
+    try:
+        source.bind_to_storage_buffer(0)
+        result.bind_to_storage_buffer(1)
+        program["count"] = n
+        program.run((n + 63) // 64)
+        ctx.memory_barrier()
+        out = np.frombuffer(result.read(), np.float32).reshape(n, 2, 4)
+    finally:
+        for obj in (source, result):
+            obj.release()
+    return EdgePacking(out[:, 0, :2].copy(), out[:, 0, 2:].copy(), out[:, 1, :3].copy(),
+                       out[:, 1, 3].astype(np.int64))

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from app import tmath
+from app import packing, tmath
 from app.settings import default
 from app.shared import MAX_HISTORY, MOVED_MIN_PIXELS
 from app.tmath import LUMA
@@ -31,11 +31,11 @@ def _valid(q: tuple[int, int], size: tuple[int, int], depth: float, derivative: 
     w, h = size
     if x < 0 or y < 0 or x >= w or y >= h:
         return False
-    if prev["position"][y, x, 3] != mesh:
+    if packing.edge_mesh(prev["position"][y, x, 3]) != packing.edge_mesh(mesh):
         return False
     if abs(depth - prev["linear_depth"][y, x, 0]) > 10.0 * (derivative + 1e-2 * depth):
         return False
-    return float(np.dot(normal, prev["normal_geometric"][y, x, :3])) > 0.9
+    return float(np.dot(normal, prev["edge_normal"][y, x])) > 0.9
 
 
 def clamp_signal_luma(v_I: np.ndarray, CoCg: np.ndarray, luma: float, low: float,
@@ -115,6 +115,7 @@ def temporal_accumulate(cur: dict[str, np.ndarray], prev: dict[str, np.ndarray],
     catmull_rom: the history (not the moments) through the 4x4 Catmull-Rom taps (t only);
     alpha_motion: the signal's blend floor where the motion vector is not zero."""
     h, w = cur["v_I"].shape[:2]
+    prev = {**prev, "edge_normal": edge_normals(prev)}  # as previous_edges hold them
     out_v, out_c = cur["v_I"].copy(), cur["CoCg"].copy()
     ng = cur["normal_geometric"][..., :3]
     luma = signal_luma(cur["v_I"], cur["CoCg"], ng, encoding, projection)
@@ -194,8 +195,8 @@ def spatial_moment_variance(moments: np.ndarray, gbuffer: dict[str, np.ndarray],
     the moments over the (2 radius + 1)^2 window on the same mesh, edge-stopped by depth,
     normal and a wide luminance phi (10 x the centre's mean luma)."""
     h, w = moments.shape[:2]
-    ng = gbuffer["normal_geometric"][..., :3]
-    mesh = gbuffer["position"][..., 3]
+    ng = edge_normals(gbuffer)
+    mesh = packing.edge_mesh(gbuffer["position"][..., 3])
     depth = gbuffer["linear_depth"]
     out = np.zeros((h, w))
     for y in range(h):
@@ -222,19 +223,15 @@ def spatial_moment_variance(moments: np.ndarray, gbuffer: dict[str, np.ndarray],
 B3 = np.array([1 / 16, 1 / 4, 3 / 8, 1 / 4, 1 / 16])
 
 
-EDGE_BIT = np.uint32(0x40000000)
-
-
 def pack_edges(gbuffer: dict[str, np.ndarray]) -> np.ndarray:
-    """include/edges.glsl's pack_edge per pixel, (H, W, 4) float32: the linear depth, the
-    geometric normal's fp16 bits (x | y << 16 and z << 16, each with bit 30 flipped) as
-    float bits, the mesh id."""
-    half = np.ascontiguousarray(gbuffer["normal_geometric"][..., :3], np.float16)
-    bits = half.view(np.uint16).astype(np.uint32)
-    words = np.stack([bits[..., 0] | bits[..., 1] << 16, bits[..., 2] << 16], -1) ^ EDGE_BIT
-    return np.concatenate([gbuffer["linear_depth"][..., :1].astype(np.float32),
-                           words.view(np.float32),
-                           gbuffer["position"][..., 3:4].astype(np.float32)], -1)
+    """include/edges.glsl's pack_edge per pixel, (H, W, 2) float32 (app/packing.py)."""
+    return packing.pack_edges(gbuffer["linear_depth"][..., 0], gbuffer["normal_geometric"][..., :3],
+                              gbuffer["position"][..., 3])
+
+
+def edge_normals(gbuffer: dict[str, np.ndarray]) -> np.ndarray:
+    """The geometric normals as the edge stops read them: through the packed edges."""
+    return packing.unpack_edges(pack_edges(gbuffer))[1].astype(np.float64)
 
 
 def atrous_step(v_I: np.ndarray, CoCg: np.ndarray, variance: np.ndarray,
@@ -243,7 +240,7 @@ def atrous_step(v_I: np.ndarray, CoCg: np.ndarray, variance: np.ndarray,
                 only: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """only: a (H, W) mask of the pixels to compute (others keep their input)."""
     h, w = v_I.shape[:2]
-    ng = gbuffer["normal_geometric"][..., :3]
+    ng = edge_normals(gbuffer)  # the taps' normals and lumas come from the packed edges
     mesh = gbuffer["position"][..., 3]
     depth = gbuffer["linear_depth"]
     luma = signal_luma(v_I, CoCg, ng, encoding, projection)

@@ -25,7 +25,7 @@ class AtrousStep(Pass):
         self.variance_source, self.variance_target = variance_source, variance_target
         # The taps' depth, normal and mesh in one texel (the temporal pass's `edges`); the
         # depth derivative only at the centre.
-        gbuffer = {"linear_depth": "rg32f", "edges": "rgba32f"}
+        gbuffer = {"linear_depth": "rg32f", "edges": "rg32f"}
         self.inputs = {**signal_inputs(source, enc, prec), variance_source: "r32f", **gbuffer}
         self.samplers = {**signal_uniforms("in", source, enc), "in_variance": variance_source,
                          **{f"gb_{name}": name for name in gbuffer}}

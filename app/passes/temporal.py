@@ -39,15 +39,16 @@ class TemporalPass(Pass):
             **signal_outputs(target, enc, prec, "temporally accumulated signal"),
             "moments": Resource("rg32f", "E[l] and E[l^2]: l^2 of bright light overflows fp16"),
             "history_length": Resource("r32f", "frames of history per pixel"),
-            "edges": Resource("rgba32f", "what edge stops and reprojection read of a tap, in "
-                              "one fetch instead of three (include/edges.glsl): fp32 depth, "
-                              "the fp16 geometric normal's bits, the mesh id"),
+            "edges": Resource("rg32f", "what edge stops and reprojection read of a tap, in "
+                              "one fetch instead of three (include/edges.glsl): fp32 depth "
+                              "and one word of the geometric normal (octahedral, 12 bits a "
+                              "coordinate: within 0.06 degrees) and a mesh class (id mod 253)"),
         }
         self.history = {
             **signal_outputs("T_history", enc, prec, "last frame's filtered signal"),
             "moments_history": Resource("rg32f", "as moments"),
             "history_length_history": Resource("r32f", "as history_length"),
-            "previous_edges": Resource("rgba32f", "last frame's edges, for reprojection"),
+            "previous_edges": Resource("rg32f", "last frame's edges, for reprojection"),
         }
         self.samplers = {**signal_uniforms("current", source, enc),
                          **signal_uniforms("history", "T_history", enc),

@@ -41,7 +41,7 @@ class VariancePass(Pass):
             **enum_define("VARIANCE_SOURCE", settings.variance),
             **enum_define("VARIANCE_SCALE", settings.variance_scale)})
         # The spatial estimate's taps read the temporal pass's packed edges.
-        gbuffer = {"linear_depth": "rg32f", "edges": "rgba32f", "position": "rgba32f"}
+        gbuffer = {"linear_depth": "rg32f", "edges": "rg32f", "position": "rgba32f"}
         self.declare_reads(
             {"temporal_v_I": f"{source}.v_I", "moments_in": "moments",
              "history_length_in": "history_length", "gb_motion": "motion",

@@ -49,7 +49,7 @@ layout(rg32f) writeonly uniform image2D out_moments;
 layout(r32f) writeonly uniform image2D out_history_length;
 // The a-trous steps' (and next frame's reprojection's) edge-stop inputs, packed here
 // where they are read anyway.
-layout(rgba32f) writeonly uniform image2D out_edges;
+layout(rg32f) writeonly uniform image2D out_edges;
 
 uniform float u_alpha;
 uniform float u_alpha_moments;
@@ -78,7 +78,7 @@ bool history_valid(ivec2 q, float depth, float depth_derivative, vec3 normal, fl
     if (any(lessThan(q, ivec2(0))) || any(greaterThanEqual(q, textureSize(gb_position, 0))))
         return false;
     Edge previous = fetch_edge(previous_edges, q);
-    if (previous.mesh != mesh) return false;
+    if (previous.mesh != edge_mesh(mesh)) return false;
     float previous_depth = previous.depth;
     // Depth within a tolerance scaled by the depth derivative (Falcor: 10 derivatives).
     if (abs(depth - previous_depth) > 10.0 * (depth_derivative + 1e-2 * depth)) return false;
@@ -135,7 +135,7 @@ void temporal(ivec2 pixel, ivec2 size) {
                 neighbours += 1.0;
             }
     vec2 depth = texelFetch(gb_linear_depth, pixel, 0).xy;
-    imageStore(out_edges, pixel, pack_edge(depth.x, ng, mesh));
+    imageStore(out_edges, pixel, vec4(pack_edge(depth.x, ng, mesh), 0.0, 0.0));
     T history = init_T();
     vec2 moments = vec2(0.0);
     float length_sum = 0.0, weight_sum = 0.0, largest = 0.0;

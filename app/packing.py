@@ -1,0 +1,59 @@
+"""numpy mirrors of the packed formats: include/octahedral.glsl's unit-vector encoding and
+include/edges.glsl's edge texel (fp32 depth, one word of octahedral normal and mesh class).
+Computed in float32 in the shaders' order of operations, so the bits match theirs."""
+
+from __future__ import annotations
+
+import numpy as np
+
+EDGE_NORMAL_LEVELS = np.float32(4095.0)  # 12 bits a coordinate
+EDGE_MESH_CLASSES = 253
+
+
+def _sign_not_zero(v: np.ndarray) -> np.ndarray:
+    return np.where(v >= 0, np.float32(1.0), np.float32(-1.0))
+
+
+def octahedral_encode(n: np.ndarray) -> np.ndarray:
+    """(..., 3) unit vectors -> (..., 2) in [-1, 1]; the zero vector encodes as +z."""
+    n = np.asarray(n, np.float32)
+    p = n[..., :2] / np.maximum(np.abs(n).sum(-1, dtype=np.float32), np.float32(1e-20))[..., None]
+    folded = (np.float32(1.0) - np.abs(p[..., ::-1])) * _sign_not_zero(p)
+    return np.where(n[..., 2:3] < 0, folded, p).astype(np.float32)
+
+
+def octahedral_decode(e: np.ndarray) -> np.ndarray:
+    """(..., 2) -> (..., 3) unit vectors."""
+    e = np.asarray(e, np.float32)
+    z = np.float32(1.0) - np.abs(e[..., 0]) - np.abs(e[..., 1])
+    folded = (np.float32(1.0) - np.abs(e[..., ::-1])) * _sign_not_zero(e)
+    xy = np.where(z[..., None] < 0, folded, e)
+    n = np.concatenate([xy, z[..., None]], -1)
+    return (n / np.linalg.norm(n, axis=-1, keepdims=True)).astype(np.float32)
+
+
+def edge_mesh(mesh: np.ndarray) -> np.ndarray:
+    """The class of a mesh id + 1 (position.w; 0: no surface): 1 + (id mod 253), or 0."""
+    ids = np.asarray(mesh).astype(np.int64)
+    return np.where(ids > 0, 1 + (ids - 1) % EDGE_MESH_CLASSES, 0)
+
+
+def pack_edges(depth: np.ndarray, normal: np.ndarray, mesh: np.ndarray) -> np.ndarray:
+    """pack_edge per pixel: (..., 2) float32 from the linear depth (...), the geometric
+    normal (..., 3) and position.w (...)."""
+    e = octahedral_encode(normal) * np.float32(0.5) + np.float32(0.5)
+    q = np.floor(e * EDGE_NORMAL_LEVELS + np.float32(0.5)).astype(np.uint32)
+    bits = q[..., 0] | q[..., 1] << np.uint32(12)
+    word = ((bits & np.uint32(0x7FFFFF)) | (edge_mesh(mesh).astype(np.uint32) + 1) << 23
+            | (bits >> np.uint32(23)) << np.uint32(31))
+    return np.stack([np.asarray(depth, np.float32), word.astype(np.uint32).view(np.float32)], -1)
+
+
+def unpack_edges(edges: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """unpack_edge per pixel: (depth, normal (..., 3), mesh class) from (..., 2) float32."""
+    edges = np.ascontiguousarray(edges, np.float32)
+    word = edges[..., 1].view(np.uint32)
+    bits = (word & np.uint32(0x7FFFFF)) | (word >> np.uint32(31)) << np.uint32(23)
+    q = np.stack([bits & np.uint32(0xFFF), bits >> np.uint32(12)], -1).astype(np.float32)
+    normal = octahedral_decode(q / EDGE_NORMAL_LEVELS * np.float32(2.0) - np.float32(1.0))
+    return edges[..., 0], normal, ((word >> np.uint32(23)) & np.uint32(0xFF)).astype(np.int64) - 1

@@ -1,0 +1,69 @@
+"""The packed formats (app/packing.py, include/octahedral.glsl, include/edges.glsl): the
+octahedral normal's precision, and the shader's encoding against the numpy mirror."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from app import packing
+from tests.kernels import run_edge_packing
+
+
+def _normals(n: int, seed: int) -> np.ndarray:
+    """Random unit vectors, the axes and the octahedron's folds (z = 0, |x| = |y|)."""
+    rng = np.random.default_rng(seed)
+    random = rng.normal(size=(n, 3))
+    special = np.array([[0, 0, 1], [0, 0, -1], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0],
+                        [1, 1, 0], [-1, 1, 0], [1, -1, -1], [-1, -1, 1], [0.6, -0.8, 0]])
+    both = np.concatenate([random, special], 0)
+    return both / np.linalg.norm(both, axis=-1, keepdims=True)
+
+
+def _angle_degrees(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Between unit vectors, from their chord (arccos of the dot loses small angles)."""
+    chord = np.linalg.norm(np.asarray(a, np.float64) - np.asarray(b, np.float64), axis=-1)
+    return np.degrees(2.0 * np.arcsin(np.minimum(chord / 2.0, 1.0)))
+
+
+def test_octahedral_round_trip_is_exact_without_quantisation() -> None:
+    normals = _normals(2000, 1)
+    decoded = packing.octahedral_decode(packing.octahedral_encode(normals))
+    assert _angle_degrees(decoded, normals).max() < 1e-4  # float32 rounding only
+
+
+def test_edge_normal_error_is_at_most_0_06_degrees() -> None:
+    """12 bits a coordinate: max 0.0586, mean 0.021 degrees over 200k random normals (the
+    fp16 normal's own rounding is up to about 0.03)."""
+    normals = _normals(200_000, 2)
+    _, decoded, _ = packing.unpack_edges(packing.pack_edges(np.ones(len(normals)), normals,
+                                                            np.ones(len(normals))))
+    error = _angle_degrees(decoded, normals)
+    assert error.max() < 0.06
+    assert 0.015 < error.mean() < 0.025
+
+
+def test_edge_word_is_a_normal_finite_float_and_keeps_the_mesh_class() -> None:
+    normals = _normals(1000, 3)
+    mesh = np.resize(np.array([0.0, 1.0, 2.0, 253.0, 254.0, 255.0, 506.0, 70000.0]),
+                     len(normals))
+    texels = packing.pack_edges(np.full(len(normals), 2.5), normals, mesh)
+    exponent = (texels[:, 1].view(np.uint32) >> 23) & 0xFF
+    assert exponent.min() >= 1 and exponent.max() <= 254
+    assert np.isfinite(texels).all()
+    depth, _, classes = packing.unpack_edges(texels)
+    np.testing.assert_array_equal(depth, 2.5)
+    expected = np.where(mesh > 0, 1 + (mesh.astype(np.int64) - 1) % 253, 0)
+    np.testing.assert_array_equal(classes, expected)
+    assert set(classes[mesh == 254.0]) == {1}  # 253 apart: one class
+
+
+def test_shader_packs_edges_as_numpy_does(ctx, programs) -> None:
+    normals = _normals(4000, 4).astype(np.float32)
+    mesh = np.resize(np.array([0.0, 1.0, 7.0, 253.0, 254.0, 1000.0]), len(normals))
+    gpu = run_edge_packing(ctx, programs, normals, mesh)
+    np.testing.assert_allclose(gpu.encoded, packing.octahedral_encode(normals), atol=1e-6)
+    texels = packing.pack_edges(np.arange(len(normals)) + 0.5, normals, mesh)
+    np.testing.assert_array_equal(gpu.texels.view(np.uint32), texels.view(np.uint32))
+    _, decoded, classes = packing.unpack_edges(texels)
+    np.testing.assert_allclose(gpu.normals, decoded, atol=1e-6)
+    np.testing.assert_array_equal(gpu.mesh, classes)
