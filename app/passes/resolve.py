@@ -20,8 +20,14 @@ from app.settings import RenderSettings
 
 class ResolvePass(Pass):
     name = "resolve"
-    BEAUTY = Resource("rgba32f", "final linear radiance, written to the EXR as is; fp32 also "
-                      "for the running mean over frames (--accumulate)")
+    # Final linear radiance for the EXR and the display, in the precision of the signal it
+    # resolves: a half signal's beauty is half (as EXR beauty layers usually are).
+    BEAUTY = {"fp16": Resource("rgba16f", "final linear radiance, as precise as the fp16 "
+                               "signal it resolves (a 2^-11 step); beyond 65504 clamped"),
+              "fp32": Resource("rgba32f", "final linear radiance of an fp32 signal")}
+    # The running mean adds 1/n of a frame: fp16 would lose the late frames' share.
+    BEAUTY_MEAN = Resource("rgba32f", "the mean of each frame's final linear radiance "
+                           "(--accumulate): fp32 keeps the late frames' 1/n share")
     # Only as a running mean: otherwise the signal's projection, computed when asked for.
     IRRADIANCE = Resource("rgba32f", "the mean of each frame's demodulated lighting (error "
                           "metrics, the EXR)")
@@ -51,8 +57,8 @@ class ResolvePass(Pass):
             "HAS_ENVIRONMENT": int(environment),
             "RUNNING_MEAN": int(running_mean)})
         self.running_mean = running_mean
-        self.outputs = ({"beauty": self.BEAUTY, "irradiance": self.IRRADIANCE} if running_mean
-                        else {"beauty": self.BEAUTY})
+        self.outputs = ({"beauty": self.BEAUTY_MEAN, "irradiance": self.IRRADIANCE}
+                        if running_mean else {"beauty": self.BEAUTY[source_precision]})
         self.images = {f"out_{name}": name for name in self.outputs}
         # A running mean reads the mean so far next frame.
         self.carried = frozenset(self.outputs if running_mean else ())

@@ -27,7 +27,7 @@ layout(rgba32f) uniform image2D out_beauty;
 layout(rgba32f) uniform image2D out_irradiance;
 uniform float u_weight;  // 1 / frames so far
 #else
-layout(rgba32f) writeonly uniform image2D out_beauty;
+layout(T_VI_FORMAT) writeonly uniform image2D out_beauty;  // the signal's precision
 #endif
 
 uniform float u_inverse_exposure;
@@ -63,6 +63,8 @@ void main() {
         beauty = mix(imageLoad(out_beauty, pixel).rgb, beauty, u_weight);
         irradiance = mix(imageLoad(out_irradiance, pixel).rgb, irradiance, u_weight);
     }
+#elif !T_PRECISION_FP32
+    beauty = min(beauty, vec3(65504.0));  // fp16's largest: a bright sun is not inf
 #endif
     imageStore(out_beauty, pixel, vec4(beauty, 1.0));
 #if RUNNING_MEAN
