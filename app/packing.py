@@ -57,3 +57,24 @@ def unpack_edges(edges: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     q = np.stack([bits & np.uint32(0xFFF), bits >> np.uint32(12)], -1).astype(np.float32)
     normal = octahedral_decode(q / EDGE_NORMAL_LEVELS * np.float32(2.0) - np.float32(1.0))
     return edges[..., 0], normal, ((word >> np.uint32(23)) & np.uint32(0xFF)).astype(np.int64) - 1
+
+
+NORMAL_LEVELS = np.float32(65535.0)  # the G-buffer's rg16 normal targets
+
+
+def normal_texels(n: np.ndarray) -> np.ndarray:
+    """include/octahedral.glsl normal_texel: (..., 3) unit vectors -> (..., 2) in [0, 1], the
+    16-bit level plus a quarter (what the G-buffer writes; stored as the level)."""
+    e = octahedral_encode(n) * np.float32(0.5) + np.float32(0.5)
+    return ((np.round(e * NORMAL_LEVELS) + np.float32(0.25)) / NORMAL_LEVELS).astype(np.float32)
+
+
+def decode_normal_texels(texels: np.ndarray) -> np.ndarray:
+    """fetch_normal: (..., 2) stored texels in [0, 1] (levels / 65535) -> (..., 3)."""
+    return octahedral_decode(np.asarray(texels, np.float32) * np.float32(2.0) - np.float32(1.0))
+
+
+def stored_normals(n: np.ndarray) -> np.ndarray:
+    """Unit vectors as the G-buffer's normal targets give them back (16-bit levels)."""
+    levels = np.floor(normal_texels(n) * NORMAL_LEVELS)
+    return decode_normal_texels(levels / NORMAL_LEVELS)

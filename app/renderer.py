@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import moderngl
 import numpy as np
 
+from app import packing
 from app.camera import CameraState, camera_state, jittered, pixel_jitter
 from app.features import PassSpec, PlanError, default_jitter, plan_frame
 from app.gl.shaders import ProgramCache
@@ -17,7 +18,7 @@ from app.gpu_scene import GpuScene
 from app.passes.accumulate import AccumulatePass
 from app.passes.atrous import AtrousStep
 from app.passes.base import FrameState, GpuTimers, Pass, RunningStat, TexturePool, texture_bytes
-from app.passes.gbuffer import GBufferPass
+from app.passes.gbuffer import OCTAHEDRAL_NORMALS, GBufferPass
 from app.passes.gradient import GradientPass
 from app.passes.lifetimes import aliases
 from app.passes.lighting import LightingPass, SampleBudgetError, auto_exposure
@@ -235,12 +236,14 @@ class Renderer:
                 on_frame(index)
 
     def read(self, name: str) -> np.ndarray:
-        """A pool texture as a float32 (H, W, C) array, top row first."""
+        """A pool texture as a float32 (H, W, C) array, top row first; a normal target as
+        its unit vectors (H, W, 3), -z where no surface."""
         texture = self.pool[name]
         dtype = np.float16 if texture.dtype == "f2" else np.float32
         data = np.frombuffer(texture.read(), dtype).astype(np.float32)
         w, h = self.size
-        return data.reshape(h, w, texture.components)[::-1]
+        image = data.reshape(h, w, texture.components)[::-1]
+        return packing.decode_normal_texels(image) if name in OCTAHEDRAL_NORMALS else image
 
     def _signal(self, name: str | None) -> tuple[np.ndarray, np.ndarray]:
         """A signal's v_I and CoCg in physical units (pre-exposure divided out)."""
@@ -258,14 +261,15 @@ class Renderer:
         read = self.read
         v_I, CoCg = self._signal(self.t_source)
         position = read("position")
+        surface = position[..., 3:4] > 0.0  # the normals' layers are 0 elsewhere, as before
         layers: dict[str, tuple[np.ndarray, tuple[str, ...] | None]] = {
             "beauty": (read("beauty")[..., :3], None),
             "T.v_I": (v_I, ("X", "Y", "Z", "W")),
             "T.CoCg": (CoCg, ("Co", "Cg")),
             "irradiance": (self.irradiance(), None),
             "albedo": (read("albedo")[..., :3], None),
-            "normal": (read("normal_shading")[..., :3], ("X", "Y", "Z")),
-            "normal_geometric": (read("normal_geometric")[..., :3], ("X", "Y", "Z")),
+            "normal": (read("normal_shading") * surface, ("X", "Y", "Z")),
+            "normal_geometric": (read("normal_geometric") * surface, ("X", "Y", "Z")),
             "position": (position[..., :3], ("X", "Y", "Z")),
             "depth": (read("linear_depth")[..., :1], ("Z",)),
             "motion": (read("motion"), None),

@@ -81,6 +81,7 @@ class EdgePacking:
     texels: np.ndarray  # pack_edge: (n, 2) float32 (depth i + 0.5, the word's bits)
     normals: np.ndarray  # unpack_edge's normal: (n, 3)
     mesh: np.ndarray  # unpack_edge's mesh class: (n,)
+    normal_texels: np.ndarray  # normal_texel, the G-buffer's: (n, 2)
 
 
 def run_edge_packing(ctx: moderngl.Context, programs: ProgramCache, normals: np.ndarray,
@@ -89,16 +90,16 @@ def run_edge_packing(ctx: moderngl.Context, programs: ProgramCache, normals: np.
     n = len(normals)
     items = np.concatenate([normals, mesh[:, None]], -1).astype(np.float32)
     program = programs.compute("tests/edge_packing.comp", {})
-    source, result = ctx.buffer(items.tobytes()), ctx.buffer(reserve=n * 32)
+    source, result = ctx.buffer(items.tobytes()), ctx.buffer(reserve=n * 48)
     try:
         source.bind_to_storage_buffer(0)
         result.bind_to_storage_buffer(1)
         program["count"] = n
         program.run((n + 63) // 64)
         ctx.memory_barrier()
-        out = np.frombuffer(result.read(), np.float32).reshape(n, 2, 4)
+        out = np.frombuffer(result.read(), np.float32).reshape(n, 3, 4)
     finally:
         for obj in (source, result):
             obj.release()
     return EdgePacking(out[:, 0, :2].copy(), out[:, 0, 2:].copy(), out[:, 1, :3].copy(),
-                       out[:, 1, 3].astype(np.int64))
+                       out[:, 1, 3].astype(np.int64), out[:, 2, :2].copy())

@@ -1,5 +1,6 @@
 """The packed formats (app/packing.py, include/octahedral.glsl, include/edges.glsl): the
-octahedral normal's precision, and the shader's encoding against the numpy mirror."""
+octahedral normals' precision (the G-buffer's 16 bits, the edges' 12), and the shaders'
+encodings against the numpy mirror."""
 
 from __future__ import annotations
 
@@ -67,3 +68,27 @@ def test_shader_packs_edges_as_numpy_does(ctx, programs) -> None:
     _, decoded, classes = packing.unpack_edges(texels)
     np.testing.assert_allclose(gpu.normals, decoded, atol=1e-6)
     np.testing.assert_array_equal(gpu.mesh, classes)
+    np.testing.assert_array_equal(gpu.normal_texels, packing.normal_texels(normals))
+
+
+def test_gbuffer_normal_error_is_at_most_0_004_degrees() -> None:
+    """16 bits a coordinate: max 0.0037, mean 0.0013 degrees over 200k random normals, finer
+    than the fp16 xyz it replaces (max 0.022, mean 0.006)."""
+    normals = _normals(200_000, 5)
+    error = _angle_degrees(packing.stored_normals(normals), normals)
+    assert error.max() < 0.004
+    assert 0.0008 < error.mean() < 0.002
+
+
+def test_gbuffer_stores_the_level_the_shader_chose(ctx) -> None:
+    """The texel plus a quarter level stores the level below it (the upload, like the
+    G-buffer's output, converts float to 16-bit levels): read back, the levels are equal."""
+    normals = _normals(500, 6)
+    texels = packing.normal_texels(normals).reshape(1, -1, 2)
+    texture = ctx.texture((texels.shape[1], 1), 2, texels.tobytes(), dtype="f4",
+                          internal_format=0x822C)  # GL_RG16, the G-buffer's format
+    try:
+        stored = np.frombuffer(texture.read(), np.float32).reshape(texels.shape)
+    finally:
+        texture.release()
+    np.testing.assert_array_equal(np.round(stored * 65535.0), np.floor(texels * 65535.0))

@@ -11,6 +11,10 @@ from app.gpu_scene import GpuMesh, GpuScene
 from app.passes.base import FrameState, Pass, Resource, TexturePool, bind_samplers, set_uniforms
 from app.shared import enum_define
 
+# The targets that hold a unit vector as include/octahedral.glsl's normal_texel: the host
+# reads them decoded (Renderer.read, app/packing.py).
+OCTAHEDRAL_NORMALS = ("normal_geometric", "normal_shading")
+
 
 class GBufferPass(Pass):
     name = "gbuffer"
@@ -18,8 +22,11 @@ class GBufferPass(Pass):
     outputs = {
         "position": Resource("rgba32f", "world position for ray origins: fp16 would misplace "
                              "them by centimetres; w = mesh id + 1 (exact in fp32)"),
-        "normal_geometric": Resource("rgba16f", "unit vector: fp16 is ample"),
-        "normal_shading": Resource("rgba16f", "unit vector, with normal-map detail"),
+        "normal_geometric": Resource("rg16", "unit vector, octahedral at 16 bits a "
+                                     "coordinate (include/octahedral.glsl): within 0.004 "
+                                     "degrees, finer than fp16 xyz (0.02) in half the bytes; "
+                                     "unsigned normalised, as llvmpipe clamps snorm output"),
+        "normal_shading": Resource("rg16", "as normal_geometric, with normal-map detail"),
         "albedo": Resource("rgb10_a2", "reflectance in [0, 1], read only by the resolve's "
                            "product (and the EXR): 10 bits linear, rounded by the shader (a "
                            "truncating driver darkened the helmet 1.5%), within 0.1% at 0.5 "

@@ -55,8 +55,7 @@ class SampleBudgetError(RuntimeError):
 
 class LightingPass(Pass):
     name = "lighting"
-    _GBUFFER = {"position": "rgba32f", "normal_geometric": "rgba16f",
-                "normal_shading": "rgba16f"}
+    _GBUFFER = {"position": "rgba32f", "normal_geometric": "rg16", "normal_shading": "rg16"}
     # Declared for every scene, used only where the permutation needs them.
     compiled_out = {"u_poison": "POISON == 0",
                     "u_ray_epsilon": "HEMISPHERE_RAYS == 0 and NUM_AREA_LIGHTS == 0 "

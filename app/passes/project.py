@@ -40,7 +40,7 @@ class ProjectPass(Pass):
         self.shader = programs.compute("project/project_signal.comp", signal_defines(
             settings.encoding, source_precision, chroma=settings.chroma,
             projection=settings.projection))
-        normals = {"normal_geometric": "rgba16f", "normal_shading": "rgba16f"}
+        normals = {"normal_geometric": "rg16", "normal_shading": "rg16"}
         self.declare_reads(
             {**signal_uniforms("in", source, settings.encoding),
              **{f"gb_{name}": name for name in normals}},

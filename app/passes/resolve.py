@@ -63,8 +63,8 @@ class ResolvePass(Pass):
         # A running mean reads the mean so far next frame.
         self.carried = frozenset(self.outputs if running_mean else ())
         self.frames = 0
-        inputs = {"position": "rgba32f", "normal_geometric": "rgba16f",
-                  "normal_shading": "rgba16f", "albedo": "rgb10_a2",
+        inputs = {"position": "rgba32f", "normal_geometric": "rg16",
+                  "normal_shading": "rg16", "albedo": "rgb10_a2",
                   "emission": "rgba16f"}
         samplers = {f"gb_{name}": name for name in inputs}
         if t_source is not None:

@@ -21,7 +21,7 @@ from app.shared import SSBO_BINDINGS
 
 # The G-buffer targets this frame's pixel is read from; last frame's depth, normal and mesh
 # come packed, as the edges this pass wrote then (previous_edges).
-_GBUFFER = {"linear_depth": "rg32f", "normal_geometric": "rgba16f", "position": "rgba32f"}
+_GBUFFER = {"linear_depth": "rg32f", "normal_geometric": "rg16", "position": "rgba32f"}
 
 
 class TemporalPass(Pass):

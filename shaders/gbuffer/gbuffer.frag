@@ -6,6 +6,7 @@
 // u_alpha_cutoff are holes (app/gltf.py). EMISSION_TEXTURE: 0/1, an sRGB texture
 // multiplying u_emission.
 #include "include/color.glsl"
+#include "include/octahedral.glsl"
 
 in vec3 v_world;
 in vec3 v_object;
@@ -42,8 +43,8 @@ uniform sampler2D u_normal_texture;
 #endif
 
 layout(location = 0) out vec4 out_position;        // world xyz, w = mesh id + 1 (0 = sky)
-layout(location = 1) out vec4 out_normal_geometric;
-layout(location = 2) out vec4 out_normal_shading;
+layout(location = 1) out vec2 out_normal_geometric;  // octahedral (normal_texel)
+layout(location = 2) out vec2 out_normal_shading;
 layout(location = 3) out vec4 out_albedo;
 layout(location = 4) out vec4 out_emission;
 layout(location = 5) out vec2 out_linear_depth;    // view depth, its screen-space derivative
@@ -103,8 +104,8 @@ void main() {
 #endif
 
     out_position = vec4(v_world, u_mesh_id + 1.0);
-    out_normal_geometric = vec4(ng, 0.0);
-    out_normal_shading = vec4(ns, 0.0);
+    out_normal_geometric = normal_texel(ng);
+    out_normal_shading = normal_texel(ns);
     // The albedo target is 10-bit unorm (app/passes/gbuffer.py): rounded here to the level
     // plus a quarter, so that a driver that truncates (llvmpipe) stores the nearest level.
     out_albedo = vec4((roundEven(clamp(albedo, 0.0, 1.0) * 1023.0) + 0.25) / 1023.0, 1.0);

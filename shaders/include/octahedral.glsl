@@ -16,3 +16,18 @@ vec3 octahedral_decode(vec2 e) {
     if (n.z < 0.0) n.xy = (1.0 - abs(n.yx)) * sign_not_zero(n.xy);
     return normalize(n);
 }
+
+// The G-buffer's normal targets (rg16, unsigned normalised: app/passes/gbuffer.py): the
+// encoding mapped to [0, 1] at 16 bits a coordinate (at most 0.004 degrees off). The shader
+// rounds to the level itself, plus a quarter level, so a driver that truncates on conversion
+// (llvmpipe) stores the same level as one that rounds. Every reader decodes with
+// fetch_normal; a texel without a surface (cleared to 0) reads as -z.
+const float NORMAL_LEVELS = 65535.0;
+
+vec2 normal_texel(vec3 n) {
+    return (roundEven((octahedral_encode(n) * 0.5 + 0.5) * NORMAL_LEVELS) + 0.25) / NORMAL_LEVELS;
+}
+
+vec3 fetch_normal(sampler2D normals, ivec2 q) {
+    return octahedral_decode(texelFetch(normals, q, 0).xy * 2.0 - 1.0);
+}

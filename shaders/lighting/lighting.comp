@@ -17,6 +17,7 @@ layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 
 #include "include/t_storage.glsl"
 #include "include/signal.glsl"
+#include "include/octahedral.glsl"
 #include "include/rng.glsl"
 #include "include/primary_sampling.glsl"
 #if ALPHA_MASK
@@ -423,8 +424,8 @@ void main() {
     bool gradient = false;
 #endif
     if (position.w > 0.0) {
-        vec3 ng = texelFetch(gb_normal_geometric, pixel, 0).xyz;
-        shading_normal = texelFetch(gb_normal_shading, pixel, 0).xyz;
+        vec3 ng = fetch_normal(gb_normal_geometric, pixel);
+        shading_normal = fetch_normal(gb_normal_shading, pixel);
         geometric_normal = ng;
         vec3 origin = position.xyz + ng * u_ray_epsilon;
         Rng rng = chunk_rng(pixel);
@@ -466,8 +467,8 @@ void main() {
     }
 #if GRADIENT_SAMPLES
     if (u_sample_begin == 0u) {
-        float own = position.w > 0.0 ? signal_luma(accum, texelFetch(gb_normal_geometric,
-                                       pixel, 0).xyz) * float(SPP) / float(u_sample_count)
+        float own = position.w > 0.0 ? signal_luma(accum, fetch_normal(gb_normal_geometric,
+                                       pixel)) * float(SPP) / float(u_sample_count)
                                      : 0.0;
         imageStore(out_gradient_luma, pixel, vec4(own, reshaded, position.w,
                                                   gradient ? 1.0 : 0.0));

@@ -5,6 +5,7 @@
 // and PROJECTION). The EXR's per-stage layers come from here.
 layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 #include "include/signal_io.glsl"
+#include "include/octahedral.glsl"
 
 uniform sampler2D in_v_I;
 uniform sampler2D in_CoCg;
@@ -19,8 +20,8 @@ void main() {
     if (any(greaterThanEqual(pixel, imageSize(out_irradiance)))) return;
     // Projected as the resolve does: in physical units (physical_irradiance).
     T signal = fetch_signal(in_v_I, in_CoCg, pixel);
-    vec3 ns = texelFetch(gb_normal_shading, pixel, 0).xyz;
-    vec3 ng = texelFetch(gb_normal_geometric, pixel, 0).xyz;
+    vec3 ns = fetch_normal(gb_normal_shading, pixel);
+    vec3 ng = fetch_normal(gb_normal_geometric, pixel);
     vec3 irradiance = physical_irradiance(signal, u_inverse_exposure, ns, ng);
     imageStore(out_irradiance, pixel, vec4(irradiance, 1.0));
 }

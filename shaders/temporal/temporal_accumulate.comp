@@ -111,7 +111,7 @@ bool catmull_rom_history(ivec2 corner, vec2 f, vec2 depth, vec3 normal, float me
 
 void temporal(ivec2 pixel, ivec2 size) {
     T current = fetch_signal(current_v_I, current_CoCg, pixel);
-    vec3 ng = texelFetch(gb_normal_geometric, pixel, 0).xyz;
+    vec3 ng = fetch_normal(gb_normal_geometric, pixel);
     float l = signal_luma(current, ng);
 
     float mesh = texelFetch(gb_position, pixel, 0).w;
@@ -126,7 +126,7 @@ void temporal(ivec2 pixel, ivec2 size) {
                     || any(greaterThanEqual(q, size))
                     || texelFetch(gb_position, q, 0).w != mesh) continue;
                 T tap = fetch_signal(current_v_I, current_CoCg, q);
-                float lq = signal_luma(tap, texelFetch(gb_normal_geometric, q, 0).xyz);
+                float lq = signal_luma(tap, fetch_normal(gb_normal_geometric, q));
                 float yq = linear_luma(tap);
                 if (isnan(lq) || isinf(lq) || isnan(yq) || isinf(yq)) continue;  // poison
                 neighbour_sum += lq;

@@ -6,6 +6,7 @@
 //  AMBIENT_FRACTION (Y - |v|) / Y   VARIANCE   HISTORY_LENGTH   MOTION
 #include "include/signal_io.glsl"
 #include "include/tonemap.glsl"
+#include "include/octahedral.glsl"
 
 in vec2 v_uv;
 out vec4 out_color;
@@ -28,14 +29,14 @@ void main() {
     colour = linear_to_srgb(aces_filmic(texel.rgb));
 #elif DISPLAY_MODE == DISPLAY_MODE_SIGNAL
     T s = fetch_signal(u_source, u_source_CoCg, pixel);
-    vec3 ns = texelFetch(u_normal_shading, pixel, 0).xyz;
-    vec3 ng = texelFetch(u_normal_geometric, pixel, 0).xyz;
+    vec3 ns = fetch_normal(u_normal_shading, pixel);
+    vec3 ng = fetch_normal(u_normal_geometric, pixel);
     colour = linear_to_srgb(aces_filmic(physical_irradiance(s, u_inverse_exposure, ns, ng)
                                         * u_scale));
 #elif DISPLAY_MODE == DISPLAY_MODE_ALBEDO
     colour = linear_to_srgb(clamp(texel.rgb, 0.0, 1.0));
 #elif DISPLAY_MODE == DISPLAY_MODE_NORMAL
-    colour = texel.xyz * 0.5 + 0.5;
+    colour = fetch_normal(u_source, pixel) * 0.5 + 0.5;  // the G-buffer's octahedral texel
 #elif DISPLAY_MODE == DISPLAY_MODE_DIRECTION
     colour = texel.w > 0.0 ? texel.xyz / texel.w * 0.5 + 0.5 : vec3(0.0);
 #elif DISPLAY_MODE == DISPLAY_MODE_AMBIENT_FRACTION

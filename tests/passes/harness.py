@@ -7,11 +7,16 @@ from collections.abc import Mapping
 import moderngl
 import numpy as np
 
+from app import packing
 from app.camera import camera_state
 from app.passes.base import FORMATS, FrameState, Pass, TexturePool
+from app.passes.gbuffer import OCTAHEDRAL_NORMALS
 
 
 def fill(pool: TexturePool, name: str, image: np.ndarray) -> None:
+    """A normal target from unit vectors (H, W, 3+) as the G-buffer encodes them."""
+    if name in OCTAHEDRAL_NORMALS:
+        image = packing.normal_texels(image[..., :3])
     texture = pool[name]
     components, dtype = FORMATS[pool.formats[name]]
     data = np.zeros((*image.shape[:2], components))
@@ -23,7 +28,9 @@ def read(pool: TexturePool, name: str) -> np.ndarray:
     texture = pool[name]
     dtype = np.float16 if texture.dtype == "f2" else np.float32
     w, h = pool.size
-    return np.frombuffer(texture.read(), dtype).astype(np.float64).reshape(h, w, -1)
+    image = np.frombuffer(texture.read(), dtype).astype(np.float64).reshape(h, w, -1)
+    return (packing.decode_normal_texels(image).astype(np.float64) if name in OCTAHEDRAL_NORMALS
+            else image)
 
 
 def allocate(ctx: moderngl.Context, size: tuple[int, int], *passes: Pass) -> TexturePool:

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from app import tmath
+from app import packing, tmath
 from app.gl.shaders import ProgramCache
 from app.passes.atrous import AtrousStep
 from app.passes.variance import VariancePass
@@ -22,7 +22,7 @@ def _gbuffer(rng: np.random.Generator) -> dict[str, np.ndarray]:
     w, h = SIZE
     normal = rng.normal(size=(h, w, 3)) * 0.2 + [0.0, 0.0, 1.0]
     normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
-    normal = normal.astype(np.float16).astype(np.float64)  # its storage format
+    normal = packing.stored_normals(normal).astype(np.float64)  # its storage format
     position = np.zeros((h, w, 4))
     position[..., 3] = 1.0
     position[0, :4, 3] = 0.0  # a few sky pixels

@@ -62,7 +62,9 @@ def test_stage_layers_agree_with_the_numpy_mirror(ctx, encoding: str, projection
         covered = layers["mesh_id"][..., 0] >= 0
         expected = (layers["albedo"] / np.pi * layers["irradiance"]
                     + renderer.read("emission")[..., :3])
-        np.testing.assert_allclose(layers["beauty"][covered], expected[covered], rtol=1e-5,
+        # (the beauty is stored in the signal's precision: fp16 rounds to the nearest)
+        rtol = 2.0 ** -11 if precision == "fp16" else 1e-5
+        np.testing.assert_allclose(layers["beauty"][covered], expected[covered], rtol=rtol,
                                    atol=1e-6 * expected.max())
     finally:
         renderer.release()

@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from app import packing
 from app.gl.shaders import ProgramCache
 from app.passes.temporal import TemporalPass
 from app.settings import RenderSettings
@@ -21,6 +22,7 @@ def _scene_images(rng: np.random.Generator) -> tuple[dict, dict]:
     w, h = SIZE
     normal = np.zeros((h, w, 3))
     normal[..., 2] = 1.0
+    normal = packing.stored_normals(normal).astype(np.float64)  # as the G-buffer holds it
     position = np.zeros((h, w, 4))
     position[..., 3] = 1.0  # mesh id 0 everywhere ...
     position[:, 8:, 3] = 2.0  # ... but mesh 1 on the right
@@ -96,8 +98,8 @@ def test_edges_pack_what_the_atrous_taps_read(ctx) -> None:
     rng = np.random.default_rng(5)
     normal = rng.normal(size=current["normal_geometric"].shape)
     normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
-    # in their storage formats (rgba16f, rg32f): the packing copies them exactly
-    current["normal_geometric"] = normal.astype(np.float16).astype(np.float64)
+    # in their storage formats (rg16 octahedral, rg32f)
+    current["normal_geometric"] = packing.stored_normals(normal).astype(np.float64)
     current["linear_depth"][..., 0] = rng.uniform(0.5, 5.0, SIZE[::-1]).astype(np.float32)
     current["position"][0, :3, 3] = 0.0  # no surface
     gpu = _run(ctx, current, previous)
