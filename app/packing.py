@@ -59,22 +59,37 @@ def unpack_edges(edges: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     return edges[..., 0], normal, ((word >> np.uint32(23)) & np.uint32(0xFF)).astype(np.int64) - 1
 
 
-NORMAL_LEVELS = np.float32(65535.0)  # the G-buffer's rg16 normal targets
+NORMAL_HALF_LEVELS = np.float32(32767.0)  # the G-buffer's rg16 normal targets: level 32767
+NORMAL_LEVELS = np.float32(65535.0)  # (1 + e), of the unsigned normalised 65535
 
 
 def normal_texels(n: np.ndarray) -> np.ndarray:
     """include/octahedral.glsl normal_texel: (..., 3) unit vectors -> (..., 2) in [0, 1], the
     16-bit level plus a quarter (what the G-buffer writes; stored as the level)."""
-    e = octahedral_encode(n) * np.float32(0.5) + np.float32(0.5)
-    return ((np.round(e * NORMAL_LEVELS) + np.float32(0.25)) / NORMAL_LEVELS).astype(np.float32)
+    level = np.round(octahedral_encode(n) * NORMAL_HALF_LEVELS) + NORMAL_HALF_LEVELS
+    return ((level + np.float32(0.25)) / NORMAL_LEVELS).astype(np.float32)
 
 
 def decode_normal_texels(texels: np.ndarray) -> np.ndarray:
     """fetch_normal: (..., 2) stored texels in [0, 1] (levels / 65535) -> (..., 3)."""
-    return octahedral_decode(np.asarray(texels, np.float32) * np.float32(2.0) - np.float32(1.0))
+    level = np.round(np.asarray(texels, np.float32) * NORMAL_LEVELS)
+    return octahedral_decode(level / NORMAL_HALF_LEVELS - np.float32(1.0))
 
 
 def stored_normals(n: np.ndarray) -> np.ndarray:
     """Unit vectors as the G-buffer's normal targets give them back (16-bit levels)."""
     levels = np.floor(normal_texels(n) * NORMAL_LEVELS)
     return decode_normal_texels(levels / NORMAL_LEVELS)
+
+
+def nearest_float(x: np.ndarray, bits: tuple[int, int, int],
+                  min_step: tuple[int, int, int]) -> np.ndarray:
+    """include/float_rounding.glsl nearest_float: x >= 0 (..., 3) rounded to the nearest
+    value of a float format with `bits` mantissa bits (subnormals 2^min_step apart), plus a
+    quarter step, float32."""
+    x = np.asarray(x, np.float32)
+    e = np.frexp(x)[1]
+    exponent = np.maximum(e - np.array(bits) - 1, min_step)
+    step = np.ldexp(np.float32(1.0), exponent).astype(np.float32)
+    rounded = ((np.round(x / step) + np.float32(0.25)) * step).astype(np.float32)
+    return np.where(x == 0, x, rounded)

@@ -76,30 +76,35 @@ def run_hard_cases(ctx: moderngl.Context, programs: ProgramCache, *, a_v_I, a_Co
 
 
 @dataclass
-class EdgePacking:
+class Packing:
     encoded: np.ndarray  # octahedral_encode: (n, 2)
     texels: np.ndarray  # pack_edge: (n, 2) float32 (depth i + 0.5, the word's bits)
     normals: np.ndarray  # unpack_edge's normal: (n, 3)
     mesh: np.ndarray  # unpack_edge's mesh class: (n,)
     normal_texels: np.ndarray  # normal_texel, the G-buffer's: (n, 2)
+    half: np.ndarray  # nearest_float for fp16: (n, 3)
+    r11g11b10: np.ndarray  # nearest_float for r11f_g11f_b10f: (n, 3)
 
 
-def run_edge_packing(ctx: moderngl.Context, programs: ProgramCache, normals: np.ndarray,
-                     mesh: np.ndarray) -> EdgePacking:
-    """shaders/tests/edge_packing.comp on n normals (n, 3) and position.w values (n,)."""
+def run_packing(ctx: moderngl.Context, programs: ProgramCache, normals: np.ndarray,
+                mesh: np.ndarray, values: np.ndarray) -> Packing:
+    """shaders/tests/packing.comp on n normals (n, 3), position.w values (n,) and values
+    to round (n, 3)."""
     n = len(normals)
-    items = np.concatenate([normals, mesh[:, None]], -1).astype(np.float32)
-    program = programs.compute("tests/edge_packing.comp", {})
-    source, result = ctx.buffer(items.tobytes()), ctx.buffer(reserve=n * 48)
+    items = np.zeros((n, 2, 4), np.float32)
+    items[:, 0, :3], items[:, 0, 3], items[:, 1, :3] = normals, mesh, values
+    program = programs.compute("tests/packing.comp", {})
+    source, result = ctx.buffer(items.tobytes()), ctx.buffer(reserve=n * 80)
     try:
         source.bind_to_storage_buffer(0)
         result.bind_to_storage_buffer(1)
         program["count"] = n
         program.run((n + 63) // 64)
         ctx.memory_barrier()
-        out = np.frombuffer(result.read(), np.float32).reshape(n, 3, 4)
+        out = np.frombuffer(result.read(), np.float32).reshape(n, 5, 4)
     finally:
         for obj in (source, result):
             obj.release()
-    return EdgePacking(out[:, 0, :2].copy(), out[:, 0, 2:].copy(), out[:, 1, :3].copy(),
-                       out[:, 1, 3].astype(np.int64), out[:, 2, :2].copy())
+    return Packing(out[:, 0, :2].copy(), out[:, 0, 2:].copy(), out[:, 1, :3].copy(),
+                   out[:, 1, 3].astype(np.int64), out[:, 2, :2].copy(), out[:, 3, :3].copy(),
+                   out[:, 4, :3].copy())

@@ -1,13 +1,14 @@
-"""The packed formats (app/packing.py, include/octahedral.glsl, include/edges.glsl): the
-octahedral normals' precision (the G-buffer's 16 bits, the edges' 12), and the shaders'
-encodings against the numpy mirror."""
+"""The packed formats (app/packing.py, include/octahedral.glsl, include/edges.glsl,
+include/float_rounding.glsl): the octahedral normals' precision (the G-buffer's 16 bits, the
+edges' 12), the small floats' rounding, and the shaders' encodings against the numpy mirror."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from app import packing
-from tests.kernels import run_edge_packing
+from tests.kernels import run_packing
 
 
 def _normals(n: int, seed: int) -> np.ndarray:
@@ -61,7 +62,7 @@ def test_edge_word_is_a_normal_finite_float_and_keeps_the_mesh_class() -> None:
 def test_shader_packs_edges_as_numpy_does(ctx, programs) -> None:
     normals = _normals(4000, 4).astype(np.float32)
     mesh = np.resize(np.array([0.0, 1.0, 7.0, 253.0, 254.0, 1000.0]), len(normals))
-    gpu = run_edge_packing(ctx, programs, normals, mesh)
+    gpu = run_packing(ctx, programs, normals, mesh, np.zeros_like(normals))
     np.testing.assert_allclose(gpu.encoded, packing.octahedral_encode(normals), atol=1e-6)
     texels = packing.pack_edges(np.arange(len(normals)) + 0.5, normals, mesh)
     np.testing.assert_array_equal(gpu.texels.view(np.uint32), texels.view(np.uint32))
@@ -92,3 +93,43 @@ def test_gbuffer_stores_the_level_the_shader_chose(ctx) -> None:
     finally:
         texture.release()
     np.testing.assert_array_equal(np.round(stored * 65535.0), np.floor(texels * 65535.0))
+
+
+def _values(n: int, seed: int) -> np.ndarray:
+    """Values >= 0 over fp16's range: log-uniform, zeros, subnormals, steps' midpoints."""
+    rng = np.random.default_rng(seed)
+    values = np.exp(rng.uniform(np.log(1e-7), np.log(6e4), (n, 3)))
+    values[:8] = [[0.0, 1e-7, 3e-6], [1.0, 0.5, 2.0], [1.0 + 2.0 ** -11, 1.0 + 2.0 ** -7,
+                  1.0 + 2.0 ** -6], [65000.0, 64000.0, 60000.0], [2.0 ** -24, 2.0 ** -20,
+                  2.0 ** -19], [17.0, 12.0, 4.0], [0.999, 0.999, 0.999], [1e-5, 1e-5, 1e-5]]
+    return values.astype(np.float32)
+
+
+@pytest.mark.parametrize(("bits", "min_step"), [((10, 10, 10), (-24, -24, -24)),
+                                                ((6, 6, 5), (-20, -20, -19))])
+def test_nearest_float_is_within_half_a_step(bits, min_step) -> None:
+    """The quarter step above the nearest value: truncated (as llvmpipe converts) it is the
+    nearest value, at most half a step (2^-(bits+1) relative) from x."""
+    x = _values(5000, 7).astype(np.float64)
+    stored = packing.nearest_float(x, bits, min_step)
+    e = np.frexp(x)[1]
+    step = np.ldexp(1.0, np.maximum(e - np.array(bits) - 1, min_step))
+    truncated = np.floor(stored / step) * step
+    assert (np.abs(truncated - x) <= step / 2 * (1 + 1e-6)).all()
+    assert (np.abs(np.round(stored / step) * step - truncated) == 0).all()  # rounding agrees
+
+
+def test_shader_rounds_floats_as_numpy_does(ctx, programs) -> None:
+    normals = _normals(5000, 8)[:5000]
+    values = _values(len(normals), 9)
+    gpu = run_packing(ctx, programs, normals, np.ones(len(normals)), values)
+    np.testing.assert_array_equal(gpu.half, packing.nearest_float(values, (10, 10, 10),
+                                                                  (-24, -24, -24)))
+    np.testing.assert_array_equal(gpu.r11g11b10, packing.nearest_float(values, (6, 6, 5),
+                                                                       (-20, -20, -19)))
+
+
+def test_gbuffer_normals_keep_the_axes_exactly() -> None:
+    """Walls and floors: a tangent frame on a normal a hair off an axis may flip."""
+    axes = np.concatenate([np.eye(3), -np.eye(3)])
+    np.testing.assert_array_equal(packing.stored_normals(axes), axes)

@@ -18,13 +18,15 @@ from app.shared import WORKGROUP_SIZE
 # Texture formats by name: (components, moderngl dtype): the dtype the host reads them as.
 FORMATS: dict[str, tuple[int, str]] = {
     "rgba32f": (4, "f4"), "rgba16f": (4, "f2"), "rg32f": (2, "f4"), "rg16f": (2, "f2"),
-    "r32f": (1, "f4"), "rgb10_a2": (4, "f4"), "rg16": (2, "f4"), "depth": (1, "depth"),
+    "r32f": (1, "f4"), "rgb10_a2": (4, "f4"), "rg16": (2, "f4"),
+    "r11f_g11f_b10f": (3, "f4"), "depth": (1, "depth"),
 }
 # Formats whose GL internal format is not the one moderngl derives from the dtype, and
 # their bytes per texel: 10-bit unsigned normalised RGB in 32 bits, two 16-bit unsigned
-# normalised values (both read as float32).
-INTERNAL_FORMATS = {"rgb10_a2": 0x8059, "rg16": 0x822C}  # GL_RGB10_A2, GL_RG16
-PACKED_BYTES = {"rgb10_a2": 4, "rg16": 4}
+# normalised values, three small floats in 32 bits (all read as float32).
+INTERNAL_FORMATS = {"rgb10_a2": 0x8059, "rg16": 0x822C,  # GL_RGB10_A2, GL_RG16,
+                    "r11f_g11f_b10f": 0x8C3A}  # GL_R11F_G11F_B10F
+PACKED_BYTES = {"rgb10_a2": 4, "rg16": 4, "r11f_g11f_b10f": 4}
 WORKGROUP = WORKGROUP_SIZE  # compute passes' local_size, square (app/shared.py)
 
 

@@ -31,9 +31,10 @@ class GBufferPass(Pass):
                            "product (and the EXR): 10 bits linear, rounded by the shader (a "
                            "truncating driver darkened the helmet 1.5%), within 0.1% at 0.5 "
                            "and 2.4% at 0.02; sRGB 8 bits was 0.6% off at 0.5"),
-        "emission": Resource("rgba16f", "linear radiance (HDR), added as is by the resolve; "
-                             "not r11f_g11f_b10f: llvmpipe truncates to it (0.5-1.1% dark "
-                             "on average, 2.7% at worst)"),
+        "emission": Resource("r11f_g11f_b10f", "linear radiance (HDR), added as is by the "
+                             "resolve: 6 and 5 mantissa bits, rounded to the nearest by the "
+                             "shader (llvmpipe truncated: 0.5-1.1% dark on average), within "
+                             "0.8% (red, green) and 1.6% (blue)"),
         "linear_depth": Resource("rg32f", "view depth and its screen derivative, for SVGF's "
                                  "depth test: fp32 keeps far depth differences"),
         "motion": Resource("rg16f", "pixel offsets, |x| < 65504"),

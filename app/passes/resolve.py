@@ -65,7 +65,7 @@ class ResolvePass(Pass):
         self.frames = 0
         inputs = {"position": "rgba32f", "normal_geometric": "rg16",
                   "normal_shading": "rg16", "albedo": "rgb10_a2",
-                  "emission": "rgba16f"}
+                  "emission": "r11f_g11f_b10f"}
         samplers = {f"gb_{name}": name for name in inputs}
         if t_source is not None:
             inputs |= signal_inputs(t_source, settings.encoding, source_precision)

@@ -7,6 +7,7 @@
 // multiplying u_emission.
 #include "include/color.glsl"
 #include "include/octahedral.glsl"
+#include "include/float_rounding.glsl"
 
 in vec3 v_world;
 in vec3 v_object;
@@ -46,7 +47,7 @@ layout(location = 0) out vec4 out_position;        // world xyz, w = mesh id + 1
 layout(location = 1) out vec2 out_normal_geometric;  // octahedral (normal_texel)
 layout(location = 2) out vec2 out_normal_shading;
 layout(location = 3) out vec4 out_albedo;
-layout(location = 4) out vec4 out_emission;
+layout(location = 4) out vec3 out_emission;       // r11f_g11f_b10f
 layout(location = 5) out vec2 out_linear_depth;    // view depth, its screen-space derivative
 layout(location = 6) out vec2 out_motion;          // pixels from here to the previous frame
 
@@ -109,7 +110,9 @@ void main() {
     // The albedo target is 10-bit unorm (app/passes/gbuffer.py): rounded here to the level
     // plus a quarter, so that a driver that truncates (llvmpipe) stores the nearest level.
     out_albedo = vec4((roundEven(clamp(albedo, 0.0, 1.0) * 1023.0) + 0.25) / 1023.0, 1.0);
-    out_emission = vec4(emits ? emission : vec3(0.0), 1.0);
+    // Rounded to the target's nearest (include/float_rounding.glsl), within its range.
+    vec3 stored = min(emits ? max(emission, 0.0) : vec3(0.0), vec3(65024.0, 65024.0, 64512.0));
+    out_emission = nearest_float(stored, ivec3(6, 6, 5), ivec3(-20, -20, -19));
     out_linear_depth = vec2(v_view_depth, max(abs(dFdx(v_view_depth)), abs(dFdy(v_view_depth))));
 #if MOTION_VECTORS
     vec2 ndc = v_clip.xy / v_clip.w;

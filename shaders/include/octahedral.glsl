@@ -18,16 +18,22 @@ vec3 octahedral_decode(vec2 e) {
 }
 
 // The G-buffer's normal targets (rg16, unsigned normalised: app/passes/gbuffer.py): the
-// encoding mapped to [0, 1] at 16 bits a coordinate (at most 0.004 degrees off). The shader
-// rounds to the level itself, plus a quarter level, so a driver that truncates on conversion
-// (llvmpipe) stores the same level as one that rounds. Every reader decodes with
-// fetch_normal; a texel without a surface (cleared to 0) reads as -z.
-const float NORMAL_LEVELS = 65535.0;
+// encoding e in [-1, 1] as the 16-bit level 32767 (1 + e) (at most 0.004 degrees off).
+// Level 32767 is e = 0 exactly, so the axes (walls, floors) decode exactly: a tangent frame
+// built on a normal whose z is a hair off 0 may flip, and the same random numbers would
+// then sample other directions. The shader rounds to the level itself, plus a quarter
+// level, so a driver that truncates on conversion (llvmpipe) stores the same level as one
+// that rounds. Every reader decodes with fetch_normal; a texel without a surface (cleared
+// to 0) reads as -z.
+const float NORMAL_HALF_LEVELS = 32767.0;
+const float NORMAL_LEVELS = 65535.0;  // the unsigned normalised texel's
 
 vec2 normal_texel(vec3 n) {
-    return (roundEven((octahedral_encode(n) * 0.5 + 0.5) * NORMAL_LEVELS) + 0.25) / NORMAL_LEVELS;
+    vec2 level = roundEven(octahedral_encode(n) * NORMAL_HALF_LEVELS) + NORMAL_HALF_LEVELS;
+    return (level + 0.25) / NORMAL_LEVELS;
 }
 
 vec3 fetch_normal(sampler2D normals, ivec2 q) {
-    return octahedral_decode(texelFetch(normals, q, 0).xy * 2.0 - 1.0);
+    vec2 level = roundEven(texelFetch(normals, q, 0).xy * NORMAL_LEVELS);
+    return octahedral_decode(level / NORMAL_HALF_LEVELS - 1.0);
 }

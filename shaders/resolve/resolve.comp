@@ -10,6 +10,7 @@ layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 #include "include/t_storage.glsl"
 #include "include/signal_io.glsl"
 #include "include/octahedral.glsl"
+#include "include/float_rounding.glsl"
 #if HAS_SKY
 #include "include/sky.glsl"
 #endif
@@ -36,18 +37,6 @@ uniform mat4 u_inverse_view_projection;
 
 const float INV_PI = 0.318309886183791;
 
-#if !T_PRECISION_FP32 && !RUNNING_MEAN
-// x >= 0 rounded to the nearest fp16 value, plus a quarter of its step: a driver that
-// truncates on the half image store (llvmpipe, up to a step, 0.05% dark on average) then
-// stores the same value as one that rounds.
-vec3 half_nearest(vec3 x) {
-    ivec3 e;
-    frexp(x, e);  // x = m 2^e, m in [0.5, 1): fp16 keeps 11 bits of m (subnormals: 2^-24)
-    vec3 step = ldexp(vec3(1.0), max(e - 11, ivec3(-24)));
-    vec3 rounded = (roundEven(x / step) + 0.25) * step;
-    return mix(rounded, x, equal(x, vec3(0.0)));
-}
-#endif
 
 void main() {
     ivec2 pixel = ivec2(gl_GlobalInvocationID.xy);
@@ -78,7 +67,8 @@ void main() {
         irradiance = mix(imageLoad(out_irradiance, pixel).rgb, irradiance, u_weight);
     }
 #elif !T_PRECISION_FP32
-    beauty = half_nearest(min(beauty, vec3(65504.0)));  // fp16's largest: a sun is not inf
+    // fp16's largest (a sun is not inf), rounded as include/float_rounding.glsl says
+    beauty = nearest_float(min(beauty, vec3(65504.0)), ivec3(10), ivec3(-24));
 #endif
     imageStore(out_beauty, pixel, vec4(beauty, 1.0));
 #if RUNNING_MEAN

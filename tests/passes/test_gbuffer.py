@@ -7,6 +7,7 @@ import dataclasses
 
 import numpy as np
 
+from app import packing
 from app.paths import SCENE_DIR
 from app.renderer import Renderer
 from app.scene import load_scene
@@ -66,3 +67,24 @@ def test_depth_and_normals(ctx) -> None:
     facing = np.sum(layers["normal_geometric"] * to_camera, axis=-1)
     assert (facing[covered] > 0).all()
     assert (layers["motion"] == 0).all()  # nothing moves in the Cornell box: no motion work
+
+
+def test_emission_target_holds_the_nearest_r11g11b10_value(ctx) -> None:
+    """The emission target (r11f_g11f_b10f) holds, where an emitter is seen, the value of its
+    material's emission nearest in that format (the shader rounds; a truncating driver
+    would store the value below)."""
+    scene = load_scene(SCENE_DIR / "cornell.toml")
+    renderer = Renderer(ctx, scene, dataclasses.replace(scene.settings, width=16, height=16))
+    try:
+        renderer.render(0.0)
+        emission = renderer.read("emission")
+        mesh_id = renderer.read("position")[..., 3].astype(int) - 1
+        emitted = {m.mesh_id: m.emission_at(0.0) for m in renderer.gpu_scene.meshes}
+    finally:
+        renderer.release()
+    lit = emission.max(-1) > 0
+    assert lit.sum() >= 2
+    for pixel in zip(*np.nonzero(lit), strict=True):
+        expected = packing.nearest_float(emitted[mesh_id[pixel]], (6, 6, 5), (-20, -20, -19))
+        step = np.ldexp(1.0, np.maximum(np.frexp(expected)[1] - np.array([7, 7, 6]), -20))
+        np.testing.assert_array_equal(emission[pixel], np.floor(expected / step) * step)
