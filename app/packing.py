@@ -93,3 +93,23 @@ def nearest_float(x: np.ndarray, bits: tuple[int, int, int],
     step = np.ldexp(np.float32(1.0), exponent).astype(np.float32)
     rounded = ((np.round(x / step) + np.float32(0.25)) * step).astype(np.float32)
     return np.where(x == 0, x, rounded)
+
+
+def moments_texels(m: np.ndarray) -> np.ndarray:
+    """include/moments.glsl moments_texel: (E[l], E[l^2]) (..., 2) -> (mean, standard
+    deviation) (..., 2), float32 (the storage's range limit left out: tests stay within)."""
+    m = np.asarray(m, np.float32)
+    deviation = np.sqrt(np.maximum(m[..., 1] - m[..., 0] * m[..., 0], np.float32(0.0)))
+    return np.stack([m[..., 0], deviation], -1)
+
+
+def decode_moments(texels: np.ndarray) -> np.ndarray:
+    """fetch_moments: (mean, deviation) (..., 2) -> (E[l], E[l^2])."""
+    t = np.asarray(texels, np.float64)
+    return np.stack([t[..., 0], t[..., 1] ** 2 + t[..., 0] ** 2], -1)
+
+
+def stored_moments(m: np.ndarray, precision: str) -> np.ndarray:
+    """(E[l], E[l^2]) as a moments texture of `precision` gives them back."""
+    dtype = np.float16 if precision == "fp16" else np.float32
+    return decode_moments(moments_texels(m).astype(dtype))

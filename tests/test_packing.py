@@ -133,3 +133,19 @@ def test_gbuffer_normals_keep_the_axes_exactly() -> None:
     """Walls and floors: a tangent frame on a normal a hair off an axis may flip."""
     axes = np.concatenate([np.eye(3), -np.eye(3)])
     np.testing.assert_array_equal(packing.stored_normals(axes), axes)
+
+
+def test_fp16_moments_keep_a_small_variance_next_to_a_large_mean() -> None:
+    """(mean, deviation) in fp16: the variance within 2^-10 relative (and the fp32
+    arithmetic's own cancellation) down to 1e-3 of the squared mean, where E[l] and E[l^2]
+    in fp16 would be off by about half (and E[l^2] overflows fp16 above l = 256)."""
+    rng = np.random.default_rng(10)
+    mean = np.exp(rng.uniform(np.log(1e-3), np.log(200.0), 1000))
+    variance = mean ** 2 * np.exp(rng.uniform(np.log(1e-3), np.log(1.0), 1000))
+    moments = np.stack([mean, mean ** 2 + variance], -1)
+    stored = packing.stored_moments(moments, "fp16")
+    np.testing.assert_allclose(stored[:, 0], mean, rtol=2.0 ** -11)
+    np.testing.assert_allclose(stored[:, 1] - stored[:, 0] ** 2, variance, rtol=2e-3)
+    small = (mean < 100.0) & (variance < 1e-2 * mean ** 2)  # E[l^2] within fp16's range
+    naive = moments[small].astype(np.float16).astype(np.float64)
+    assert (np.abs(naive[:, 1] - naive[:, 0] ** 2 - variance[small]) / variance[small]).max() > 0.3

@@ -24,6 +24,12 @@ from app.shared import SSBO_BINDINGS
 _GBUFFER = {"linear_depth": "rg32f", "normal_geometric": "rg16", "position": "rgba32f"}
 
 
+# The moments in the signal's precision (include/moments.glsl), and the names that hold
+# them encoded (the test harness decodes them).
+MOMENTS_FORMAT = {"fp16": "rg16f", "fp32": "rg32f"}
+ENCODED_MOMENTS = ("moments", "moments_history")
+
+
 class TemporalPass(Pass):
     name = "temporal"
 
@@ -37,7 +43,9 @@ class TemporalPass(Pass):
                        **_GBUFFER}
         self.outputs = {
             **signal_outputs(target, enc, prec, "temporally accumulated signal"),
-            "moments": Resource("rg32f", "E[l] and E[l^2]: l^2 of bright light overflows fp16"),
+            "moments": Resource(MOMENTS_FORMAT[prec], "E[l] and E[l^2] as the mean and the "
+                                "standard deviation (include/moments.glsl): E[l^2] overflows "
+                                "fp16, the deviation keeps its relative precision"),
             "history_length": Resource("r32f", "frames of history per pixel"),
             "edges": Resource("rg32f", "what edge stops and reprojection read of a tap, in "
                               "one fetch instead of three (include/edges.glsl): fp32 depth "
@@ -46,7 +54,7 @@ class TemporalPass(Pass):
         }
         self.history = {
             **signal_outputs("T_history", enc, prec, "last frame's filtered signal"),
-            "moments_history": Resource("rg32f", "as moments"),
+            "moments_history": Resource(MOMENTS_FORMAT[prec], "as moments"),
             "history_length_history": Resource("r32f", "as history_length"),
             "previous_edges": Resource("rg32f", "last frame's edges, for reprojection"),
         }

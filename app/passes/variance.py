@@ -8,6 +8,7 @@ import moderngl
 from app.gl.shaders import ProgramCache
 from app.passes.base import FrameState, Pass, Resource, TexturePool, groups, set_uniforms
 from app.passes.signal import signal_defines, signal_inputs
+from app.passes.temporal import MOMENTS_FORMAT
 from app.settings import RenderSettings
 from app.shared import enum_define
 
@@ -46,7 +47,7 @@ class VariancePass(Pass):
             {"temporal_v_I": f"{source}.v_I", "moments_in": "moments",
              "history_length_in": "history_length", "gb_motion": "motion",
              **{f"gb_{name}": name for name in gbuffer}},
-            {**signal_inputs(source, enc, prec), "moments": "rg32f",
+            {**signal_inputs(source, enc, prec), "moments": MOMENTS_FORMAT[prec],
              "history_length": "r32f", "motion": "rg16f", **gbuffer})
         self._uniforms = {"u_sigma_n": settings.sigma_n, "u_sigma_z": settings.sigma_z,
                           "u_alpha": settings.alpha, "u_alpha_motion": settings.alpha_motion,

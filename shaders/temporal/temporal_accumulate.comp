@@ -28,6 +28,7 @@ layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 #include "include/rectify.glsl"
 #include "include/edges.glsl"
 #include "include/history_resample.glsl"
+#include "include/moments.glsl"
 
 uniform sampler2D current_v_I;
 uniform sampler2D current_CoCg;
@@ -45,7 +46,7 @@ layout(T_VI_FORMAT) writeonly uniform image2D out_v_I;
 #if SIGNAL_HAS_COCG
 layout(T_COCG_FORMAT) writeonly uniform image2D out_CoCg;
 #endif
-layout(rg32f) writeonly uniform image2D out_moments;
+layout(T_COCG_FORMAT) writeonly uniform image2D out_moments;  // include/moments.glsl
 layout(r32f) writeonly uniform image2D out_history_length;
 // The a-trous steps' (and next frame's reprojection's) edge-stop inputs, packed here
 // where they are read anyway.
@@ -151,7 +152,7 @@ void temporal(ivec2 pixel, ivec2 size) {
             float w = (offset.x == 1 ? f.x : 1.0 - f.x) * (offset.y == 1 ? f.y : 1.0 - f.y);
             if (w <= 0.0 || !history_valid(q, depth.x, depth.y, ng, mesh)) continue;
             accumulate_T(history, fetch_signal(history_v_I, history_CoCg, q), w);
-            vec2 m = texelFetch(history_moments, q, 0).xy;
+            vec2 m = fetch_moments(history_moments, q);
             moments += w * m;
             if (w > largest) { largest = w; nearest_moments = m; }
             length_sum += w * texelFetch(history_length_in, q, 0).x;
@@ -170,7 +171,7 @@ void temporal(ivec2 pixel, ivec2 size) {
                     ivec2 q = nearest + ivec2(dx, dy);
                     if (!history_valid(q, depth.x, depth.y, ng, mesh)) continue;
                     accumulate_T(history, fetch_signal(history_v_I, history_CoCg, q), 1.0);
-                    moments += texelFetch(history_moments, q, 0).xy;
+                    moments += fetch_moments(history_moments, q);
                     length_sum += texelFetch(history_length_in, q, 0).x;
                     weight_sum += 1.0;
                 }
@@ -234,7 +235,7 @@ void temporal(ivec2 pixel, ivec2 size) {
     imageStore(out_CoCg, pixel, vec4(stored.CoCg, 0.0, 0.0));
 #endif
     bool finite = !any(isnan(sample_moments)) && !any(isinf(sample_moments));
-    imageStore(out_moments, pixel, vec4(finite ? sample_moments : vec2(0.0), 0.0, 0.0));
+    imageStore(out_moments, pixel, moments_texel(finite ? sample_moments : vec2(0.0)));
     imageStore(out_history_length, pixel, vec4(history_length));
 }
 

@@ -18,6 +18,7 @@ layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 #include "include/signal_io.glsl"
 #include "include/edge_stopping.glsl"
 #include "include/edges.glsl"
+#include "include/moments.glsl"
 
 uniform sampler2D temporal_v_I;
 uniform sampler2D temporal_CoCg;
@@ -56,7 +57,7 @@ float document_variance(T mean) {
 float spatial_moment_variance(ivec2 pixel, ivec2 size) {
     float depth_derivative = texelFetch(gb_linear_depth, pixel, 0).y;
     Edge p = fetch_edge(gb_edges, pixel);
-    vec2 centre = texelFetch(moments_in, pixel, 0).xy;
+    vec2 centre = fetch_moments(moments_in, pixel);
     vec2 sum = vec2(0.0);
     float weight_sum = 0.0;
     for (int dy = -u_fallback_radius; dy <= u_fallback_radius; ++dy)
@@ -65,7 +66,7 @@ float spatial_moment_variance(ivec2 pixel, ivec2 size) {
             if (any(lessThan(q, ivec2(0))) || any(greaterThanEqual(q, size))) continue;
             Edge e = fetch_edge(gb_edges, q);
             if (e.mesh != p.mesh) continue;
-            vec2 m = texelFetch(moments_in, q, 0).xy;
+            vec2 m = fetch_moments(moments_in, q);
             float phi_depth = max(depth_derivative, 1e-8) * u_sigma_z * length(vec2(dx, dy));
             // Luminance is not trusted yet (that is what is being estimated): a wide phi.
             float w = edge_stopping_weight(p.depth, e.depth, phi_depth, p.normal, e.normal,
@@ -91,8 +92,7 @@ void main() {
             // Short history: the spatial estimate, boosted as SVGF does.
             variance = spatial_moment_variance(pixel, size) * (4.0 / history_length);
         } else {
-            vec2 m = texelFetch(moments_in, pixel, 0).xy;
-            variance = max(m.y - m.x * m.x, 0.0);
+            variance = fetch_moments_variance(moments_in, pixel);
         }
 #else
 #error unknown VARIANCE_SOURCE (app/shared.py ENUMS names the values)

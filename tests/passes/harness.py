@@ -11,12 +11,16 @@ from app import packing
 from app.camera import camera_state
 from app.passes.base import FORMATS, FrameState, Pass, TexturePool
 from app.passes.gbuffer import OCTAHEDRAL_NORMALS
+from app.passes.temporal import ENCODED_MOMENTS
 
 
 def fill(pool: TexturePool, name: str, image: np.ndarray) -> None:
-    """A normal target from unit vectors (H, W, 3+) as the G-buffer encodes them."""
+    """A normal target from unit vectors (H, W, 3+) as the G-buffer encodes them, the
+    moments from (E[l], E[l^2]) as the temporal pass does."""
     if name in OCTAHEDRAL_NORMALS:
         image = packing.normal_texels(image[..., :3])
+    elif name in ENCODED_MOMENTS:
+        image = packing.moments_texels(image[..., :2])
     texture = pool[name]
     components, dtype = FORMATS[pool.formats[name]]
     data = np.zeros((*image.shape[:2], components))
@@ -29,8 +33,9 @@ def read(pool: TexturePool, name: str) -> np.ndarray:
     dtype = np.float16 if texture.dtype == "f2" else np.float32
     w, h = pool.size
     image = np.frombuffer(texture.read(), dtype).astype(np.float64).reshape(h, w, -1)
-    return (packing.decode_normal_texels(image).astype(np.float64) if name in OCTAHEDRAL_NORMALS
-            else image)
+    if name in OCTAHEDRAL_NORMALS:
+        return packing.decode_normal_texels(image).astype(np.float64)
+    return packing.decode_moments(image[..., :2]) if name in ENCODED_MOMENTS else image
 
 
 def allocate(ctx: moderngl.Context, size: tuple[int, int], *passes: Pass) -> TexturePool:

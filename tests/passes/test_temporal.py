@@ -18,6 +18,12 @@ from tests.passes import harness
 SIZE = (12, 9)
 
 
+def mean_and_square(rng: np.random.Generator, shape: tuple[int, int]) -> np.ndarray:
+    """Valid moments (E[l], E[l^2]): the variance E[l^2] - E[l]^2 >= 0."""
+    mean = rng.uniform(0, 2, shape)
+    return np.stack([mean, mean ** 2 + rng.uniform(0, 0.5, shape)], -1)
+
+
 def _scene_images(rng: np.random.Generator) -> tuple[dict, dict]:
     w, h = SIZE
     normal = np.zeros((h, w, 3))
@@ -45,7 +51,8 @@ def _scene_images(rng: np.random.Generator) -> tuple[dict, dict]:
                   / np.linalg.norm(history_v, axis=-1))[..., None]  # valid T: |v| <= Y
     previous |= {"v_I": np.concatenate([history_v, history_Y[..., None]], -1),
                  "CoCg": rng.uniform(-0.2, 0.2, (h, w, 2)),
-                 "moments": rng.uniform(0, 2, (h, w, 2)),
+                 # E[l^2] >= E[l]^2, as the moments texture gives them back (fp32, _run's)
+                 "moments": packing.stored_moments(mean_and_square(rng, (h, w)), "fp32"),
                  "history_length": rng.integers(1, 10, (h, w))[..., None].astype(float)}
     return current, previous
 

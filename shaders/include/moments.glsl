@@ -1,0 +1,25 @@
+// The temporal moments of the luminance (SVGF section 4.1: E[l], E[l^2]) as stored: the
+// mean and the standard deviation, in the signal's precision (T_COCG_FORMAT: rg16f for an
+// fp16 signal). E[l^2] itself overflows fp16 for l > 256, and E[l^2] - E[l]^2 of two fp16
+// values cancels to nothing where the variance is small next to the mean; the standard
+// deviation keeps fp16's relative precision at any ratio. The readers blend and filter
+// (E[l], E[l^2]) as before: fetch_moments gives them back. app/packing.py mirrors it.
+
+vec2 fetch_moments(sampler2D moments, ivec2 q) {
+    vec2 stored = texelFetch(moments, q, 0).xy;
+    return vec2(stored.x, stored.y * stored.y + stored.x * stored.x);
+}
+
+// The variance, E[l^2] - E[l]^2, without the cancellation.
+float fetch_moments_variance(sampler2D moments, ivec2 q) {
+    float deviation = texelFetch(moments, q, 0).y;
+    return deviation * deviation;
+}
+
+// (E[l], E[l^2]) -> the texel (a negative variance from rounding is 0), within the storage's
+// range (include/t_storage.glsl: fp16's, below its largest value).
+vec4 moments_texel(vec2 m) {
+    float deviation = sqrt(max(m.y - m.x * m.x, 0.0));
+    return vec4(clamp(m.x, -T_STORAGE_MAX, T_STORAGE_MAX), min(deviation, T_STORAGE_MAX), 0.0,
+                0.0);
+}
