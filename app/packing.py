@@ -97,10 +97,12 @@ def nearest_float(x: np.ndarray, bits: tuple[int, int, int],
 
 def moments_texels(m: np.ndarray) -> np.ndarray:
     """include/moments.glsl moments_texel: (E[l], E[l^2]) (..., 2) -> (mean, standard
-    deviation) (..., 2), float32 (the storage's range limit left out: tests stay within)."""
-    m = np.asarray(m, np.float32)
-    deviation = np.sqrt(np.maximum(m[..., 1] - m[..., 0] * m[..., 0], np.float32(0.0)))
-    return np.stack([m[..., 0], deviation], -1)
+    deviation) (..., 2), float32 (the storage's range limit left out: tests stay within).
+    In float64, unlike the shader's float32: a test's moments then reach the texture with
+    no cancellation of their own."""
+    m = np.asarray(m, np.float64)
+    deviation = np.sqrt(np.maximum(m[..., 1] - m[..., 0] * m[..., 0], 0.0))
+    return np.stack([m[..., 0], deviation], -1).astype(np.float32)
 
 
 def decode_moments(texels: np.ndarray) -> np.ndarray:

@@ -280,7 +280,9 @@ class Renderer:
         if self.plan.has("temporal") and self.stage_layers:
             for layer, name in stages.items():
                 layers[layer] = (self.project_signal(name), None)
-            layers["variance"] = (read("variance"), None)
+            variance = read("variance")  # fp16 holds its square root (include/moments.glsl)
+            layers["variance"] = (variance ** 2 if self.settings.precision == "fp16" else variance,
+                                  None)
             layers["history_length"] = (read("history_length"), None)
         return layers
 

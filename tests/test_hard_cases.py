@@ -709,7 +709,9 @@ def test_variance_pass_scales_with_lambda_squared_and_is_never_negative(
         images = {"T_temporal.v_I": v_I, **gbuffer}
         # The document's estimate reads v_I and the mesh id only: fill what the pass declares.
         harness.run(pool, pass_, {k: img for k, img in images.items() if k in pass_.inputs})
-        results[lam] = harness.read(pool, "variance")[..., 0]
+        stored = harness.read(pool, "variance")[..., 0]
+        # fp16 holds the variance's square root (include/moments.glsl)
+        results[lam] = stored ** 2 if precision == "fp16" else stored
         pool.release()
     for variance in results.values():
         assert (variance >= 0).all()

@@ -7,6 +7,7 @@ import moderngl
 from app.gl.shaders import ProgramCache
 from app.passes.base import FrameState, Pass, Resource, TexturePool, groups, set_uniforms
 from app.passes.signal import signal_defines, signal_inputs, signal_outputs, signal_uniforms
+from app.passes.temporal import SCALAR_FORMAT
 from app.settings import RenderSettings
 
 # Steps of at most this spacing stage their taps in shared memory: the tile is the workgroup
@@ -26,12 +27,15 @@ class AtrousStep(Pass):
         # The taps' depth, normal and mesh in one texel (the temporal pass's `edges`); the
         # depth derivative only at the centre.
         gbuffer = {"linear_depth": "rg32f", "edges": "rg32f"}
-        self.inputs = {**signal_inputs(source, enc, prec), variance_source: "r32f", **gbuffer}
+        self.inputs = {**signal_inputs(source, enc, prec), variance_source: SCALAR_FORMAT[prec],
+                       **gbuffer}
         self.samplers = {**signal_uniforms("in", source, enc), "in_variance": variance_source,
                          **{f"gb_{name}": name for name in gbuffer}}
         self.images = {**signal_uniforms("out", target, enc), "out_variance": variance_target}
         self.outputs = {**signal_outputs(target, enc, prec, f"after a-trous step {iteration}"),
-                        variance_target: Resource("r32f", "variance filtered with the signal")}
+                        variance_target: Resource(SCALAR_FORMAT[prec], "variance filtered "
+                                                  "with the signal, stored as the variance "
+                                                  "pass's")}
         self.ctx = ctx
         step = min(1 << iteration, settings.atrous_max_spacing)
         self.shader = programs.compute("atrous/atrous_step.comp",

@@ -18,7 +18,7 @@ from app.shared import WORKGROUP_SIZE
 # Texture formats by name: (components, moderngl dtype): the dtype the host reads them as.
 FORMATS: dict[str, tuple[int, str]] = {
     "rgba32f": (4, "f4"), "rgba16f": (4, "f2"), "rg32f": (2, "f4"), "rg16f": (2, "f2"),
-    "r32f": (1, "f4"), "rgb10_a2": (4, "f4"), "rg16": (2, "f4"),
+    "r32f": (1, "f4"), "r16f": (1, "f2"), "rgb10_a2": (4, "f4"), "rg16": (2, "f4"),
     "r11f_g11f_b10f": (3, "f4"), "depth": (1, "depth"),
 }
 # Formats whose GL internal format is not the one moderngl derives from the dtype, and

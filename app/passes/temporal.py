@@ -27,6 +27,8 @@ _GBUFFER = {"linear_depth": "rg32f", "normal_geometric": "rg16", "position": "rg
 # The moments in the signal's precision (include/moments.glsl), and the names that hold
 # them encoded (the test harness decodes them).
 MOMENTS_FORMAT = {"fp16": "rg16f", "fp32": "rg32f"}
+# The history length and the variance, likewise (include/moments.glsl SCALAR_FORMAT).
+SCALAR_FORMAT = {"fp16": "r16f", "fp32": "r32f"}
 ENCODED_MOMENTS = ("moments", "moments_history")
 
 
@@ -46,7 +48,9 @@ class TemporalPass(Pass):
             "moments": Resource(MOMENTS_FORMAT[prec], "E[l] and E[l^2] as the mean and the "
                                 "standard deviation (include/moments.glsl): E[l^2] overflows "
                                 "fp16, the deviation keeps its relative precision"),
-            "history_length": Resource("r32f", "frames of history per pixel"),
+            "history_length": Resource(SCALAR_FORMAT[prec], "frames of history per pixel, "
+                                       "at most 64: fp16 has them exactly (1/32 steps of a "
+                                       "blended length near 64)"),
             "edges": Resource("rg32f", "what edge stops and reprojection read of a tap, in "
                               "one fetch instead of three (include/edges.glsl): fp32 depth "
                               "and one word of the geometric normal (octahedral, 12 bits a "
@@ -55,7 +59,7 @@ class TemporalPass(Pass):
         self.history = {
             **signal_outputs("T_history", enc, prec, "last frame's filtered signal"),
             "moments_history": Resource(MOMENTS_FORMAT[prec], "as moments"),
-            "history_length_history": Resource("r32f", "as history_length"),
+            "history_length_history": Resource(SCALAR_FORMAT[prec], "as history_length"),
             "previous_edges": Resource("rg32f", "last frame's edges, for reprojection"),
         }
         self.samplers = {**signal_uniforms("current", source, enc),

@@ -8,7 +8,7 @@ import moderngl
 from app.gl.shaders import ProgramCache
 from app.passes.base import FrameState, Pass, Resource, TexturePool, groups, set_uniforms
 from app.passes.signal import signal_defines, signal_inputs
-from app.passes.temporal import MOMENTS_FORMAT
+from app.passes.temporal import MOMENTS_FORMAT, SCALAR_FORMAT
 from app.settings import RenderSettings
 from app.shared import enum_define
 
@@ -33,8 +33,9 @@ class VariancePass(Pass):
                  target: str = "variance") -> None:
         enc, prec = settings.encoding, settings.precision
         self.source, self.target = source, target
-        self.outputs = {target: Resource("r32f", "luminance variance, squared units: fp16 "
-                                         "overflows for bright light")}
+        self.outputs = {target: Resource(SCALAR_FORMAT[prec], "luminance variance; in fp16 "
+                                         "as its square root (include/moments.glsl): the "
+                                         "variance overflows fp16 for bright light")}
         self.images = {"out_variance": target}
         self.ctx = ctx
         self.shader = programs.compute("variance/variance_estimate.comp", {
@@ -48,7 +49,7 @@ class VariancePass(Pass):
              "history_length_in": "history_length", "gb_motion": "motion",
              **{f"gb_{name}": name for name in gbuffer}},
             {**signal_inputs(source, enc, prec), "moments": MOMENTS_FORMAT[prec],
-             "history_length": "r32f", "motion": "rg16f", **gbuffer})
+             "history_length": SCALAR_FORMAT[prec], "motion": "rg16f", **gbuffer})
         self._uniforms = {"u_sigma_n": settings.sigma_n, "u_sigma_z": settings.sigma_z,
                           "u_alpha": settings.alpha, "u_alpha_motion": settings.alpha_motion,
                           "u_motion_scale": settings.variance_motion_scale,

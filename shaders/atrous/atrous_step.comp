@@ -12,6 +12,7 @@ layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 #include "include/signal_io.glsl"
 #include "include/edge_stopping.glsl"
 #include "include/edges.glsl"
+#include "include/moments.glsl"
 
 uniform sampler2D in_v_I;
 uniform sampler2D in_CoCg;
@@ -22,7 +23,7 @@ layout(T_VI_FORMAT) writeonly uniform image2D out_v_I;
 #if SIGNAL_HAS_COCG
 layout(T_COCG_FORMAT) writeonly uniform image2D out_CoCg;
 #endif
-layout(r32f) writeonly uniform image2D out_variance;
+layout(SCALAR_FORMAT) writeonly uniform image2D out_variance;  // include/moments.glsl
 
 uniform int u_step;  // equal to ATROUS_TILE where that is > 0
 uniform float u_sigma_z;
@@ -53,7 +54,7 @@ Tap read_tap(ivec2 q) {
     tap.depth = surface ? edge.depth : -1.0;
     tap.normal = edge.normal;
     tap.luma = surface ? signal_luma(tap.signal, edge.normal) : 0.0;
-    tap.variance = texelFetch(in_variance, q, 0).x;
+    tap.variance = fetch_variance(in_variance, q);
     return tap;
 }
 
@@ -94,7 +95,7 @@ float variance_at(ivec2 q) {
 }
 #else
 Tap tap_at(ivec2 q) { return read_tap(q); }
-float variance_at(ivec2 q) { return texelFetch(in_variance, q, 0).x; }
+float variance_at(ivec2 q) { return fetch_variance(in_variance, q); }
 #endif
 
 // 3x3 Gaussian of the variance: a steadier guide than one noisy value (SVGF 4.3).
@@ -153,5 +154,5 @@ void main() {
 #if SIGNAL_HAS_COCG
     imageStore(out_CoCg, pixel, vec4(stored.CoCg, 0.0, 0.0));
 #endif
-    imageStore(out_variance, pixel, vec4(variance));
+    imageStore(out_variance, pixel, variance_texel(variance));
 }

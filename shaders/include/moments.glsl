@@ -4,6 +4,7 @@
 // values cancels to nothing where the variance is small next to the mean; the standard
 // deviation keeps fp16's relative precision at any ratio. The readers blend and filter
 // (E[l], E[l^2]) as before: fetch_moments gives them back. app/packing.py mirrors it.
+// Included after include/t_storage.glsl.
 
 vec2 fetch_moments(sampler2D moments, ivec2 q) {
     vec2 stored = texelFetch(moments, q, 0).xy;
@@ -22,4 +23,31 @@ vec4 moments_texel(vec2 m) {
     float deviation = sqrt(max(m.y - m.x * m.x, 0.0));
     return vec4(clamp(m.x, -T_STORAGE_MAX, T_STORAGE_MAX), min(deviation, T_STORAGE_MAX), 0.0,
                 0.0);
+}
+
+// The denoiser's per-pixel scalars (history length, variance) in the signal's precision:
+// r16f for an fp16 signal, where the variance is stored as its square root, the standard
+// deviation (the variance itself overflows fp16 above a deviation of 256); r32f holds the
+// variance as is. Every reader of a variance texture goes through fetch_variance.
+#if T_PRECISION_FP32
+#define SCALAR_FORMAT r32f
+#else
+#define SCALAR_FORMAT r16f
+#endif
+
+float fetch_variance(sampler2D variance, ivec2 q) {
+    float stored = texelFetch(variance, q, 0).x;
+#if T_PRECISION_FP32
+    return stored;
+#else
+    return stored * stored;
+#endif
+}
+
+vec4 variance_texel(float variance) {
+#if T_PRECISION_FP32
+    return vec4(variance);
+#else
+    return vec4(min(sqrt(max(variance, 0.0)), T_STORAGE_MAX));
+#endif
 }

@@ -47,7 +47,7 @@ layout(T_VI_FORMAT) writeonly uniform image2D out_v_I;
 layout(T_COCG_FORMAT) writeonly uniform image2D out_CoCg;
 #endif
 layout(T_COCG_FORMAT) writeonly uniform image2D out_moments;  // include/moments.glsl
-layout(r32f) writeonly uniform image2D out_history_length;
+layout(SCALAR_FORMAT) writeonly uniform image2D out_history_length;
 // The a-trous steps' (and next frame's reprojection's) edge-stop inputs, packed here
 // where they are read anyway.
 layout(rg32f) writeonly uniform image2D out_edges;

@@ -28,7 +28,7 @@ uniform sampler2D gb_linear_depth;  // the centre's depth derivative (.y)
 uniform sampler2D gb_edges;         // the taps' depth, normal and mesh (include/edges.glsl)
 uniform sampler2D gb_position;
 uniform sampler2D gb_motion;
-layout(r32f) writeonly uniform image2D out_variance;
+layout(SCALAR_FORMAT) writeonly uniform image2D out_variance;  // include/moments.glsl
 
 uniform float u_sigma_n;
 uniform float u_sigma_z;
@@ -104,5 +104,6 @@ void main() {
 #endif
         if (moved) variance *= u_motion_scale;
     }
-    imageStore(out_variance, pixel, vec4(isnan(variance) || isinf(variance) ? 0.0 : variance));
+    imageStore(out_variance, pixel,
+               variance_texel(isnan(variance) || isinf(variance) ? 0.0 : variance));
 }

@@ -7,6 +7,8 @@
 #include "include/signal_io.glsl"
 #include "include/tonemap.glsl"
 #include "include/octahedral.glsl"
+#include "include/t_storage.glsl"
+#include "include/moments.glsl"
 
 in vec2 v_uv;
 out vec4 out_color;
@@ -43,7 +45,7 @@ void main() {
     float ambient = texel.w > 0.0 ? (texel.w - min(length(texel.xyz), texel.w)) / texel.w : 0.0;
     colour = vec3(ambient);
 #elif DISPLAY_MODE == DISPLAY_MODE_VARIANCE
-    colour = vec3(sqrt(max(texel.x, 0.0)) * u_scale);
+    colour = vec3(sqrt(max(fetch_variance(u_source, pixel), 0.0)) * u_scale);
 #elif DISPLAY_MODE == DISPLAY_MODE_HISTORY_LENGTH
     colour = vec3(texel.x / MAX_HISTORY);
 #elif DISPLAY_MODE == DISPLAY_MODE_MOTION

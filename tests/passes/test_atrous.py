@@ -217,3 +217,28 @@ def test_short_history_uses_the_spatial_estimate_over_its_window(ctx, radius: in
     np.testing.assert_allclose(harness.read(pool, "variance")[..., 0], expected, rtol=2e-3,
                                atol=1e-5)
     pool.release()
+
+
+def test_fp16_variance_keeps_its_range_and_precision(ctx) -> None:
+    """At fp16 the moments are (mean, deviation) and the variance texture holds the deviation
+    (include/moments.glsl): a variance of 1e6 (past fp16's 65504) and one of 1e-2 next to a
+    mean of 50 (E[l^2] - E[l]^2 of fp16 values would be all rounding) both come through."""
+    rng = np.random.default_rng(11)
+    gbuffer = _gbuffer(rng)
+    h, w = SIZE[::-1]
+    mean = np.where(np.arange(w) < w // 2, 50.0, 2000.0) * np.ones((h, 1))
+    variance = np.where(np.arange(w) < w // 2, 1e-2, 1e6) * rng.uniform(0.5, 1.0, (h, w))
+    s = dataclasses.replace(RenderSettings(), precision="fp16", variance="moments",
+                            variance_scale="sample")
+    variance_pass = VariancePass(ctx, ProgramCache(ctx), s)
+    pool = harness.allocate(ctx, SIZE, variance_pass)
+    assert pool.formats["moments"] == "rg16f" and pool.formats["variance"] == "r16f"
+    harness.run(pool, variance_pass, {
+        "moments": np.stack([mean, mean ** 2 + variance], -1),
+        "history_length": np.full((h, w, 1), 8.0), "position": gbuffer["position"],
+        "linear_depth": gbuffer["linear_depth"], "motion": np.zeros((h, w, 2)),
+        "edges": reference.pack_edges(gbuffer)})
+    deviation = harness.read(pool, "variance")[..., 0]
+    pool.release()
+    surface = gbuffer["position"][..., 3] > 0
+    np.testing.assert_allclose(deviation[surface] ** 2, variance[surface], rtol=2e-3)
