@@ -24,7 +24,7 @@ from app.passes.lifetimes import aliases
 from app.passes.lighting import LightingPass, SampleBudgetError, auto_exposure
 from app.passes.project import ProjectPass
 from app.passes.resolve import ResolvePass
-from app.passes.temporal import TemporalPass
+from app.passes.temporal import ENCODED_MOMENTS, TemporalPass
 from app.passes.variance import VariancePass
 from app.scene import Scene
 from app.settings import RenderSettings
@@ -236,14 +236,26 @@ class Renderer:
                 on_frame(index)
 
     def read(self, name: str) -> np.ndarray:
-        """A pool texture as a float32 (H, W, C) array, top row first; a normal target as
-        its unit vectors (H, W, 3), -z where no surface."""
+        """A pool texture as a float32 (H, W, C) array, top row first, its packing undone
+        (app/packing.py): a normal target as its unit vectors (H, W, 3), -z where no
+        surface; the moments as (E[l], E[l^2]); a variance as the variance."""
         texture = self.pool[name]
         dtype = np.float16 if texture.dtype == "f2" else np.float32
         data = np.frombuffer(texture.read(), dtype).astype(np.float32)
         w, h = self.size
         image = data.reshape(h, w, texture.components)[::-1]
-        return packing.decode_normal_texels(image) if name in OCTAHEDRAL_NORMALS else image
+        if name in OCTAHEDRAL_NORMALS:
+            return packing.decode_normal_texels(image)
+        if name in ENCODED_MOMENTS:
+            return packing.decode_moments(image).astype(np.float32)
+        if self.settings.precision == "fp16" and name in self._variances():
+            return image ** 2  # fp16 holds its square root (include/moments.glsl)
+        return image
+
+    def _variances(self) -> set[str]:
+        """The textures holding a luminance variance: the variance pass's, the a-trous'."""
+        return ({p.target for p in self.passes if isinstance(p, VariancePass)}
+                | {p.variance_target for p in self.passes if isinstance(p, AtrousStep)})
 
     def _signal(self, name: str | None) -> tuple[np.ndarray, np.ndarray]:
         """A signal's v_I and CoCg in physical units (pre-exposure divided out)."""
@@ -280,9 +292,7 @@ class Renderer:
         if self.plan.has("temporal") and self.stage_layers:
             for layer, name in stages.items():
                 layers[layer] = (self.project_signal(name), None)
-            variance = read("variance")  # fp16 holds its square root (include/moments.glsl)
-            layers["variance"] = (variance ** 2 if self.settings.precision == "fp16" else variance,
-                                  None)
+            layers["variance"] = (read("variance"), None)
             layers["history_length"] = (read("history_length"), None)
         return layers
 
