@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import moderngl
 import numpy as np
 
+from app import packing
 from app.camera import CameraState, camera_state, jittered, pixel_jitter
 from app.features import PassSpec, PlanError, default_jitter, plan_frame
 from app.gl.shaders import ProgramCache
@@ -17,13 +18,13 @@ from app.gpu_scene import GpuScene
 from app.passes.accumulate import AccumulatePass
 from app.passes.atrous import AtrousStep
 from app.passes.base import FrameState, GpuTimers, Pass, RunningStat, TexturePool, texture_bytes
-from app.passes.gbuffer import GBufferPass
+from app.passes.gbuffer import OCTAHEDRAL_NORMALS, GBufferPass
 from app.passes.gradient import GradientPass
 from app.passes.lifetimes import aliases
 from app.passes.lighting import LightingPass, SampleBudgetError, auto_exposure
 from app.passes.project import ProjectPass
 from app.passes.resolve import ResolvePass
-from app.passes.temporal import TemporalPass
+from app.passes.temporal import ENCODED_MOMENTS, TemporalPass
 from app.passes.variance import VariancePass
 from app.scene import Scene
 from app.settings import RenderSettings
@@ -235,12 +236,26 @@ class Renderer:
                 on_frame(index)
 
     def read(self, name: str) -> np.ndarray:
-        """A pool texture as a float32 (H, W, C) array, top row first."""
+        """A pool texture as a float32 (H, W, C) array, top row first, its packing undone
+        (app/packing.py): a normal target as its unit vectors (H, W, 3), -z where no
+        surface; the moments as (E[l], E[l^2]); a variance as the variance."""
         texture = self.pool[name]
         dtype = np.float16 if texture.dtype == "f2" else np.float32
         data = np.frombuffer(texture.read(), dtype).astype(np.float32)
         w, h = self.size
-        return data.reshape(h, w, texture.components)[::-1]
+        image = data.reshape(h, w, texture.components)[::-1]
+        if name in OCTAHEDRAL_NORMALS:
+            return packing.decode_normal_texels(image)
+        if name in ENCODED_MOMENTS:
+            return packing.decode_moments(image).astype(np.float32)
+        if self.settings.precision == "fp16" and name in self._variances():
+            return image ** 2  # fp16 holds its square root (include/moments.glsl)
+        return image
+
+    def _variances(self) -> set[str]:
+        """The textures holding a luminance variance: the variance pass's, the a-trous'."""
+        return ({p.target for p in self.passes if isinstance(p, VariancePass)}
+                | {p.variance_target for p in self.passes if isinstance(p, AtrousStep)})
 
     def _signal(self, name: str | None) -> tuple[np.ndarray, np.ndarray]:
         """A signal's v_I and CoCg in physical units (pre-exposure divided out)."""
@@ -258,14 +273,15 @@ class Renderer:
         read = self.read
         v_I, CoCg = self._signal(self.t_source)
         position = read("position")
+        surface = position[..., 3:4] > 0.0  # the normals' layers are 0 elsewhere, as before
         layers: dict[str, tuple[np.ndarray, tuple[str, ...] | None]] = {
             "beauty": (read("beauty")[..., :3], None),
             "T.v_I": (v_I, ("X", "Y", "Z", "W")),
             "T.CoCg": (CoCg, ("Co", "Cg")),
             "irradiance": (self.irradiance(), None),
             "albedo": (read("albedo")[..., :3], None),
-            "normal": (read("normal_shading")[..., :3], ("X", "Y", "Z")),
-            "normal_geometric": (read("normal_geometric")[..., :3], ("X", "Y", "Z")),
+            "normal": (read("normal_shading") * surface, ("X", "Y", "Z")),
+            "normal_geometric": (read("normal_geometric") * surface, ("X", "Y", "Z")),
             "position": (position[..., :3], ("X", "Y", "Z")),
             "depth": (read("linear_depth")[..., :1], ("Z",)),
             "motion": (read("motion"), None),

@@ -73,3 +73,38 @@ def run_hard_cases(ctx: moderngl.Context, programs: ProgramCache, *, a_v_I, a_Co
     return HardCaseResult({name: projected[:, k].astype(np.float64)
                            for k, name in enumerate(PROJECTION_ORDER)},
                           stored_v[0], stored_c[0], stored_v[1], stored_c[1])
+
+
+@dataclass
+class Packing:
+    encoded: np.ndarray  # octahedral_encode: (n, 2)
+    texels: np.ndarray  # pack_edge: (n, 2) float32 (depth i + 0.5, the word's bits)
+    normals: np.ndarray  # unpack_edge's normal: (n, 3)
+    mesh: np.ndarray  # unpack_edge's mesh class: (n,)
+    normal_texels: np.ndarray  # normal_texel, the G-buffer's: (n, 2)
+    half: np.ndarray  # nearest_float for fp16: (n, 3)
+    r11g11b10: np.ndarray  # nearest_float for r11f_g11f_b10f: (n, 3)
+
+
+def run_packing(ctx: moderngl.Context, programs: ProgramCache, normals: np.ndarray,
+                mesh: np.ndarray, values: np.ndarray) -> Packing:
+    """shaders/tests/packing.comp on n normals (n, 3), position.w values (n,) and values
+    to round (n, 3)."""
+    n = len(normals)
+    items = np.zeros((n, 2, 4), np.float32)
+    items[:, 0, :3], items[:, 0, 3], items[:, 1, :3] = normals, mesh, values
+    program = programs.compute("tests/packing.comp", {})
+    source, result = ctx.buffer(items.tobytes()), ctx.buffer(reserve=n * 80)
+    try:
+        source.bind_to_storage_buffer(0)
+        result.bind_to_storage_buffer(1)
+        program["count"] = n
+        program.run((n + 63) // 64)
+        ctx.memory_barrier()
+        out = np.frombuffer(result.read(), np.float32).reshape(n, 5, 4)
+    finally:
+        for obj in (source, result):
+            obj.release()
+    return Packing(out[:, 0, :2].copy(), out[:, 0, 2:].copy(), out[:, 1, :3].copy(),
+                   out[:, 1, 3].astype(np.int64), out[:, 2, :2].copy(), out[:, 3, :3].copy(),
+                   out[:, 4, :3].copy())

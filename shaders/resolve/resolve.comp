@@ -9,6 +9,8 @@
 layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 #include "include/t_storage.glsl"
 #include "include/signal_io.glsl"
+#include "include/octahedral.glsl"
+#include "include/float_rounding.glsl"
 #if HAS_SKY
 #include "include/sky.glsl"
 #endif
@@ -27,13 +29,14 @@ layout(rgba32f) uniform image2D out_beauty;
 layout(rgba32f) uniform image2D out_irradiance;
 uniform float u_weight;  // 1 / frames so far
 #else
-layout(rgba32f) writeonly uniform image2D out_beauty;
+layout(T_VI_FORMAT) writeonly uniform image2D out_beauty;  // the signal's precision
 #endif
 
 uniform float u_inverse_exposure;
 uniform mat4 u_inverse_view_projection;
 
 const float INV_PI = 0.318309886183791;
+
 
 void main() {
     ivec2 pixel = ivec2(gl_GlobalInvocationID.xy);
@@ -44,8 +47,8 @@ void main() {
     if (position.w > 0.0) {
 #if STOCHASTIC
         T lighting = fetch_signal(in_v_I, in_CoCg, pixel);
-        vec3 ns = texelFetch(gb_normal_shading, pixel, 0).xyz;
-        vec3 ng = texelFetch(gb_normal_geometric, pixel, 0).xyz;
+        vec3 ns = fetch_normal(gb_normal_shading, pixel);
+        vec3 ng = fetch_normal(gb_normal_geometric, pixel);
         irradiance = physical_irradiance(lighting, u_inverse_exposure, ns, ng);
 #endif
         beauty = texelFetch(gb_albedo, pixel, 0).rgb * INV_PI * irradiance
@@ -63,6 +66,9 @@ void main() {
         beauty = mix(imageLoad(out_beauty, pixel).rgb, beauty, u_weight);
         irradiance = mix(imageLoad(out_irradiance, pixel).rgb, irradiance, u_weight);
     }
+#elif !T_PRECISION_FP32
+    // fp16's largest (a sun is not inf), rounded as include/float_rounding.glsl says
+    beauty = nearest_float(min(beauty, vec3(65504.0)), ivec3(10), ivec3(-24));
 #endif
     imageStore(out_beauty, pixel, vec4(beauty, 1.0));
 #if RUNNING_MEAN

@@ -28,6 +28,7 @@ layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 #include "include/rectify.glsl"
 #include "include/edges.glsl"
 #include "include/history_resample.glsl"
+#include "include/moments.glsl"
 
 uniform sampler2D current_v_I;
 uniform sampler2D current_CoCg;
@@ -45,11 +46,11 @@ layout(T_VI_FORMAT) writeonly uniform image2D out_v_I;
 #if SIGNAL_HAS_COCG
 layout(T_COCG_FORMAT) writeonly uniform image2D out_CoCg;
 #endif
-layout(rg32f) writeonly uniform image2D out_moments;
-layout(r32f) writeonly uniform image2D out_history_length;
+layout(T_COCG_FORMAT) writeonly uniform image2D out_moments;  // include/moments.glsl
+layout(SCALAR_FORMAT) writeonly uniform image2D out_history_length;
 // The a-trous steps' (and next frame's reprojection's) edge-stop inputs, packed here
 // where they are read anyway.
-layout(rgba32f) writeonly uniform image2D out_edges;
+layout(rg32f) writeonly uniform image2D out_edges;
 
 uniform float u_alpha;
 uniform float u_alpha_moments;
@@ -78,7 +79,7 @@ bool history_valid(ivec2 q, float depth, float depth_derivative, vec3 normal, fl
     if (any(lessThan(q, ivec2(0))) || any(greaterThanEqual(q, textureSize(gb_position, 0))))
         return false;
     Edge previous = fetch_edge(previous_edges, q);
-    if (previous.mesh != mesh) return false;
+    if (previous.mesh != edge_mesh(mesh)) return false;
     float previous_depth = previous.depth;
     // Depth within a tolerance scaled by the depth derivative (Falcor: 10 derivatives).
     if (abs(depth - previous_depth) > 10.0 * (depth_derivative + 1e-2 * depth)) return false;
@@ -111,7 +112,7 @@ bool catmull_rom_history(ivec2 corner, vec2 f, vec2 depth, vec3 normal, float me
 
 void temporal(ivec2 pixel, ivec2 size) {
     T current = fetch_signal(current_v_I, current_CoCg, pixel);
-    vec3 ng = texelFetch(gb_normal_geometric, pixel, 0).xyz;
+    vec3 ng = fetch_normal(gb_normal_geometric, pixel);
     float l = signal_luma(current, ng);
 
     float mesh = texelFetch(gb_position, pixel, 0).w;
@@ -126,7 +127,7 @@ void temporal(ivec2 pixel, ivec2 size) {
                     || any(greaterThanEqual(q, size))
                     || texelFetch(gb_position, q, 0).w != mesh) continue;
                 T tap = fetch_signal(current_v_I, current_CoCg, q);
-                float lq = signal_luma(tap, texelFetch(gb_normal_geometric, q, 0).xyz);
+                float lq = signal_luma(tap, fetch_normal(gb_normal_geometric, q));
                 float yq = linear_luma(tap);
                 if (isnan(lq) || isinf(lq) || isnan(yq) || isinf(yq)) continue;  // poison
                 neighbour_sum += lq;
@@ -135,7 +136,7 @@ void temporal(ivec2 pixel, ivec2 size) {
                 neighbours += 1.0;
             }
     vec2 depth = texelFetch(gb_linear_depth, pixel, 0).xy;
-    imageStore(out_edges, pixel, pack_edge(depth.x, ng, mesh));
+    imageStore(out_edges, pixel, vec4(pack_edge(depth.x, ng, mesh), 0.0, 0.0));
     T history = init_T();
     vec2 moments = vec2(0.0);
     float length_sum = 0.0, weight_sum = 0.0, largest = 0.0;
@@ -151,7 +152,7 @@ void temporal(ivec2 pixel, ivec2 size) {
             float w = (offset.x == 1 ? f.x : 1.0 - f.x) * (offset.y == 1 ? f.y : 1.0 - f.y);
             if (w <= 0.0 || !history_valid(q, depth.x, depth.y, ng, mesh)) continue;
             accumulate_T(history, fetch_signal(history_v_I, history_CoCg, q), w);
-            vec2 m = texelFetch(history_moments, q, 0).xy;
+            vec2 m = fetch_moments(history_moments, q);
             moments += w * m;
             if (w > largest) { largest = w; nearest_moments = m; }
             length_sum += w * texelFetch(history_length_in, q, 0).x;
@@ -170,7 +171,7 @@ void temporal(ivec2 pixel, ivec2 size) {
                     ivec2 q = nearest + ivec2(dx, dy);
                     if (!history_valid(q, depth.x, depth.y, ng, mesh)) continue;
                     accumulate_T(history, fetch_signal(history_v_I, history_CoCg, q), 1.0);
-                    moments += texelFetch(history_moments, q, 0).xy;
+                    moments += fetch_moments(history_moments, q);
                     length_sum += texelFetch(history_length_in, q, 0).x;
                     weight_sum += 1.0;
                 }
@@ -234,7 +235,7 @@ void temporal(ivec2 pixel, ivec2 size) {
     imageStore(out_CoCg, pixel, vec4(stored.CoCg, 0.0, 0.0));
 #endif
     bool finite = !any(isnan(sample_moments)) && !any(isinf(sample_moments));
-    imageStore(out_moments, pixel, vec4(finite ? sample_moments : vec2(0.0), 0.0, 0.0));
+    imageStore(out_moments, pixel, moments_texel(finite ? sample_moments : vec2(0.0)));
     imageStore(out_history_length, pixel, vec4(history_length));
 }
 

@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from app import packing
 from app.gl.shaders import ProgramCache
 from app.passes.temporal import TemporalPass
 from app.settings import RenderSettings
@@ -17,10 +18,17 @@ from tests.passes import harness
 SIZE = (12, 9)
 
 
+def mean_and_square(rng: np.random.Generator, shape: tuple[int, int]) -> np.ndarray:
+    """Valid moments (E[l], E[l^2]): the variance E[l^2] - E[l]^2 >= 0."""
+    mean = rng.uniform(0, 2, shape)
+    return np.stack([mean, mean ** 2 + rng.uniform(0, 0.5, shape)], -1)
+
+
 def _scene_images(rng: np.random.Generator) -> tuple[dict, dict]:
     w, h = SIZE
     normal = np.zeros((h, w, 3))
     normal[..., 2] = 1.0
+    normal = packing.stored_normals(normal).astype(np.float64)  # as the G-buffer holds it
     position = np.zeros((h, w, 4))
     position[..., 3] = 1.0  # mesh id 0 everywhere ...
     position[:, 8:, 3] = 2.0  # ... but mesh 1 on the right
@@ -43,7 +51,8 @@ def _scene_images(rng: np.random.Generator) -> tuple[dict, dict]:
                   / np.linalg.norm(history_v, axis=-1))[..., None]  # valid T: |v| <= Y
     previous |= {"v_I": np.concatenate([history_v, history_Y[..., None]], -1),
                  "CoCg": rng.uniform(-0.2, 0.2, (h, w, 2)),
-                 "moments": rng.uniform(0, 2, (h, w, 2)),
+                 # E[l^2] >= E[l]^2, as the moments texture gives them back (fp32, _run's)
+                 "moments": packing.stored_moments(mean_and_square(rng, (h, w)), "fp32"),
                  "history_length": rng.integers(1, 10, (h, w))[..., None].astype(float)}
     return current, previous
 
@@ -96,8 +105,8 @@ def test_edges_pack_what_the_atrous_taps_read(ctx) -> None:
     rng = np.random.default_rng(5)
     normal = rng.normal(size=current["normal_geometric"].shape)
     normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
-    # in their storage formats (rgba16f, rg32f): the packing copies them exactly
-    current["normal_geometric"] = normal.astype(np.float16).astype(np.float64)
+    # in their storage formats (rg16 octahedral, rg32f)
+    current["normal_geometric"] = packing.stored_normals(normal).astype(np.float64)
     current["linear_depth"][..., 0] = rng.uniform(0.5, 5.0, SIZE[::-1]).astype(np.float32)
     current["position"][0, :3, 3] = 0.0  # no surface
     gpu = _run(ctx, current, previous)
