@@ -187,8 +187,14 @@ class Renderer:
         self.reset_history()
 
     def reset_history(self) -> None:
-        """A camera cut: the next frame starts every pixel's history over."""
+        """A camera cut: the next frame starts every pixel's history over, and the renderer
+        then renders exactly as a fresh one (the bench's warm-up relies on it): the RNG
+        stream (frame index), the gradient pixels' choice and the running mean restart
+        too."""
         self._previous = None
+        self.frame_index = 0
+        for p in self.passes:
+            p.on_reset()
 
     def camera_at(self, time: float) -> CameraState:
         cam = self.scene.camera

@@ -148,3 +148,39 @@ def test_clamps_act_on_the_denoiser_never_on_accumulate(ctx) -> None:
     plain = render_layers(ctx, scene, **small)
     clamped = render_layers(ctx, scene, **small, **on)
     assert np.abs(plain["irradiance"] - clamped["irradiance"]).max() > 1e-3
+
+
+@pytest.mark.parametrize("temporal, accumulate", [("asvgf", False), ("svgf", False),
+                                                  ("svgf", True)])
+def test_reset_renderer_renders_as_a_fresh_one(ctx, temporal: str, accumulate: bool) -> None:
+    """After frames at another time and reset_history, the frames are those of a fresh
+    renderer (the bench's warm-up): the RNG stream, every history (signal, moments, edges,
+    gradients, the lighting's guide) and the running means restart. The dynamic scene moves
+    a light and an object, so stale state would show."""
+    import dataclasses
+
+    from app.renderer import Renderer
+
+    scene = load_scene(SCENE_DIR / "dynamic.toml")
+    settings = dataclasses.replace(scene.settings, width=24, height=24, temporal=temporal)
+    names = ("beauty", "irradiance", "history_length", "variance")
+
+    def frames(warmup: int) -> list[dict[str, np.ndarray]]:
+        renderer = Renderer(ctx, scene, settings, accumulate=accumulate, jitter=False)
+        try:
+            renderer.run(warmup, time=0.9)
+            renderer.reset_history()
+            out = []
+            for index in range(3):
+                renderer.render(0.5 + index / 30.0)
+                layers = renderer.layers()
+                out.append({k: layers[k][0] for k in names if k in layers})
+            return out
+        finally:
+            renderer.release()
+
+    fresh, reset = frames(0), frames(2)
+    assert len(fresh[0]) == (2 if accumulate else 4)
+    for a, b in zip(fresh, reset, strict=True):
+        for name in a:
+            np.testing.assert_array_equal(a[name], b[name], err_msg=name)

@@ -72,10 +72,8 @@ def run_config(ctx, scene: Scene, size, config: Config, flicker_reference: list[
     fps = scene.settings.fps
     kept: list[np.ndarray] = []
     try:
-        renderer.run(warmup, time=0.0)  # JIT and uploads, then a fresh history
-        renderer.reset_history()
-        if accumulate:
-            renderer.configure(settings)  # the mean restarts too
+        renderer.run(warmup, time=0.0)  # JIT and uploads
+        renderer.reset_history()  # then renders exactly as a fresh renderer (its test)
         renderer.timers.clear()
         renderer.stats.wall_ms.clear()
         for index in range(config.frames):

@@ -30,8 +30,8 @@ class AccumulatePass(Pass):
                                        signal_defines(encoding, precision))
         self.frames = 0
 
-    def on_resize(self) -> None:
-        self.frames = 0  # the running mean starts over in the new textures
+    def on_reset(self) -> None:
+        self.frames = 0  # the running mean starts over (also after a resize)
 
     def run(self, pool: TexturePool, frame: FrameState) -> None:
         self.frames += 1

@@ -156,6 +156,10 @@ class Pass:
     def on_resize(self) -> None:
         """The pool's textures are about to be replaced: drop what refers to them."""
 
+    def on_reset(self) -> None:
+        """History starts over (Renderer.reset_history): drop state kept across frames
+        that begin_frame's reset does not (a running count)."""
+
     def release(self) -> None:
         """Free GL objects the pass owns (textures in the pool are freed by the pool)."""
 

@@ -69,8 +69,8 @@ class ResolvePass(Pass):
         # Not a pool texture: background pixels show the environment.
         self.scene_textures = {"u_environment": scene.environment_texture()} if environment else {}
 
-    def on_resize(self) -> None:
-        self.frames = 0  # the running mean starts over in the new textures
+    def on_reset(self) -> None:
+        self.frames = 0  # the running mean starts over (also after a resize)
 
     def run(self, pool: TexturePool, frame: FrameState) -> None:
         self.frames += 1
