@@ -432,9 +432,14 @@ void main() {
         // The gradient pixel shades this surface with last frame's random numbers of the
         // pixel it reprojects to (the same pixel on a static camera): the luma difference
         // to what that pixel stored last frame is then the change of the scene, not noise.
-        // These are also its samples this frame (as in A-SVGF): no second shading.
-        ivec2 previous = ivec2(floor(vec2(pixel) + 0.5 + texelFetch(gb_motion, pixel, 0).xy));
+        // These are also its samples this frame (as in A-SVGF): no second shading. Not
+        // where the pixel moved: the temporal pass takes the motion floor there, not the
+        // gradient, and a sample repeating last frame's at its history would only be noise
+        // the blend does not average out (docs/denoiser.md, "A-SVGF as the default").
+        vec2 motion = texelFetch(gb_motion, pixel, 0).xy;
+        ivec2 previous = ivec2(floor(vec2(pixel) + 0.5 + motion));
         gradient = u_sample_begin == 0u && u_frame > 0u && gradient_pixel(pixel, u_frame)
+                   && length(motion) <= MOVED_MIN_PIXELS
                    && all(greaterThanEqual(previous, ivec2(0)))
                    && all(lessThan(previous, imageSize(out_v_I)));
         if (gradient) rng = rng_init(uvec2(previous), u_frame - 1u, u_seed);

@@ -209,17 +209,21 @@ void temporal(ivec2 pixel, ivec2 size) {
         }
         history_length = min(length_sum * inverse + 1.0, MAX_HISTORY);
         float alpha_floor = u_alpha;
+        bool moved = length(texelFetch(gb_motion, pixel, 0).xy) > MOVED_MIN_PIXELS;
 #if ADAPTIVE_ALPHA
         float adaptive = texelFetch(adaptive_alpha, pixel / GRADIENT_STRATUM, 0).x;
-        if (adaptive > 0.0) {
+        // Only where the pixel did not move: there the re-shaded sample differs from last
+        // frame's by the point's sub-pixel change too, and the gradient's alpha in place of
+        // the motion floor let the resampling blur build up (animated scene, 128x128:
+        // lighting relMSE 0.245 against 0.086; docs/denoiser.md "A-SVGF as the default").
+        if (adaptive > 0.0 && !moved) {
             alpha_floor = adaptive;
             // The history then holds about 1/alpha frames' worth: the following frames
             // blend as after a restart (1/n), not with the floor of a long history.
             history_length = min(history_length, 1.0 / adaptive);
         }
 #endif
-        vec2 motion = texelFetch(gb_motion, pixel, 0).xy;
-        if (length(motion) > MOVED_MIN_PIXELS) alpha_floor = max(alpha_floor, u_alpha_motion);
+        if (moved) alpha_floor = max(alpha_floor, u_alpha_motion);
         float alpha = max(1.0 / history_length, alpha_floor);
         float alpha_m = max(1.0 / history_length, u_alpha_moments);
         blended = mix_T(history, current, alpha);
