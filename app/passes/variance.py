@@ -9,7 +9,7 @@ from app.gl.shaders import ProgramCache
 from app.passes.base import FrameState, Pass, Resource, TexturePool, groups, set_uniforms
 from app.passes.signal import signal_defines, signal_inputs
 from app.settings import RenderSettings
-from app.shared import enum_define
+from app.shared import ASVGF_ALPHA_MIN, enum_define
 
 
 class VariancePass(Pass):
@@ -48,8 +48,13 @@ class VariancePass(Pass):
              **{f"gb_{name}": name for name in gbuffer}},
             {**signal_inputs(source, enc, prec), "moments": "rg32f",
              "history_length": "r32f", "motion": "rg16f", **gbuffer})
+        # The blend's floor: with asvgf the gradient's, down to ASVGF_ALPHA_MIN, and there the
+        # history is capped at 1 / alpha, so that alpha is 1/n (the running mean's) wherever
+        # the gradient acts; svgf's `alpha` would overstate a long history's variance up
+        # to 7x and open the luminance stop (docs/denoiser.md, "A-SVGF as the default").
+        floor = ASVGF_ALPHA_MIN if settings.temporal == "asvgf" else settings.alpha
         self._uniforms = {"u_sigma_n": settings.sigma_n, "u_sigma_z": settings.sigma_z,
-                          "u_alpha": settings.alpha, "u_alpha_motion": settings.alpha_motion,
+                          "u_alpha": floor, "u_alpha_motion": settings.alpha_motion,
                           "u_motion_scale": settings.variance_motion_scale,
                           "u_fallback_radius": settings.variance_fallback_radius}
 

@@ -102,22 +102,26 @@ def test_document_variance_pass_matches_numpy(ctx) -> None:
     pool.release()
 
 
-@pytest.mark.parametrize(("scale", "history", "factor"),
-                         [("sample", 8.0, 1.0),
-                          ("mean", 4.0, 1 / 4),           # n < 1/alpha: the mean of n
-                          ("mean", 8.0, 0.2 / (2 - 0.2)),  # the EMA's alpha / (2 - alpha)
-                          ("mean", 64.0, 0.2 / (2 - 0.2))])
+@pytest.mark.parametrize(("scale", "history", "factor", "temporal"),
+                         [("sample", 8.0, 1.0, "svgf"),
+                          ("mean", 4.0, 1 / 4, "svgf"),           # n < 1/alpha: the mean of n
+                          ("mean", 8.0, 0.2 / (2 - 0.2), "svgf"),  # the EMA's alpha / (2 - alpha)
+                          ("mean", 64.0, 0.2 / (2 - 0.2), "svgf"),
+                          # asvgf caps the history at 1 / alpha: the mean of n up to 64
+                          ("mean", 8.0, 1 / 8, "asvgf"),
+                          ("mean", 64.0, 1 / 64, "asvgf")])
 def test_moment_variance_uses_temporal_moments_once_history_is_long(
-        ctx, scale: str, history: float, factor: float) -> None:
+        ctx, scale: str, history: float, factor: float, temporal: str) -> None:
     """After 4 frames, E[l^2] - E[l]^2 of the moments: one sample's variance ("sample"),
-    or that of the blended mean (alpha = 0.2) the a-trous filters ("mean")."""
+    or that of the blended mean (svgf: alpha = 0.2; asvgf: ASVGF_ALPHA_MIN) the a-trous
+    filters ("mean")."""
     rng = np.random.default_rng(8)
     gbuffer = _gbuffer(rng)
     v_I, CoCg = _signal(rng)
     m1 = rng.uniform(0.5, 1.0, SIZE[::-1])
     moments = np.stack([m1, m1 ** 2 + rng.uniform(0.0, 0.3, m1.shape)], -1)
     s = dataclasses.replace(RenderSettings(), precision="fp32", variance="moments",
-                            variance_scale=scale, alpha=0.2)
+                            variance_scale=scale, alpha=0.2, temporal=temporal)
     variance = VariancePass(ctx, ProgramCache(ctx), s)
     pool = harness.allocate(ctx, SIZE, variance)
     assert "T_temporal.v_I" not in variance.inputs  # the moments stand for the signal
@@ -176,7 +180,7 @@ def test_moment_variance_of_the_mean_uses_alpha_motion_where_the_pixel_moved(ctx
     motion[:, : SIZE[0] // 2] = [0.25, -0.125]
     s = dataclasses.replace(RenderSettings(), precision="fp32", variance="moments",
                             variance_scale="mean", alpha=0.2, alpha_motion=0.6,
-                            variance_motion_scale=1.0)
+                            variance_motion_scale=1.0, temporal="svgf")
     variance = VariancePass(ctx, ProgramCache(ctx), s)
     pool = harness.allocate(ctx, SIZE, variance)
     inputs = {"moments": moments, "motion": motion,
