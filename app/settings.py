@@ -115,15 +115,17 @@ class RenderSettings:
                                             "signal's spread over the pixel, not only noise "
                                             "(1: off)", bounds=Bounds(0.0, 1.0,
                                                                       low_open=True))
-    alpha: float = _setting(0.2, "temporal blend floor for the signal, as in the SVGF paper",
+    alpha: float = _setting(0.2, "temporal blend floor for the signal, as in the SVGF paper "
+                            "(asvgf: where the gradient has no sample)",
                             bounds=Bounds(0.0, 1.0, low_open=True))
     alpha_motion: float = _setting(0.7, "temporal blend floor where the pixel moved: its "
                                    "history is resampled at a sub-pixel shift, which "
                                    "spreads it over the pixel (0: alpha's)",
                                    bounds=UNIT_INTERVAL)
-    temporal: str = _setting("svgf", "temporal blend floor: svgf, the constant alpha; asvgf, "
+    temporal: str = _setting("asvgf", "temporal blend floor: svgf, the constant alpha; asvgf, "
                              "a per-pixel alpha from temporal gradients (A-SVGF, HPG 2018): "
-                             "1/64 where nothing changes, up to 1 where the light changed",
+                             "1/64 where nothing changes, up to 1 where the light changed "
+                             "(a moving pixel keeps alpha_motion)",
                              choices=TEMPORAL_FILTERS)
     alpha_moments: float = _setting(0.2, "temporal blend floor for the luminance moments",
                                     bounds=Bounds(0.0, 1.0, low_open=True))

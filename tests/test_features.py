@@ -39,7 +39,7 @@ EXPECTED = {
     "spot": ({"area lights", "indirect bounces", "bounce textures", "hemisphere sampling"},
              {"NUM_QUAD_LIGHTS": 1, "HAS_SKY": 0, "BOUNCES": 2}),
 }
-SVGF_FRAME = ("gbuffer", "lighting", "temporal", "variance",
+SVGF_FRAME = ("gbuffer", "lighting", "gradient", "temporal", "variance",
               *(f"atrous[{i}]" for i in range(5)), "resolve")
 ALL_EFFECTS = {"area lights", "sun", "sky", "emissive meshes", "indirect bounces",
                "bounce textures", "alpha masks", "normal maps", "motion vectors",
@@ -127,8 +127,8 @@ def test_explain_prints_the_wiring(capsys) -> None:
     assert main(["render", path, "--explain", "--atrous-iterations", "2",
                  "--feedback", "temporal"]) == 0
     passes = dict(_explained_passes(capsys.readouterr().out))
-    assert list(passes) == ["gbuffer", "lighting", "temporal", "variance", "atrous[0]",
-                            "atrous[1]", "resolve"]
+    assert list(passes) == ["gbuffer", "lighting", "gradient", "temporal", "variance",
+                            "atrous[0]", "atrous[1]", "resolve"]
     assert passes["temporal"].startswith("T_noisy -> T_temporal; next frame's history "
                                          "T_history <- T_temporal")
     assert passes["atrous[1]"].startswith("T_atrous0, variance_atrous0 -> T_atrous1")
@@ -187,14 +187,16 @@ material = "grey"
 
 
 def test_asvgf_adds_the_gradient_pass_and_its_samples() -> None:
-    """--temporal asvgf: the gradient pass runs before the temporal pass and the lighting
-    pass writes gradient samples; svgf (the default), --accumulate and --denoise none have
+    """--temporal asvgf (the default): the gradient pass runs before the temporal pass and
+    the lighting pass writes gradient samples; svgf, --accumulate and --denoise none have
     neither."""
     scene = load_scene(SCENE_DIR / "dynamic.toml")
-    asvgf = dataclasses.replace(scene.settings, temporal="asvgf")
+    asvgf = scene.settings
+    assert asvgf.temporal == "asvgf"
     plan = plan_frame(scene, asvgf)
-    assert plan.pass_names == ("gbuffer", "lighting", "gradient", *SVGF_FRAME[2:])
+    assert plan.pass_names == SVGF_FRAME
     assert plan.lighting_defines["GRADIENT_SAMPLES"] == 1
-    for other in (plan_frame(scene, scene.settings), plan_frame(scene, asvgf, accumulate=True),
+    svgf = dataclasses.replace(asvgf, temporal="svgf")
+    for other in (plan_frame(scene, svgf), plan_frame(scene, asvgf, accumulate=True),
                   plan_frame(scene, dataclasses.replace(asvgf, denoise="none"))):
         assert not other.has("gradient") and other.lighting_defines["GRADIENT_SAMPLES"] == 0
