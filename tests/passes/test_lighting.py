@@ -113,7 +113,8 @@ REACHES = {
     "precision": ("fp32", {(p, "T_PRECISION_FP32") for p in _SIGNAL_PASSES}),
     "encoding": ("sh", {(p, "ENCODING") for p in _SIGNAL_PASSES}),
     "variance": ("t", {("variance", "VARIANCE_SOURCE")}),
-    "alpha": (0.5, {("temporal", "u_alpha"), ("variance", "u_alpha")}),
+    # (with asvgf, the default, the variance pass's floor is ASVGF_ALPHA_MIN: see temporal)
+    "alpha": (0.5, {("temporal", "u_alpha")}),
     "variance_scale": ("sample", {("variance", "VARIANCE_SCALE")}),
     "variance_motion_scale": (0.5, {("variance", "u_motion_scale")}),
     "variance_fallback_radius": (3, {("variance", "u_fallback_radius")}),
@@ -128,7 +129,8 @@ REACHES = {
     "sigma_l": (8.0, {("atrous", "u_sigma_l")}),
     "atrous_max_spacing": (16, {("atrous", "u_step")}),
     "poison": (0.5, {("lighting", "POISON"), ("lighting", "u_poison")}),
-    "temporal": ("asvgf", {("temporal", "ADAPTIVE_ALPHA"), ("lighting", "GRADIENT_SAMPLES")}),
+    "temporal": ("svgf", {("temporal", "ADAPTIVE_ALPHA"), ("lighting", "GRADIENT_SAMPLES"),
+                          ("variance", "u_alpha")}),
     "environment_sampling": ("hemisphere", {("lighting", "ENVIRONMENT_NEE")}),
 }
 # Settings that act only on a scene with what they are for (the rest: normalmap.toml).
