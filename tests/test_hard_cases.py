@@ -7,6 +7,7 @@ alongside where the case is about shader math.
 from __future__ import annotations
 
 import dataclasses
+import gc
 import math
 import tracemalloc
 
@@ -516,30 +517,42 @@ def test_thousand_animated_frames_no_drift_no_growth(ctx) -> None:
     settings = dataclasses.replace(scene.settings, width=8, height=8)
     renderer = Renderer(ctx, scene, settings)
     try:
-        renderer.run(100)
+        warmup = 100
+        renderer.run(warmup)
         rss, textures = _rss_bytes(), list(renderer.pool.names)
         programs = len(renderer.programs._programs)
+        for frame in range(warmup, 550):
+            renderer.render(frame / settings.fps)
+        # Measured before tracemalloc runs: its own tables take RSS in proportion to the
+        # allocations it traces.
+        growth = _rss_bytes() - rss
+        # Garbage that the cycle collector has not reached yet is not growth: collected
+        # before both readings (without, the count depends on when the collector last ran;
+        # A-SVGF's gradient pass, in the default frame, leaves more of it: 560 B a frame
+        # uncollected, 177 B collected).
+        gc.collect()
         tracemalloc.start()
         python_heap = tracemalloc.get_traced_memory()[0]
-        for frame in range(100, 1_000):
+        for frame in range(550, 1_000):
             renderer.render(frame / settings.fps)
+        gc.collect()
         python_growth = tracemalloc.get_traced_memory()[0] - python_heap
         tracemalloc.stop()
-        growth = _rss_bytes() - rss
         assert set(renderer.pool.names) == set(textures)
         assert len(renderer.programs._programs) == programs
         final = renderer.irradiance()  # after: its projection adds a texture and a program
     finally:
         renderer.release()
-    # 900 frames after warm-up: Python's heap (tracemalloc: RSS is too coarse for this)
-    # grows by under 0.5 KiB per frame (the unbounded timing lists grew by about 0.55 KiB
-    # per frame; they are now windows of app/passes/base.py WINDOW frames)
+    # 450 frames after warm-up, then 450 more: Python's heap (tracemalloc: RSS is too
+    # coarse for this) grows by under 0.5 KiB per frame (the unbounded timing lists grew by
+    # about 0.55 KiB per frame; they are now windows of app/passes/base.py WINDOW frames)
     assert growth < 4 * 2**20, f"RSS grew by {growth / 2**20:.1f} MiB"
-    assert python_growth < 900 * 512, (f"Python's heap grew by {python_growth / 900:.0f} B "
+    assert python_growth < 450 * 512, (f"Python's heap grew by {python_growth / 450:.0f} B "
                                        "per frame")
     assert len(renderer.timers.frames) <= WINDOW and len(renderer.stats.wall_ms) <= WINDOW
     # Pixel centres, as the SVGF frame samples them.
-    reference = render_layers(ctx, scene, accumulate=True, frames=256, time=999 / settings.fps,
+    reference = render_layers(ctx, scene, accumulate=True, frames=256,
+                              time=(warmup + 899) / settings.fps,
                               width=8, height=8, jitter=False)["irradiance"]
     assert abs(final.mean() / reference.mean() - 1) < 0.05
 
@@ -587,7 +600,10 @@ time = 1.0
 position = [0.1, 0.45, 0.1]
 target = [0.45, 0.05, 0.5]
 """
-GHOST_FRAMES = 1  # measured here: 0 (the first frame after the jump is 1.23x a fresh start)
+# Measured here (stop 19): svgf 1 (the jump frame itself is 2.4x a fresh start), asvgf, the
+# default, 2 (the next frame is still 1.7x: 0.0295 vs 0.0173); docs/denoiser.md "A-SVGF as
+# the default", Left.
+GHOST_FRAMES = 2
 
 
 def test_teleport_ghosting_is_bounded(ctx, tmp_path) -> None:
