@@ -99,8 +99,8 @@ def truth_lines(truth: Reference, rows: list[dict]) -> list[str]:
                f"{NOISE_MARGIN:.0f}x the noise are not resolved.")]
 
 
-PASS_COLUMNS = ("gbuffer", "lighting", "temporal", "variance", "atrous", "accumulate",
-                "resolve", "oidn (CPU)")
+PASS_COLUMNS = ("gbuffer", "lighting", "gradient", "temporal", "variance", "atrous",
+                "accumulate", "resolve", "oidn (CPU)")
 
 
 def pass_table(rows: list[dict]) -> list[str]:
