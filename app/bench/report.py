@@ -151,8 +151,8 @@ def denoiser_criteria(results: dict[str, list[dict]]) -> list[str]:
     return lines
 
 
-PASS_COLUMNS = ("gbuffer", "lighting", "temporal", "variance", "atrous", "accumulate",
-                "resolve", "oidn (CPU)")
+PASS_COLUMNS = ("gbuffer", "lighting", "gradient", "temporal", "variance", "atrous",
+                "accumulate", "resolve", "oidn (CPU)")
 
 
 def pass_table(rows: list[dict]) -> list[str]:
