@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from app.shared import (
+    ATROUS_KERNELS,
     CHROMAS,
     ENCODINGS,
     PRECISIONS,
@@ -101,6 +102,10 @@ class RenderSettings:
     atrous_max_spacing: int = _setting(1, "the largest tap spacing of an a-trous step: step i "
                                        "uses min(2^i, this); 1 filters 5x5 at spacing 1 "
                                        "every step", bounds=Bounds(1, 128))
+    atrous_kernel: str = _setting("5x5", "an a-trous step's taps: 5x5, SVGF's B3 spline; "
+                                  "3x3, the binomial (1/4, 1/2, 1/4)^2 (two steps of it "
+                                  "at spacing 1 are one B3 step), 9 taps instead of 25",
+                                  choices=ATROUS_KERNELS)
     variance: str = _setting("moments", "SVGF's luminance moments, or t: the document's "
                              "estimate from T", choices=VARIANCE_SOURCES, viewer_key="V")
     variance_scale: str = _setting("mean", "the a-trous luminance stop's variance: of the "

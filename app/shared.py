@@ -25,6 +25,8 @@ ENUMS: dict[str, tuple[str, ...]] = {
     "CHROMA": ("document", "irradiance"),
     # the a-trous guide: the variance of the temporally blended mean, or of one sample
     "VARIANCE_SCALE": ("mean", "sample"),
+    # an a-trous step's taps: SVGF's 5x5 B3 spline, or the 3x3 binomial (twice is the B3)
+    "ATROUS_KERNEL": ("5x5", "3x3"),
     "NORMAL_MAP": ("none", "bumps", "texture"),
     # the primary hit's hemisphere rays (shaders/include/primary_sampling.glsl)
     "SAMPLING": ("cosine", "uniform", "guided"),
@@ -38,6 +40,7 @@ PROJECTIONS = ENUMS["PROJECTION"]
 CHROMAS = ENUMS["CHROMA"]
 VARIANCE_SOURCES = ENUMS["VARIANCE_SOURCE"]
 VARIANCE_SCALES = ENUMS["VARIANCE_SCALE"]
+ATROUS_KERNELS = ENUMS["ATROUS_KERNEL"]
 # The temporal blend's floor: SVGF's constant alpha, or A-SVGF's per-pixel alpha. Not an
 # enumeration: shaders see only ADAPTIVE_ALPHA (temporal) and GRADIENT_SAMPLES (lighting).
 TEMPORAL_FILTERS = ("svgf", "asvgf")

@@ -220,6 +220,8 @@ def spatial_moment_variance(moments: np.ndarray, gbuffer: dict[str, np.ndarray],
 
 
 B3 = np.array([1 / 16, 1 / 4, 3 / 8, 1 / 4, 1 / 16])
+# settings.atrous_kernel's taps per axis
+ATROUS_KERNELS = {"5x5": B3, "3x3": np.array([1 / 4, 1 / 2, 1 / 4])}
 
 
 EDGE_BIT = np.uint32(0x40000000)
@@ -240,8 +242,11 @@ def pack_edges(gbuffer: dict[str, np.ndarray]) -> np.ndarray:
 def atrous_step(v_I: np.ndarray, CoCg: np.ndarray, variance: np.ndarray,
                 gbuffer: dict[str, np.ndarray], step: int, sigma_z: float, sigma_n: float,
                 sigma_l: float, encoding: str = "t", projection: str = DEFAULT_PROJECTION,
-                only: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                only: np.ndarray | None = None, kernel: str = "5x5"
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """only: a (H, W) mask of the pixels to compute (others keep their input)."""
+    taps = ATROUS_KERNELS[kernel]
+    radius = len(taps) // 2
     h, w = v_I.shape[:2]
     ng = gbuffer["normal_geometric"][..., :3]
     mesh = gbuffer["position"][..., 3]
@@ -263,12 +268,12 @@ def atrous_step(v_I: np.ndarray, CoCg: np.ndarray, variance: np.ndarray,
             phi_l = sigma_l * np.sqrt(max(blur / blur_w, 0.0) + 1e-10)
             phi_z = max(depth[y, x, 1], 1e-8) * sigma_z * step
             sv, sc, sw, svar = np.zeros(4), np.zeros(2), 0.0, 0.0
-            for dy in range(-2, 3):
-                for dx in range(-2, 3):
+            for dy in range(-radius, radius + 1):
+                for dx in range(-radius, radius + 1):
                     qx, qy = x + dx * step, y + dy * step
                     if not (0 <= qx < w and 0 <= qy < h) or mesh[qy, qx] <= 0:
                         continue
-                    k = B3[dx + 2] * B3[dy + 2]
+                    k = taps[dx + radius] * taps[dy + radius]
                     if dx or dy:
                         wn = max(float(np.dot(ng[y, x], ng[qy, qx])), 0.0) ** sigma_n
                         pz = phi_z * np.hypot(dx, dy)

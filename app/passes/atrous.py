@@ -8,11 +8,13 @@ from app.gl.shaders import ProgramCache
 from app.passes.base import FrameState, Pass, Resource, TexturePool, groups, set_uniforms
 from app.passes.signal import signal_defines, signal_inputs, signal_outputs, signal_uniforms
 from app.settings import RenderSettings
+from app.shared import enum_define
 
-# Steps of at most this spacing stage their taps in shared memory: the tile is the workgroup
-# plus 2 spacings on each side, 48 bytes a texel (16 KiB at spacing 2 with 8x8 groups); wider
-# ones would stage more texels than their pixels read.
-MAX_TILED_STEP = 2
+# Steps whose taps reach at most this far (the kernel's radius x the spacing) stage them in
+# shared memory: the tile is the workgroup plus this on each side, 48 bytes a texel (12 KiB
+# with 8x8 groups); wider ones would stage more texels than their pixels read.
+MAX_TILED_HALO = 4
+KERNEL_RADIUS = {"5x5": 2, "3x3": 1}
 
 
 class AtrousStep(Pass):
@@ -37,7 +39,9 @@ class AtrousStep(Pass):
         self.shader = programs.compute("atrous/atrous_step.comp",
                                        {**signal_defines(enc, prec, chroma=settings.chroma,
                                                          projection=settings.projection),
-                                        "ATROUS_TILE": step if step <= MAX_TILED_STEP else 0})
+                                        **enum_define("ATROUS_KERNEL", settings.atrous_kernel),
+                                        "ATROUS_TILE": step if step * KERNEL_RADIUS[
+                                            settings.atrous_kernel] <= MAX_TILED_HALO else 0})
         self._uniforms = {"u_step": step,
                           "u_sigma_z": settings.sigma_z, "u_sigma_n": settings.sigma_n,
                           "u_sigma_l": settings.sigma_l}

@@ -1,12 +1,14 @@
 #version 430
-// One a-trous wavelet step of SVGF (section 4.3): 5x5 B3-spline taps at spacing u_step,
-// weighted by edge_stopping_weight with the 3x3-blurred variance at the centre. All signal
+// One a-trous wavelet step of SVGF (section 4.3): taps at spacing u_step in a 5x5 B3 spline
+// (ATROUS_KERNEL_5X5) or a 3x3 binomial (ATROUS_KERNEL_3X3: (1/4, 1/2, 1/4) per axis, whose
+// square is the B3; 9 taps instead of 25, as Quake II RTX's A-SVGF filters), weighted by
+// edge_stopping_weight with the 3x3-blurred variance at the centre. All signal
 // channels (v_I and CoCg) share the weights: non-negative weights keep |v| <= Y. The taps'
 // depth, normal and mesh come packed in one texel (include/edges.glsl, the temporal pass's).
 // ATROUS_TILE > 0 (the step's spacing, small): the workgroup first stages its pixels and a
-// halo of 2 spacings in shared memory, each texel with its luma (the projection), so a
-// pixel's 25 taps and 9 variances read that instead of textures, and each luma is
-// computed once instead of up to 25 times. 0: every tap reads the textures.
+// halo of RADIUS spacings in shared memory, each texel with its luma (the projection), so a
+// pixel's taps and 9 variances read that instead of textures, and each luma is computed
+// once instead of once per tap. 0: every tap reads the textures.
 layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 #include "include/t_storage.glsl"
 #include "include/signal_io.glsl"
@@ -29,7 +31,15 @@ uniform float u_sigma_z;
 uniform float u_sigma_n;
 uniform float u_sigma_l;
 
-const float B3[3] = float[3](3.0 / 8.0, 1.0 / 4.0, 1.0 / 16.0);
+#if ATROUS_KERNEL == ATROUS_KERNEL_5X5
+const int RADIUS = 2;
+const float KERNEL[3] = float[3](3.0 / 8.0, 1.0 / 4.0, 1.0 / 16.0);  // the B3 spline
+#elif ATROUS_KERNEL == ATROUS_KERNEL_3X3
+const int RADIUS = 1;
+const float KERNEL[2] = float[2](1.0 / 2.0, 1.0 / 4.0);
+#else
+#error unknown ATROUS_KERNEL (app/shared.py ENUMS names the values)
+#endif
 
 bool inside(ivec2 q, ivec2 size) {
     return all(greaterThanEqual(q, ivec2(0))) && all(lessThan(q, size));
@@ -58,7 +68,7 @@ Tap read_tap(ivec2 q) {
 }
 
 #if ATROUS_TILE
-const int HALO = 2 * ATROUS_TILE;
+const int HALO = RADIUS * ATROUS_TILE;
 const int TILE = WORKGROUP_SIZE + 2 * HALO;
 // Three vec4 per texel: llvmpipe loads shared memory at a per-lane address lane by lane, at
 // a cost per load that hardly depends on its width, so fewer, wider arrays read faster.
@@ -128,13 +138,13 @@ void main() {
         float phi_depth = max(depth_derivative, 1e-8) * u_sigma_z * float(u_step);
         T sum = init_T();
         float weight_sum = 0.0, variance_sum = 0.0;
-        for (int dy = -2; dy <= 2; ++dy)
-            for (int dx = -2; dx <= 2; ++dx) {
+        for (int dy = -RADIUS; dy <= RADIUS; ++dy)
+            for (int dx = -RADIUS; dx <= RADIUS; ++dx) {
                 ivec2 q = pixel + ivec2(dx, dy) * u_step;
                 if (!inside(q, size)) continue;
                 Tap tap = tap_at(q);
                 if (tap.depth <= 0.0) continue;
-                float kernel = B3[abs(dx)] * B3[abs(dy)];
+                float kernel = KERNEL[abs(dx)] * KERNEL[abs(dy)];
                 float w = kernel;
                 if (dx != 0 || dy != 0)
                     w *= edge_stopping_weight(p.depth, tap.depth,

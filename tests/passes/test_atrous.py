@@ -38,16 +38,20 @@ def _signal(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate([v, Y[..., None]], -1), rng.uniform(-0.3, 0.3, (h, w, 2))
 
 
-@pytest.mark.parametrize(("encoding", "projection", "step"),
-                         [("t", "document", 1), ("t", "hemisphere", 2), ("sh", "document", 4)])
-def test_atrous_step_matches_numpy(ctx, encoding: str, projection: str, step: int) -> None:
+@pytest.mark.parametrize(("encoding", "projection", "step", "kernel"),
+                         [("t", "document", 1, "5x5"), ("t", "hemisphere", 2, "5x5"),
+                          ("sh", "document", 4, "5x5"), ("t", "hemisphere_ring", 1, "3x3"),
+                          ("t", "document", 2, "3x3"), ("sh", "document", 8, "3x3")])
+def test_atrous_step_matches_numpy(ctx, encoding: str, projection: str, step: int,
+                                   kernel: str) -> None:
+    """Both kernels, tiled (taps within 4 pixels: shared memory) and not."""
     rng = np.random.default_rng(step)
     gbuffer = _gbuffer(rng)
     v_I, CoCg = _signal(rng)
     variance = rng.uniform(0.0, 0.5, SIZE[::-1])
     s = dataclasses.replace(RenderSettings(), precision="fp32", encoding=encoding,
                             projection=projection, sigma_z=1.0, sigma_n=128.0, sigma_l=4.0,
-                            atrous_max_spacing=128)  # SVGF's 2^i spacing
+                            atrous_max_spacing=128, atrous_kernel=kernel)  # SVGF's 2^i spacing
     iteration = step.bit_length() - 1
     atrous = AtrousStep(ctx, ProgramCache(ctx), s, iteration, "in", "out", "var_in", "var_out")
     pool = harness.allocate(ctx, SIZE, atrous)
@@ -58,7 +62,8 @@ def test_atrous_step_matches_numpy(ctx, encoding: str, projection: str, step: in
                                "linear_depth": gbuffer["linear_depth"],
                                "edges": reference.pack_edges(gbuffer)})
     ref_v, ref_c, ref_var = reference.atrous_step(v_I, CoCg, variance, gbuffer, step, 1.0,
-                                                  128.0, 4.0, encoding, projection)
+                                                  128.0, 4.0, encoding, projection,
+                                                  kernel=kernel)
     # llvmpipe's pow() goes through approximate exp2/log2, and sigma_n = 128 amplifies that
     # error 128x in the normal weight: 2e-3 absolute on values of order 1 (with sigma_n = 1
     # the match is 3e-6).

@@ -127,6 +127,7 @@ REACHES = {
     "sigma_n": (64.0, {("variance", "u_sigma_n"), ("atrous", "u_sigma_n")}),
     "sigma_l": (8.0, {("atrous", "u_sigma_l")}),
     "atrous_max_spacing": (16, {("atrous", "u_step")}),
+    "atrous_kernel": ("3x3", {("atrous", "ATROUS_KERNEL")}),
     "poison": (0.5, {("lighting", "POISON"), ("lighting", "u_poison")}),
     "temporal": ("asvgf", {("temporal", "ADAPTIVE_ALPHA"), ("lighting", "GRADIENT_SAMPLES")}),
     "environment_sampling": ("hemisphere", {("lighting", "ENVIRONMENT_NEE")}),
