@@ -16,6 +16,7 @@ import trimesh
 from app import reference
 from app.bench import configs as bench_configs
 from app.bench import run
+from app.bench.peers import _Svgf
 from app.bench.scaling import subdivided
 from app.cli import main
 from app.paths import SCENE_DIR
@@ -193,6 +194,18 @@ def test_peers_without_the_optional_peers_skips_them_with_the_reason(tmp_path, c
         assert f"| {key} | - | " in table and "not installed" in table
     assert report["svgf_ms"] > 0 and report["closest_mrays"] > 0
     assert report["embree_agreement"] is None
+
+
+@pytest.mark.parametrize("temporal", ["svgf", "asvgf"])
+def test_peers_svgf_ms_counts_every_denoiser_pass(ctx, temporal: str) -> None:
+    """svgf_ms sums the frame's denoiser passes, A-SVGF's gradient pass too where it runs."""
+    svgf = _Svgf(ctx, 16, temporal=temporal, atrous_iterations=2)
+    try:
+        assert svgf(1) > 0
+        assert svgf.denoiser == {*(["gradient"] if temporal == "asvgf" else []), "temporal",
+                                 "variance", "atrous[0]", "atrous[1]"}
+    finally:
+        svgf.release()
 
 
 def test_peers_refuses_the_accuracy_bench_options(tmp_path, capsys) -> None:

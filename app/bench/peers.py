@@ -5,9 +5,10 @@ rays, Embree's, tlight's shadow rays, Embree's, the first pixel), so that load f
 processes falls on all of them alike; each figure is the median over the rounds, and every
 round's value is kept with the 1-minute load average read right after it.
 
-- svgf_ms: temporal + variance + every a-trous step of the Cornell box, GL timer queries,
-  the median over the round's frames of a renderer kept warm across rounds (default
-  settings, a static camera with its history).
+- svgf_ms: every denoiser pass of the Cornell box's frame (scaling.DENOISER_PASSES: the
+  temporal gradients where --temporal asvgf has them, temporal, variance, every a-trous
+  step), GL timer queries, the median over the round's frames of a
+  renderer kept warm across rounds (default settings, a static camera with its history).
 - oidn_ms: pyoidn (OIDN's RT filter, HDR, colour + albedo + normal of a 1-spp rgb frame of
   the same scene and size), wall clock of the call, median over the round's calls; the first
   call (device and filter creation) is left out.
@@ -49,6 +50,7 @@ from app.bench.rays import (
     shadow_rays,
 )
 from app.bench.report import update_readme
+from app.bench.scaling import DENOISER_PASSES
 from app.bvh import build_bvh
 from app.gl.context import describe
 from app.paths import shipped_scene
@@ -58,7 +60,6 @@ from app.scene import load_scene
 KEYS = {  # key -> unit, as `tlight bench --peers` reports them
     "svgf_ms": "ms", "oidn_ms": "ms", "closest_mrays": "Mrays/s", "shadow_mrays": "Mrays/s",
     "embree_closest_mrays": "Mrays/s", "embree_shadow_mrays": "Mrays/s", "first_pixel_s": "s"}
-DENOISER_PASSES = ("temporal", "variance")  # and every "atrous[i]"
 
 
 @dataclass(frozen=True)
@@ -85,11 +86,13 @@ def _missing(module: str) -> str | None:
 class _Svgf:
     """A warm renderer of the Cornell box; each call renders `frames` more frames."""
 
-    def __init__(self, ctx, side: int) -> None:
+    def __init__(self, ctx, side: int, **changes: object) -> None:
         scene = load_scene(shipped_scene("cornell"))
-        settings = dataclasses.replace(scene.settings, width=side, height=side)
+        settings = dataclasses.replace(scene.settings, width=side, height=side, **changes)
         self.renderer = Renderer(ctx, scene, settings)
         self.renderer.run(2)  # JIT and uploads, then a history for the static camera
+        self.denoiser = {spec.name for spec in self.renderer.plan.passes
+                         if spec.kind in DENOISER_PASSES}
 
     def __call__(self, frames: int) -> float:
         timers = self.renderer.timers
@@ -97,8 +100,7 @@ class _Svgf:
         for _ in range(frames):
             self.renderer.render(0.0)
         passes = timers.median_ms(skip_warmup=False)
-        return sum(v for k, v in passes.items()
-                   if k in DENOISER_PASSES or k.startswith("atrous["))
+        return sum(v for k, v in passes.items() if k in self.denoiser)
 
     def release(self) -> None:
         self.renderer.release()
