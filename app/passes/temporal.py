@@ -26,6 +26,9 @@ _GBUFFER = {"linear_depth": "rg32f", "normal_geometric": "rgba16f", "position": 
 
 class TemporalPass(Pass):
     name = "temporal"
+    # Settings at their "off" value compile their code out (the shader says why).
+    compiled_out = {"u_history_clamp": "HISTORY_CLAMP == 0",
+                    "u_firefly_clamp": "FIREFLY_CLAMP == 0"}
 
     def __init__(self, ctx: moderngl.Context, programs: ProgramCache, settings: RenderSettings,
                  feedback: str, source: str = "T_noisy", target: str = "T_temporal") -> None:
@@ -69,7 +72,10 @@ class TemporalPass(Pass):
             self.samplers = {**self.samplers, "adaptive_alpha": "asvgf_alpha"}
         defines = {**signal_defines(enc, prec, chroma=settings.chroma,
                                     projection=settings.projection),
-                   "ADAPTIVE_ALPHA": int(adaptive), "FALLBACK_GROUP": WORKGROUP ** 2}
+                   "ADAPTIVE_ALPHA": int(adaptive), "FALLBACK_GROUP": WORKGROUP ** 2,
+                   "CATMULL_ROM": int(settings.history_resampling == "catmull_rom"),
+                   "HISTORY_CLAMP": int(settings.history_clamp > 0.0),
+                   "FIREFLY_CLAMP": int(settings.firefly_clamp > 0.0)}
         self.shader = programs.compute("temporal/temporal_accumulate.comp",
                                        {**defines, "TEMPORAL_FALLBACK": 0})
         # The 3x3 search, over only the pixels the main dispatch lists (indirect dispatch).
@@ -80,8 +86,7 @@ class TemporalPass(Pass):
                           "u_alpha_motion": settings.alpha_motion,
                           "u_history_clamp": settings.history_clamp,
                           "u_firefly_clamp": settings.firefly_clamp,
-                          "u_moments_nearest": settings.moments_reprojection == "nearest",
-                          "u_catmull_rom": settings.history_resampling == "catmull_rom"}
+                          "u_moments_nearest": settings.moments_reprojection == "nearest"}
         self._reset = True
 
     def begin_frame(self, pool: TexturePool, reset: bool) -> None:
@@ -117,7 +122,8 @@ class TemporalPass(Pass):
         pixels = self._pixel_list(pool.size)
         pixels.bind_to_storage_buffer(SSBO_BINDINGS["TEMPORAL_FALLBACK"])
         for shader in (self.shader, self.fallback):
-            set_uniforms(shader, {**self._uniforms, "u_reset": self._reset})
+            set_uniforms(shader, {**self._uniforms, "u_reset": self._reset},
+                         self.compiled_out)
         self.bind(pool)
         self.shader.run(*groups(pool.size))
         self.ctx.memory_barrier()

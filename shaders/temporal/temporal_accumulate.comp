@@ -16,8 +16,11 @@
 // no sample has, and it opens the a-trous luminance stop along the edge (docs/denoiser.md).
 // u_alpha_motion: the blend floor where the pixel moved (a history resampled at sub-pixel
 // shifts every frame stands for the light around the pixel, not at its centre).
-// u_catmull_rom: the history itself through the 4x4 Catmull-Rom taps where they all pass
+// CATMULL_ROM: the history itself through the 4x4 Catmull-Rom taps where they all pass
 // the tests (include/history_resample.glsl); the moments and the length stay bilinear.
+// CATMULL_ROM, HISTORY_CLAMP and FIREFLY_CLAMP are defines, not uniforms, because llvmpipe
+// pays for a branch's body whether or not a uniform turns it off: the two clamps' 3x3
+// neighbourhood and the Catmull-Rom taps, all off by default, were 30% of the pass.
 #if TEMPORAL_FALLBACK
 layout(local_size_x = FALLBACK_GROUP) in;  // WORKGROUP_SIZE^2, as a literal
 #else
@@ -54,11 +57,14 @@ layout(rgba32f) writeonly uniform image2D out_edges;
 uniform float u_alpha;
 uniform float u_alpha_moments;
 uniform bool u_reset;          // camera cut or resize: every pixel starts over
-uniform float u_history_clamp; // k of mean +- k sigma (0: off)
-uniform float u_firefly_clamp; // c of the sample's luma <= c x reference (0: off)
+#if HISTORY_CLAMP
+uniform float u_history_clamp; // k of mean +- k sigma
+#endif
+#if FIREFLY_CLAMP
+uniform float u_firefly_clamp; // c of the sample's luma <= c x reference
+#endif
 uniform bool u_moments_nearest;
 uniform float u_alpha_motion;
-uniform bool u_catmull_rom;
 // The pixels whose bilinear taps all failed, for the search's dispatch; the main dispatch
 // appends them and counts its workgroups (the indirect dispatch's arguments): the pass
 // zeroes count and groups.x (groups.yz = 1) before it.
@@ -118,7 +124,8 @@ void temporal(ivec2 pixel, ivec2 size) {
     // The current frame's 8 neighbours on the same surface: luma sum and sum of squares.
     float neighbour_sum = 0.0, neighbour_linear = 0.0, neighbour_squares = 0.0;
     float neighbours = 0.0;
-    if ((u_history_clamp > 0.0 || u_firefly_clamp > 0.0) && mesh > 0.0)
+#if HISTORY_CLAMP || FIREFLY_CLAMP
+    if (mesh > 0.0)
         for (int dy = -1; dy <= 1; ++dy)
             for (int dx = -1; dx <= 1; ++dx) {
                 ivec2 q = pixel + ivec2(dx, dy);
@@ -134,6 +141,7 @@ void temporal(ivec2 pixel, ivec2 size) {
                 neighbour_squares += yq * yq;
                 neighbours += 1.0;
             }
+#endif
     vec2 depth = texelFetch(gb_linear_depth, pixel, 0).xy;
     imageStore(out_edges, pixel, pack_edge(depth.x, ng, mesh));
     T history = init_T();
@@ -157,10 +165,11 @@ void temporal(ivec2 pixel, ivec2 size) {
             length_sum += w * texelFetch(history_length_in, q, 0).x;
             weight_sum += w;
         }
+#if CATMULL_ROM
         T sharp;
-        if (u_catmull_rom && weight_sum >= 1e-3
-            && catmull_rom_history(corner, f, depth, ng, mesh, sharp))
+        if (weight_sum >= 1e-3 && catmull_rom_history(corner, f, depth, ng, mesh, sharp))
             history = scaleT(sharp, weight_sum);  // normalised again below
+#endif
 #if TEMPORAL_FALLBACK
         if (weight_sum < 1e-3) {  // no bilinear tap fits: search the 3x3 around it
             ivec2 nearest = ivec2(floor(previous));
@@ -190,7 +199,8 @@ void temporal(ivec2 pixel, ivec2 size) {
     if (weight_sum >= 1e-3) {
         float inverse = 1.0 / weight_sum;
         history = scaleT(history, inverse);
-        if (u_history_clamp > 0.0) {
+#if HISTORY_CLAMP
+        {
             float y = linear_luma(current);
             float yc = isnan(y) || isinf(y) ? 0.0 : y, nc = yc == y ? 1.0 : 0.0;
             float mean = (neighbour_linear + yc) / max(neighbours + nc, 1.0);
@@ -200,13 +210,14 @@ void temporal(ivec2 pixel, ivec2 size) {
                                         mean - u_history_clamp * sigma,
                                         mean + u_history_clamp * sigma);
         }
+#endif
+#if FIREFLY_CLAMP
         float history_luma = signal_luma(history, ng);
-        if (u_firefly_clamp > 0.0) {
-            float reference = max(history_luma, neighbour_sum / max(neighbours, 1.0));
-            current = clamp_signal_luma(current, l, 0.0, u_firefly_clamp * reference);
-            l = signal_luma(current, ng);
-            sample_moments = vec2(l, l * l);
-        }
+        float reference = max(history_luma, neighbour_sum / max(neighbours, 1.0));
+        current = clamp_signal_luma(current, l, 0.0, u_firefly_clamp * reference);
+        l = signal_luma(current, ng);
+        sample_moments = vec2(l, l * l);
+#endif
         history_length = min(length_sum * inverse + 1.0, MAX_HISTORY);
         float alpha_floor = u_alpha;
 #if ADAPTIVE_ALPHA
