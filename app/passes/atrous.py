@@ -5,14 +5,23 @@ from __future__ import annotations
 import moderngl
 
 from app.gl.shaders import ProgramCache
-from app.passes.base import FrameState, Pass, Resource, TexturePool, groups, set_uniforms
+from app.passes.base import (
+    WORKGROUP,
+    FrameState,
+    Pass,
+    Resource,
+    TexturePool,
+    groups,
+    set_uniforms,
+)
 from app.passes.signal import signal_defines, signal_inputs, signal_outputs, signal_uniforms
 from app.settings import RenderSettings
 from app.shared import enum_define
 
 # Steps whose taps reach at most this far (the kernel's radius x the spacing) stage them in
-# shared memory: the tile is the workgroup plus this on each side, 48 bytes a texel (12 KiB
-# with 8x8 groups); wider ones would stage more texels than their pixels read.
+# shared memory: the tile is the workgroup's 16x8 pixels (two per invocation) plus this on
+# each side, 48 bytes a texel (18 KiB at 4); wider ones would stage more texels than their
+# pixels read.
 MAX_TILED_HALO = 4
 KERNEL_RADIUS = {"5x5": 2, "3x3": 1}
 
@@ -36,12 +45,12 @@ class AtrousStep(Pass):
                         variance_target: Resource("r32f", "variance filtered with the signal")}
         self.ctx = ctx
         step = min(1 << iteration, settings.atrous_max_spacing)
+        self._paired = step * KERNEL_RADIUS[settings.atrous_kernel] <= MAX_TILED_HALO
         self.shader = programs.compute("atrous/atrous_step.comp",
                                        {**signal_defines(enc, prec, chroma=settings.chroma,
                                                          projection=settings.projection),
                                         **enum_define("ATROUS_KERNEL", settings.atrous_kernel),
-                                        "ATROUS_TILE": step if step * KERNEL_RADIUS[
-                                            settings.atrous_kernel] <= MAX_TILED_HALO else 0})
+                                        "ATROUS_TILE": step if self._paired else 0})
         self._uniforms = {"u_step": step,
                           "u_sigma_z": settings.sigma_z, "u_sigma_n": settings.sigma_n,
                           "u_sigma_l": settings.sigma_l}
@@ -49,6 +58,9 @@ class AtrousStep(Pass):
     def run(self, pool: TexturePool, frame: FrameState) -> None:
         set_uniforms(self.shader, self._uniforms)
         self.bind(pool)
-        self.shader.run(*groups(pool.size))
+        if self._paired:  # a tiled step's invocation filters two pixels (the shader's PAIR)
+            self.shader.run(-(-pool.size[0] // (2 * WORKGROUP)), -(-pool.size[1] // WORKGROUP))
+        else:
+            self.shader.run(*groups(pool.size))
         self.ctx.memory_barrier()
 

@@ -8,7 +8,8 @@
 // ATROUS_TILE > 0 (the step's spacing, small): the workgroup first stages its pixels and a
 // halo of RADIUS spacings in shared memory, each texel with its luma (the projection), so a
 // pixel's taps and 9 variances read that instead of textures, and each luma is computed
-// once instead of once per tap. 0: every tap reads the textures.
+// once instead of once per tap; each invocation filters two pixels a spacing apart, which
+// share most of their taps. 0: every tap reads the textures, one pixel per invocation.
 layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 #include "include/t_storage.glsl"
 #include "include/signal_io.glsl"
@@ -68,20 +69,27 @@ Tap read_tap(ivec2 q) {
 }
 
 #if ATROUS_TILE
+// Each invocation filters PAIR pixels a spacing apart in x: their taps overlap in all but
+// two columns, so a pair reads 30 taps from the tile instead of 50 (5x5; 12 instead of 18
+// for 3x3). The workgroup covers GROUP_W x WORKGROUP_SIZE pixels.
+const int PAIR = 2;
+const int GROUP_W = PAIR * WORKGROUP_SIZE;
 const int HALO = RADIUS * ATROUS_TILE;
-const int TILE = WORKGROUP_SIZE + 2 * HALO;
+const int TILE_W = GROUP_W + 2 * HALO, TILE_H = WORKGROUP_SIZE + 2 * HALO;
 // Three vec4 per texel: llvmpipe loads shared memory at a per-lane address lane by lane, at
 // a cost per load that hardly depends on its width, so fewer, wider arrays read faster.
-shared vec4 tile_v_I[TILE * TILE];
-shared vec4 tile_CoCg_luma_variance[TILE * TILE];
-shared vec4 tile_edge[TILE * TILE];
+shared vec4 tile_v_I[TILE_W * TILE_H];
+shared vec4 tile_CoCg_luma_variance[TILE_W * TILE_H];
+shared vec4 tile_edge[TILE_W * TILE_H];
+
+ivec2 tile_origin() { return ivec2(gl_WorkGroupID.xy) * ivec2(GROUP_W, WORKGROUP_SIZE) - HALO; }
 
 // The workgroup's pixels and their halo (texels outside the image are never read).
 void stage_tile(ivec2 size) {
-    ivec2 origin = ivec2(gl_WorkGroupID.xy) * WORKGROUP_SIZE - HALO;
-    for (int i = int(gl_LocalInvocationIndex); i < TILE * TILE;
+    ivec2 origin = tile_origin();
+    for (int i = int(gl_LocalInvocationIndex); i < TILE_W * TILE_H;
          i += WORKGROUP_SIZE * WORKGROUP_SIZE) {
-        ivec2 q = origin + ivec2(i % TILE, i / TILE);
+        ivec2 q = origin + ivec2(i % TILE_W, i / TILE_W);
         if (!inside(q, size)) continue;
         Tap tap = read_tap(q);
         tile_v_I[i] = tap.signal.v_I;
@@ -91,20 +99,31 @@ void stage_tile(ivec2 size) {
     barrier();
 }
 
+int tile_index(ivec2 q) {
+    ivec2 t = q - tile_origin();
+    return t.y * TILE_W + t.x;
+}
+
 Tap tap_at(ivec2 q) {
-    ivec2 t = q - ivec2(gl_WorkGroupID.xy) * WORKGROUP_SIZE + HALO;
-    int i = t.y * TILE + t.x;
+    int i = tile_index(q);
     vec4 c = tile_CoCg_luma_variance[i], e = tile_edge[i];
     return Tap(T(tile_v_I[i], c.xy), e.x, e.yzw, c.z, c.w);  // CoCg 0 without CoCg
 }
 
-float variance_at(ivec2 q) {
-    ivec2 t = q - ivec2(gl_WorkGroupID.xy) * WORKGROUP_SIZE + HALO;
-    return tile_CoCg_luma_variance[t.y * TILE + t.x].w;
+float variance_at(ivec2 q) { return tile_CoCg_luma_variance[tile_index(q)].w; }
+
+// The first of the invocation's pixels: within each run of 2 spacings of columns, the
+// first spacing's (ATROUS_TILE divides WORKGROUP_SIZE).
+ivec2 first_pixel() {
+    int x = int(gl_LocalInvocationID.x);
+    return ivec2(int(gl_WorkGroupID.x) * GROUP_W + x / ATROUS_TILE * 2 * ATROUS_TILE
+                 + x % ATROUS_TILE, gl_GlobalInvocationID.y);
 }
 #else
+const int PAIR = 1;
 Tap tap_at(ivec2 q) { return read_tap(q); }
 float variance_at(ivec2 q) { return texelFetch(in_variance, q, 0).x; }
+ivec2 first_pixel() { return ivec2(gl_GlobalInvocationID.xy); }
 #endif
 
 // 3x3 Gaussian of the variance: a steadier guide than one noisy value (SVGF 4.3).
@@ -122,46 +141,77 @@ float blurred_variance(ivec2 pixel, ivec2 size) {
     return sum / weight_sum;
 }
 
-void main() {
-    ivec2 pixel = ivec2(gl_GlobalInvocationID.xy);
-    ivec2 size = imageSize(out_v_I);
-#if ATROUS_TILE
-    stage_tile(size);  // before any invocation leaves: all of them reach its barrier
-#endif
-    if (any(greaterThanEqual(pixel, size))) return;
-    Tap p = tap_at(pixel);
-    T result = p.signal;
-    float variance = p.variance;
-    if (p.depth > 0.0) {
-        float depth_derivative = texelFetch(gb_linear_depth, pixel, 0).y;
-        float phi_luma = u_sigma_l * sqrt(max(blurred_variance(pixel, size), 0.0) + 1e-10);
-        float phi_depth = max(depth_derivative, 1e-8) * u_sigma_z * float(u_step);
-        T sum = init_T();
-        float weight_sum = 0.0, variance_sum = 0.0;
-        for (int dy = -RADIUS; dy <= RADIUS; ++dy)
-            for (int dx = -RADIUS; dx <= RADIUS; ++dx) {
-                ivec2 q = pixel + ivec2(dx, dy) * u_step;
-                if (!inside(q, size)) continue;
-                Tap tap = tap_at(q);
-                if (tap.depth <= 0.0) continue;
-                float kernel = KERNEL[abs(dx)] * KERNEL[abs(dy)];
-                float w = kernel;
-                if (dx != 0 || dy != 0)
-                    w *= edge_stopping_weight(p.depth, tap.depth,
-                                              phi_depth * length(vec2(dx, dy)), p.normal,
-                                              tap.normal, u_sigma_n, p.luma, tap.luma,
-                                              phi_luma);
-                accumulate_T(sum, tap.signal, w);
-                weight_sum += w;
-                variance_sum += w * w * tap.variance;
-            }
-        result = scaleT(sum, 1.0 / weight_sum);  // the centre's weight keeps this > 0
-        variance = variance_sum / (weight_sum * weight_sum);
-    }
-    T stored = storable_T(result);
+// A pixel's filter state: its centre, its stops' scales and its sums.
+struct Filter {
+    Tap p;
+    float phi_luma, phi_depth;
+    T sum;
+    float weight_sum, variance_sum;
+};
+
+Filter start_filter(ivec2 pixel, ivec2 size) {
+    Filter f;
+    bool valid = inside(pixel, size);  // one outside the image passes through, unstored
+    f.p = valid ? tap_at(pixel) : Tap(init_T(), -1.0, vec3(0.0), 0.0, 0.0);
+    float depth_derivative = valid ? texelFetch(gb_linear_depth, pixel, 0).y : 0.0;
+    float variance = valid ? blurred_variance(pixel, size) : 0.0;
+    f.phi_luma = u_sigma_l * sqrt(max(variance, 0.0) + 1e-10);
+    f.phi_depth = max(depth_derivative, 1e-8) * u_sigma_z * float(u_step);
+    f.sum = init_T();
+    f.weight_sum = f.variance_sum = 0.0;
+    return f;
+}
+
+// Tap (dx, dy) of the filter (|dx| <= RADIUS), a surface texel inside the image.
+void add_tap(inout Filter f, Tap tap, int dx, int dy) {
+    float w = KERNEL[abs(dx)] * KERNEL[abs(dy)];
+    if (dx != 0 || dy != 0)
+        w *= edge_stopping_weight(f.p.depth, tap.depth, f.phi_depth * length(vec2(dx, dy)),
+                                  f.p.normal, tap.normal, u_sigma_n, f.p.luma, tap.luma,
+                                  f.phi_luma);
+    accumulate_T(f.sum, tap.signal, w);
+    f.weight_sum += w;
+    f.variance_sum += w * w * tap.variance;
+}
+
+void store_filter(Filter f, ivec2 pixel, ivec2 size) {
+    if (!inside(pixel, size)) return;
+    bool surface = f.p.depth > 0.0;  // then the centre's weight keeps weight_sum > 0
+    T stored = storable_T(surface ? scaleT(f.sum, 1.0 / f.weight_sum) : f.p.signal);
+    float variance = surface ? f.variance_sum / (f.weight_sum * f.weight_sum)
+                             : f.p.variance;
     imageStore(out_v_I, pixel, stored.v_I);
 #if SIGNAL_HAS_COCG
     imageStore(out_CoCg, pixel, vec4(stored.CoCg, 0.0, 0.0));
 #endif
     imageStore(out_variance, pixel, vec4(variance));
+}
+
+void main() {
+    ivec2 size = imageSize(out_v_I);
+#if ATROUS_TILE
+    stage_tile(size);  // before any invocation leaves: all of them reach its barrier
+#endif
+    ivec2 pixel = first_pixel();
+    Filter a = start_filter(pixel, size);
+#if ATROUS_TILE
+    ivec2 second = pixel + ivec2(u_step, 0);
+    Filter b = start_filter(second, size);
+#endif
+    // Column c of the taps is tap c of the first pixel and c - 1 of the second.
+    for (int dy = -RADIUS; dy <= RADIUS; ++dy)
+        for (int c = -RADIUS; c <= RADIUS + PAIR - 1; ++c) {
+            ivec2 q = pixel + ivec2(c, dy) * u_step;
+            if (!inside(q, size)) continue;
+            Tap tap = tap_at(q);
+            if (tap.depth <= 0.0) continue;
+            if (c <= RADIUS) add_tap(a, tap, c, dy);
+#if ATROUS_TILE
+            if (c > -RADIUS) add_tap(b, tap, c - 1, dy);
+#endif
+        }
+    store_filter(a, pixel, size);
+#if ATROUS_TILE
+    store_filter(b, second, size);
+#endif
 }

@@ -41,7 +41,8 @@ def _signal(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
 @pytest.mark.parametrize(("encoding", "projection", "step", "kernel"),
                          [("t", "document", 1, "5x5"), ("t", "hemisphere", 2, "5x5"),
                           ("sh", "document", 4, "5x5"), ("t", "hemisphere_ring", 1, "3x3"),
-                          ("t", "document", 2, "3x3"), ("sh", "document", 8, "3x3")])
+                          ("t", "document", 2, "3x3"), ("t", "document", 4, "3x3"),
+                          ("sh", "document", 8, "3x3")])
 def test_atrous_step_matches_numpy(ctx, encoding: str, projection: str, step: int,
                                    kernel: str) -> None:
     """Both kernels, tiled (taps within 4 pixels: shared memory) and not."""
