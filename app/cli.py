@@ -44,6 +44,8 @@ from app.settings import (  # noqa: E402
 )
 
 if TYPE_CHECKING:
+    from tqdm import tqdm
+
     from app.renderer import Renderer
     from app.scene import Scene
 
@@ -294,9 +296,25 @@ def _check_conflicts(args: argparse.Namespace) -> None:
                          "frames instead of denoising them)")
 
 
-def command_render(args: argparse.Namespace) -> int:
+class _Silent:
+    """--quiet's progress bar: nothing shown, and tqdm (about 15 ms) never imported."""
+
+    def update(self, n: int) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def _progress(frames: int, quiet: bool) -> _Silent | tqdm:
+    if quiet:
+        return _Silent()
     from tqdm import tqdm
 
+    return tqdm(total=frames, desc="frames", unit="frame", file=sys.stderr)
+
+
+def command_render(args: argparse.Namespace) -> int:
     from app.gl.context import create_context, describe
     from app.output import new_render_id
     from app.renderer import DEFAULT_MAX_MEMORY, Renderer
@@ -333,8 +351,7 @@ def command_render(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(f"{describe(ctx)}; exposure {renderer.exposure:.4g}", file=sys.stderr)
         start = wallclock.perf_counter()
-        progress = tqdm(total=settings.frames, desc="frames", unit="frame", disable=args.quiet,
-                        file=sys.stderr)
+        progress = _progress(settings.frames, args.quiet)
 
         def frame_done(index: int) -> None:
             _run.frames = index + 1

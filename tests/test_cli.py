@@ -107,6 +107,16 @@ def test_console_script_bad_scene_has_no_traceback(tmp_path) -> None:
     assert not (tmp_path / "x.exr").exists()
 
 
+def test_quiet_render_does_not_import_the_progress_bar(tmp_path) -> None:
+    """Start-up (issue 15, first_pixel_s): --quiet shows no progress, so tqdm stays out."""
+    code = ("import sys; from app.cli import main; "
+            f"code = main(['render', {str(SCENE_DIR / 'cornell.toml')!r}, '--size', '8x8', "
+            f"'--quiet', '-o', {str(tmp_path / 'x.exr')!r}]); "
+            "print(code, 'tqdm' in sys.modules)")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.stdout.split() == ["0", "False"], result.stderr
+
+
 def test_svgf_layers_and_sequence(ctx, tmp_path) -> None:
     out = tmp_path / "anim.exr"
     sequence = tmp_path / "seq"
