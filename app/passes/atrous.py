@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import moderngl
 
 from app.gl.shaders import ProgramCache
@@ -26,7 +28,16 @@ MAX_TILED_HALO = 4
 KERNEL_RADIUS = {"5x5": 2, "3x3": 1}
 
 
+def normal_squarings(sigma_n: float) -> int:
+    """k where sigma_n is 2^k exactly (1 <= k <= 10): the shader's pow(n, sigma_n) is then k
+    squarings (include/edge_stopping.glsl); 0 otherwise."""
+    k = math.frexp(sigma_n)[1] - 1
+    return k if 1 <= k <= 10 and sigma_n == 2.0 ** k else 0
+
+
 class AtrousStep(Pass):
+    compiled_out = {"u_sigma_n": "NORMAL_SQUARINGS > 0"}
+
     def __init__(self, ctx: moderngl.Context, programs: ProgramCache, settings: RenderSettings,
                  iteration: int, source: str, target: str, variance_source: str,
                  variance_target: str) -> None:
@@ -50,13 +61,14 @@ class AtrousStep(Pass):
                                        {**signal_defines(enc, prec, chroma=settings.chroma,
                                                          projection=settings.projection),
                                         **enum_define("ATROUS_KERNEL", settings.atrous_kernel),
+                                        "NORMAL_SQUARINGS": normal_squarings(settings.sigma_n),
                                         "ATROUS_TILE": step if self._paired else 0})
         self._uniforms = {"u_step": step,
                           "u_sigma_z": settings.sigma_z, "u_sigma_n": settings.sigma_n,
                           "u_sigma_l": settings.sigma_l}
 
     def run(self, pool: TexturePool, frame: FrameState) -> None:
-        set_uniforms(self.shader, self._uniforms)
+        set_uniforms(self.shader, self._uniforms, self.compiled_out)
         self.bind(pool)
         if self._paired:  # a tiled step's invocation filters two pixels (the shader's PAIR)
             self.shader.run(-(-pool.size[0] // (2 * WORKGROUP)), -(-pool.size[1] // WORKGROUP))

@@ -11,7 +11,15 @@ float edge_stopping_weight(float depth_p, float depth_q, float phi_depth,
     const float LOG2_E = 1.4426950408889634;
     float w_depth = phi_depth > 0.0 ? abs(depth_p - depth_q) / phi_depth : 0.0;
     float w_luma = abs(luma_p - luma_q) / phi_luma;
+#if defined(NORMAL_SQUARINGS) && NORMAL_SQUARINGS > 0
+    // sigma_n = 2^NORMAL_SQUARINGS exactly (app/passes/atrous.py): pow(n, sigma_n) as that
+    // many squarings, cheaper than llvmpipe's log2 (8% of a 5x5 a-trous step at 128).
+    float w_normal = clamp(dot(normal_p, normal_q), 0.0, 1.0);
+    for (int i = 0; i < NORMAL_SQUARINGS; ++i) w_normal *= w_normal;
+    return w_normal * exp2(-(max(w_luma, 0.0) + max(w_depth, 0.0)) * LOG2_E);
+#else
     float log2_normal = sigma_n > 0.0
         ? sigma_n * log2(clamp(dot(normal_p, normal_q), 0.0, 1.0)) : 0.0;
     return exp2(log2_normal - (max(w_luma, 0.0) + max(w_depth, 0.0)) * LOG2_E);
+#endif
 }

@@ -9,7 +9,7 @@ import pytest
 
 from app import tmath
 from app.gl.shaders import ProgramCache
-from app.passes.atrous import AtrousStep
+from app.passes.atrous import AtrousStep, normal_squarings
 from app.passes.variance import VariancePass
 from app.settings import RenderSettings
 from tests import reference
@@ -38,20 +38,22 @@ def _signal(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate([v, Y[..., None]], -1), rng.uniform(-0.3, 0.3, (h, w, 2))
 
 
-@pytest.mark.parametrize(("encoding", "projection", "step", "kernel"),
-                         [("t", "document", 1, "5x5"), ("t", "hemisphere", 2, "5x5"),
-                          ("sh", "document", 4, "5x5"), ("t", "hemisphere_ring", 1, "3x3"),
-                          ("t", "document", 2, "3x3"), ("t", "document", 4, "3x3"),
-                          ("sh", "document", 8, "3x3")])
+@pytest.mark.parametrize(("encoding", "projection", "step", "kernel", "sigma_n"),
+                         [("t", "document", 1, "5x5", 128.0), ("t", "hemisphere", 2, "5x5", 100.0),
+                          ("sh", "document", 4, "5x5", 128.0),
+                          ("t", "hemisphere_ring", 1, "3x3", 128.0),
+                          ("t", "document", 2, "3x3", 128.0), ("t", "document", 4, "3x3", 100.0),
+                          ("sh", "document", 8, "3x3", 128.0)])
 def test_atrous_step_matches_numpy(ctx, encoding: str, projection: str, step: int,
-                                   kernel: str) -> None:
-    """Both kernels, tiled (taps within 4 pixels: shared memory) and not."""
+                                   kernel: str, sigma_n: float) -> None:
+    """Both kernels, tiled (taps within 4 pixels: shared memory) and not; sigma_n a power of
+    two (the normal weight by squarings) and not (pow)."""
     rng = np.random.default_rng(step)
     gbuffer = _gbuffer(rng)
     v_I, CoCg = _signal(rng)
     variance = rng.uniform(0.0, 0.5, SIZE[::-1])
     s = dataclasses.replace(RenderSettings(), precision="fp32", encoding=encoding,
-                            projection=projection, sigma_z=1.0, sigma_n=128.0, sigma_l=4.0,
+                            projection=projection, sigma_z=1.0, sigma_n=sigma_n, sigma_l=4.0,
                             atrous_max_spacing=128, atrous_kernel=kernel)  # SVGF's 2^i spacing
     iteration = step.bit_length() - 1
     atrous = AtrousStep(ctx, ProgramCache(ctx), s, iteration, "in", "out", "var_in", "var_out")
@@ -63,11 +65,11 @@ def test_atrous_step_matches_numpy(ctx, encoding: str, projection: str, step: in
                                "linear_depth": gbuffer["linear_depth"],
                                "edges": reference.pack_edges(gbuffer)})
     ref_v, ref_c, ref_var = reference.atrous_step(v_I, CoCg, variance, gbuffer, step, 1.0,
-                                                  128.0, 4.0, encoding, projection,
+                                                  sigma_n, 4.0, encoding, projection,
                                                   kernel=kernel)
-    # llvmpipe's pow() goes through approximate exp2/log2, and sigma_n = 128 amplifies that
-    # error 128x in the normal weight: 2e-3 absolute on values of order 1 (with sigma_n = 1
-    # the match is 3e-6).
+    # llvmpipe's pow() goes through approximate exp2/log2, and sigma_n = 100 amplifies that
+    # error 100x in the normal weight: 2e-3 absolute on values of order 1 (with sigma_n = 1
+    # the match is 3e-6); exp2 is approximate too.
     np.testing.assert_allclose(harness.read(pool, "out.v_I"), ref_v, rtol=1e-3, atol=2e-3)
     np.testing.assert_allclose(harness.read(pool, "out.CoCg"), ref_c, rtol=1e-3, atol=2e-3)
     np.testing.assert_allclose(harness.read(pool, "var_out")[..., 0], ref_var, rtol=1e-3,
@@ -76,6 +78,11 @@ def test_atrous_step_matches_numpy(ctx, encoding: str, projection: str, step: in
     out = harness.read(pool, "out.v_I")
     assert (np.linalg.norm(out[..., :3], axis=-1) <= out[..., 3] * (1 + 1e-5)).all()
     pool.release()
+
+
+def test_normal_squarings_only_for_exact_powers_of_two() -> None:
+    assert [normal_squarings(s) for s in (128.0, 2.0, 1024.0)] == [7, 1, 10]
+    assert [normal_squarings(s) for s in (0.0, 1.0, 100.0, 128.5, 2048.0)] == [0] * 5
 
 
 def test_max_spacing_caps_the_step(ctx) -> None:

@@ -124,7 +124,7 @@ REACHES = {
     "alpha_moments": (0.5, {("temporal", "u_alpha_moments")}),
     "alpha_motion": (0.5, {("temporal", "u_alpha_motion"), ("variance", "u_alpha_motion")}),
     "sigma_z": (2.0, {("variance", "u_sigma_z"), ("atrous", "u_sigma_z")}),
-    "sigma_n": (64.0, {("variance", "u_sigma_n"), ("atrous", "u_sigma_n")}),
+    "sigma_n": (64.0, {("variance", "u_sigma_n"), ("atrous", "NORMAL_SQUARINGS")}),
     "sigma_l": (8.0, {("atrous", "u_sigma_l")}),
     "atrous_max_spacing": (16, {("atrous", "u_step")}),
     "atrous_kernel": ("3x3", {("atrous", "ATROUS_KERNEL")}),
