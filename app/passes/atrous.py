@@ -56,7 +56,9 @@ class AtrousStep(Pass):
                         variance_target: Resource("r32f", "variance filtered with the signal")}
         self.ctx = ctx
         step = min(1 << iteration, settings.atrous_max_spacing)
-        self._paired = step * KERNEL_RADIUS[settings.atrous_kernel] <= MAX_TILED_HALO
+        # (and whose spacing divides the workgroup: the shader's pixel pairs tile it)
+        self._paired = (step * KERNEL_RADIUS[settings.atrous_kernel] <= MAX_TILED_HALO
+                        and WORKGROUP % step == 0)
         self.shader = programs.compute("atrous/atrous_step.comp",
                                        {**signal_defines(enc, prec, chroma=settings.chroma,
                                                          projection=settings.projection),

@@ -43,19 +43,20 @@ def _signal(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
                           ("sh", "document", 4, "5x5", 128.0),
                           ("t", "hemisphere_ring", 1, "3x3", 128.0),
                           ("t", "document", 2, "3x3", 128.0), ("t", "document", 4, "3x3", 100.0),
-                          ("sh", "document", 8, "3x3", 128.0)])
+                          ("t", "document", 3, "3x3", 128.0), ("sh", "document", 8, "3x3", 128.0)])
 def test_atrous_step_matches_numpy(ctx, encoding: str, projection: str, step: int,
                                    kernel: str, sigma_n: float) -> None:
-    """Both kernels, tiled (taps within 4 pixels: shared memory) and not; sigma_n a power of
-    two (the normal weight by squarings) and not (pow)."""
+    """Both kernels, tiled (taps within 4 pixels and a spacing dividing the workgroup:
+    shared memory) and not; sigma_n a power of two (the normal weight by squarings) and not
+    (pow)."""
     rng = np.random.default_rng(step)
     gbuffer = _gbuffer(rng)
     v_I, CoCg = _signal(rng)
     variance = rng.uniform(0.0, 0.5, SIZE[::-1])
     s = dataclasses.replace(RenderSettings(), precision="fp32", encoding=encoding,
                             projection=projection, sigma_z=1.0, sigma_n=sigma_n, sigma_l=4.0,
-                            atrous_max_spacing=128, atrous_kernel=kernel)  # SVGF's 2^i spacing
-    iteration = step.bit_length() - 1
+                            atrous_max_spacing=step, atrous_kernel=kernel)
+    iteration = step.bit_length()  # min(2^iteration, step) = step
     atrous = AtrousStep(ctx, ProgramCache(ctx), s, iteration, "in", "out", "var_in", "var_out")
     pool = harness.allocate(ctx, SIZE, atrous)
     # The taps' depth, normal and mesh come packed (the temporal pass's edges); the centre's
