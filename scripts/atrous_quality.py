@@ -9,7 +9,8 @@ variant is a list of NAME=VALUE settings changes; the defaults are always the fi
         [--out docs/bench] [--scenes cornell sponza ...]
         --variant atrous_kernel=3x3 --variant atrous_iterations=4,atrous_kernel=3x3 ...
 
-Writes atrous_quality.json (one row per scene and variant) to --out and prints the table:
+Writes atrous_quality.json (one row per scene and variant) to --out, caches the truths in
+out/atrous_quality, and prints the table:
 each variant's relMSE and its ratio to the defaults' on the same truth.
 """
 
@@ -27,6 +28,8 @@ from app.paths import SHIPPED_SCENES, shipped_scene
 from app.reference import reference
 from app.scene import load_scene
 from scripts.svgf_after import setting_changes
+
+CACHE = Path("out/atrous_quality")  # the ground truths (git-ignored)
 
 
 def variant_config(scene, changes: dict) -> tuple:
@@ -55,7 +58,7 @@ def main() -> None:
         flicker_times = ([(DEFAULTS["frames"] - FLICKER_FRAMES + i) / scene.settings.fps
                           for i in range(FLICKER_FRAMES)] if scene.animated else [])
         time = (DEFAULTS["frames"] - 1) / scene.settings.fps if scene.animated else 0.0
-        truth = reference(ctx, scene, size, args.spp, time, args.out / "cache", flicker_times)
+        truth = reference(ctx, scene, size, args.spp, time, CACHE, flicker_times)
         base = None
         for changes in variants:
             changed, config = variant_config(scene, changes)
