@@ -2,21 +2,43 @@
 
 from __future__ import annotations
 
+import math
+
 import moderngl
 
 from app.gl.shaders import ProgramCache
-from app.passes.base import FrameState, Pass, Resource, TexturePool, groups, set_uniforms
+from app.passes.base import (
+    WORKGROUP,
+    FrameState,
+    Pass,
+    Resource,
+    TexturePool,
+    groups,
+    set_uniforms,
+)
 from app.passes.signal import signal_defines, signal_inputs, signal_outputs, signal_uniforms
 from app.passes.temporal import SCALAR_FORMAT
 from app.settings import RenderSettings
+from app.shared import enum_define
 
-# Steps of at most this spacing stage their taps in shared memory: the tile is the workgroup
-# plus 2 spacings on each side, 48 bytes a texel (16 KiB at spacing 2 with 8x8 groups); wider
-# ones would stage more texels than their pixels read.
-MAX_TILED_STEP = 2
+# Steps whose taps reach at most this far (the kernel's radius x the spacing) stage them in
+# shared memory: the tile is the workgroup's 16x8 pixels (two per invocation) plus this on
+# each side, 48 bytes a texel (18 KiB at 4); wider ones would stage more texels than their
+# pixels read.
+MAX_TILED_HALO = 4
+KERNEL_RADIUS = {"5x5": 2, "3x3": 1}
+
+
+def normal_squarings(sigma_n: float) -> int:
+    """k where sigma_n is 2^k exactly (1 <= k <= 10): the shader's pow(n, sigma_n) is then k
+    squarings (include/edge_stopping.glsl); 0 otherwise."""
+    k = math.frexp(sigma_n)[1] - 1
+    return k if 1 <= k <= 10 and sigma_n == 2.0 ** k else 0
 
 
 class AtrousStep(Pass):
+    compiled_out = {"u_sigma_n": "NORMAL_SQUARINGS > 0"}
+
     def __init__(self, ctx: moderngl.Context, programs: ProgramCache, settings: RenderSettings,
                  iteration: int, source: str, target: str, variance_source: str,
                  variance_target: str) -> None:
@@ -38,17 +60,25 @@ class AtrousStep(Pass):
                                                   "pass's")}
         self.ctx = ctx
         step = min(1 << iteration, settings.atrous_max_spacing)
+        # (and whose spacing divides the workgroup: the shader's pixel pairs tile it)
+        self._paired = (step * KERNEL_RADIUS[settings.atrous_kernel] <= MAX_TILED_HALO
+                        and WORKGROUP % step == 0)
         self.shader = programs.compute("atrous/atrous_step.comp",
                                        {**signal_defines(enc, prec, chroma=settings.chroma,
                                                          projection=settings.projection),
-                                        "ATROUS_TILE": step if step <= MAX_TILED_STEP else 0})
+                                        **enum_define("ATROUS_KERNEL", settings.atrous_kernel),
+                                        "NORMAL_SQUARINGS": normal_squarings(settings.sigma_n),
+                                        "ATROUS_TILE": step if self._paired else 0})
         self._uniforms = {"u_step": step,
                           "u_sigma_z": settings.sigma_z, "u_sigma_n": settings.sigma_n,
                           "u_sigma_l": settings.sigma_l}
 
     def run(self, pool: TexturePool, frame: FrameState) -> None:
-        set_uniforms(self.shader, self._uniforms)
+        set_uniforms(self.shader, self._uniforms, self.compiled_out)
         self.bind(pool)
-        self.shader.run(*groups(pool.size))
+        if self._paired:  # a tiled step's invocation filters two pixels (the shader's PAIR)
+            self.shader.run(-(-pool.size[0] // (2 * WORKGROUP)), -(-pool.size[1] // WORKGROUP))
+        else:
+            self.shader.run(*groups(pool.size))
         self.ctx.memory_barrier()
 
