@@ -168,6 +168,8 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
     )
     stochastic = direct_sources
     gradients = asvgf_gradients(settings, accumulate) and direct_sources
+    # the primary hit's hemisphere strategy; without hemisphere rays there is none
+    sampling = settings.sampling if hemisphere and direct_sources else "cosine"
     lighting_defines = {
         "NUM_QUAD_LIGHTS": n_quads,
         "NUM_AREA_LIGHTS": n_quads + n_spheres,
@@ -181,9 +183,9 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
         "ALPHA_MASK": int(alpha_masks),
         "HEMISPHERE_RAYS": int(hemisphere and direct_sources),
         "SPP": settings.spp,
-        # the primary hit's hemisphere strategy; without hemisphere rays there is none
-        **enum_define("SAMPLING", settings.sampling if hemisphere and direct_sources
-                      else "cosine"),
+        **enum_define("SAMPLING", sampling),
+        # --sampling-guide all: the guide holds next-event estimation's samples too
+        "GUIDE_NEE": int(sampling == "guided" and settings.sampling_guide == "all"),
         # the gradient samples' luma is the temporal pass's (signal_luma): it projects
         **signal_defines(settings.encoding, settings.precision, chroma=settings.chroma,
                          projection=settings.projection if gradients else None),

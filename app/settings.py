@@ -92,6 +92,12 @@ class RenderSettings:
                              "fitted to the last frames' hemisphere samples (a T of "
                              "them) and at least half cosine (ALGORITHM.md section 6); "
                              "deeper bounces stay cosine", choices=SAMPLINGS)
+    sampling_guide: str = _setting("hemisphere", "what --sampling guided's lobe is fitted "
+                                   "to: hemisphere, the hemisphere rays' samples alone "
+                                   "(the sun, area lights and environment sampled by "
+                                   "next-event estimation left out), or all, every sample "
+                                   "of the pixel's T (ALGORITHM.md section 6)",
+                                   choices=("hemisphere", "all"))
     precision: str = _setting("fp16", "T storage precision; fp16 is the document's "
                               "mediump layout", choices=PRECISIONS)
     encoding: str = _setting("t", "lighting signal: t (the document's), sh (SH L1) or rgb",

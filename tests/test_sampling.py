@@ -22,6 +22,7 @@ from app.scene import load_scene
 from app.shared import ASVGF_ALPHA_MIN, LUMA, SAMPLING_KAPPA_MAX, SAMPLINGS
 from tests.helpers import write_scene
 from tests.passes.test_gradient import SWITCH_OFF
+from tests.passes.test_lighting import TEST_SCENES
 
 NG = np.array([0.0, 0.0, 1.0])
 
@@ -187,15 +188,21 @@ UNBIASED_SCENES = ("cornell", "animated", "sponza")  # area light + 2 bounces; s
 UNBIASED = {"width": 32, "height": 32, "spp": 2, "precision": "fp32"}
 # Frames of the per-pixel test (rgb) and of the converged image's mean (t).
 PIXEL_FRAMES, MEAN_FRAMES = 512, 128
-SEEDS = dict(zip(SAMPLINGS, (1, 2, 3), strict=True))  # independent renders
+# Every strategy, and guided with the guide of all of T's samples (--sampling-guide all):
+# (sampling, sampling_guide) -> its seed (independent renders).
+VARIANTS = {**{(which, "hemisphere"): seed for seed, which in enumerate(SAMPLINGS, 1)},
+            ("guided", "all"): len(SAMPLINGS) + 1}
+COSINE = ("cosine", "hemisphere")
 
 
-def _accumulate(ctx, scene, which: str, encoding: str, frames_count: int
+def _accumulate(ctx, scene, variant: tuple[str, str], encoding: str, frames_count: int
                 ) -> tuple[np.ndarray, dict]:
     """Each frame's noisy signal (frames, H, W, 4), physical units, and the converged
     layers of --accumulate (pixel centres)."""
+    which, guide = variant
     settings = dataclasses.replace(scene.settings, **UNBIASED, sampling=which,
-                                   encoding=encoding, seed=SEEDS[which], frames=frames_count)
+                                   sampling_guide=guide, encoding=encoding,
+                                   seed=VARIANTS[variant], frames=frames_count)
     renderer = Renderer(ctx, scene, settings, accumulate=True, jitter=False)
     frames: list[np.ndarray] = []
     try:
@@ -219,13 +226,15 @@ def test_every_sampling_converges_to_cosines_image(ctx, name) -> None:
     heavy tail of sunlit bounce samples, which makes the z's tails heavier than normal
     while the frames are few."""
     scene = load_scene(SCENE_DIR / f"{name}.toml")
-    runs = {which: _accumulate(ctx, scene, which, "rgb", PIXEL_FRAMES) for which in SAMPLINGS}
-    surface = runs["cosine"][1]["mesh_id"][..., 0] >= 0
-    luma = {which: frames[..., :3][:, surface] @ np.asarray(LUMA)
-            for which, (frames, _) in runs.items()}
-    n = len(luma["cosine"])
-    for which in SAMPLINGS[1:]:
-        a, b = luma[which], luma["cosine"]
+    runs = {variant: _accumulate(ctx, scene, variant, "rgb", PIXEL_FRAMES)
+            for variant in VARIANTS}
+    surface = runs[COSINE][1]["mesh_id"][..., 0] >= 0
+    luma = {variant: frames[..., :3][:, surface] @ np.asarray(LUMA)
+            for variant, (frames, _) in runs.items()}
+    n = len(luma[COSINE])
+    others = [variant for variant in VARIANTS if variant != COSINE]
+    for which in others:
+        a, b = luma[which], luma[COSINE]
         error = np.sqrt(a.var(0, ddof=1) / n + b.var(0, ddof=1) / n)
         assert (error > 0).mean() > 0.9, which  # lit pixels
         z = (a.mean(0) - b.mean(0))[error > 0] / error[error > 0]
@@ -233,10 +242,38 @@ def test_every_sampling_converges_to_cosines_image(ctx, name) -> None:
         alpha = 1 - (1 - 0.01) ** (1 / z.size)
         limit = NormalDist().inv_cdf(1 - alpha / 2)
         assert np.abs(z).max() < limit, (which, np.abs(z).max(), limit)
-    means = {which: _accumulate(ctx, scene, which, "t", MEAN_FRAMES)[1]["irradiance"][
-        surface].mean() for which in SAMPLINGS}
-    for which in SAMPLINGS[1:]:
-        assert means[which] == pytest.approx(means["cosine"], rel=5e-3), which
+    means = {variant: _accumulate(ctx, scene, variant, "t", MEAN_FRAMES)[1]["irradiance"][
+        surface].mean() for variant in VARIANTS}
+    for which in others:
+        assert means[which] == pytest.approx(means[COSINE], rel=5e-3), which
+
+
+@pytest.mark.parametrize("guide", ("hemisphere", "all"))
+def test_the_guide_holds_next_event_estimation_only_with_sampling_guide_all(
+        ctx, guide) -> None:
+    """A plane under a constant sky and a sun 53 degrees from its normal: the hemisphere
+    rays see the sky alone, so the guide of their samples has the mean of a cosine lobe,
+    Y = pi L and v = (2/3) Y along the normal; with --sampling-guide all the sun's
+    next-event samples join it, adding E cos to Y and E cos along the sun (the shadow ray
+    always reaches it)."""
+    scene = load_scene(TEST_SCENES / "sunlit_plane.toml")
+    settings = dataclasses.replace(scene.settings, sampling_guide=guide, spp=4)
+    renderer = Renderer(ctx, scene, settings)
+    try:
+        assert renderer.plan.lighting_defines["GUIDE_NEE"] == (guide == "all")
+        renderer.run(32)
+        mean = renderer.read("sampling_guide")[renderer.read("position")[..., 3] > 0]
+        exposure = renderer.exposure
+    finally:
+        renderer.release()
+    sky = math.pi * 0.2 * exposure
+    sun_direction = np.array([0.8, 0.6, 0.0])
+    sun_cos = sun_direction[1]
+    wanted = np.array([0.0, 2.0 / 3.0 * sky, 0.0, sky])
+    if guide == "all":
+        wanted += 5.0 * sun_cos * exposure * np.array([*sun_direction, 1.0])
+    # 32 frames x 4 samples per pixel, averaged over the pixels
+    np.testing.assert_allclose(mean.mean(axis=0), wanted, atol=0.02 * wanted[3])
 
 
 def test_guided_keeps_asvgf_gradients_exact_where_nothing_changed(ctx, tmp_path) -> None:

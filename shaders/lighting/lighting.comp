@@ -42,10 +42,11 @@ uniform sampler2D gb_motion;
 #if SAMPLING == SAMPLING_GUIDED
 // The guide (app/passes/lighting.py): per pixel, a running mean over at most
 // SAMPLING_GUIDE_FRAMES frames of its primary hemisphere samples' (y dir, y) with y =
-// luma(L cos / pdf) (next-event estimation left out: its lights are sampled already), of
-// y^2, and where it was taken. Last frame's, reprojected, guides this frame's samples.
+// luma(L cos / pdf) (next-event estimation's left out unless GUIDE_NEE: its lights are
+// sampled already), of each sample index's |y dir|^2, and where it was taken. Last frame's,
+// reprojected, guides this frame's samples.
 uniform sampler2D guide_history;          // (v, Y) of the mean, pre-exposed
-uniform sampler2D guide_moment_history;   // mean y^2
+uniform sampler2D guide_moment_history;   // mean |y dir|^2
 uniform sampler2D guide_surface_history;  // (position, frames in the mean; 0: none)
 layout(rgba32f) writeonly uniform image2D out_guide;
 layout(r32f) writeonly uniform image2D out_guide_moment;
@@ -302,9 +303,16 @@ void store_partial(ivec2 pixel, T accum) {
 }
 #endif
 
-// This dispatch's u_sample_count samples at `origin`, added to accum, the hemisphere
-// samples' (y dir, y) and y^2 summed in `hemisphere` and `squares` (the guide's input);
-// false when the loop budget ended the loop early.
+// A sample's share of the guide: (y dir, y) with y = luma(L cos / pdf), the irradiance's
+// integrand, bounded (at most pi L / (1 - lobe)) where T's L / pdf is not (ALGORITHM.md 6).
+void guide_add(inout vec4 share, vec3 value, vec3 dir, vec3 ng) {
+    float y = dot(LUMA_WEIGHTS, value) * dot(dir, ng) * u_exposure;
+    if (!isnan(y) && !isinf(y)) share += vec4(dir * y, y);
+}
+
+// This dispatch's u_sample_count samples at `origin`, added to accum, the guide's share of
+// each sample index (guide_add) summed in `hemisphere` and its squared length |y dir|^2 in
+// `squares` (the guide's input); false when the loop budget ended the loop early.
 bool shade(inout T accum, vec3 origin, vec3 ng, Rng rng, Guide guide, inout vec4 hemisphere,
            inout float squares) {
         // One iteration more than the samples, which only notes that the loop got there:
@@ -316,17 +324,28 @@ bool shade(inout T accum, vec3 origin, vec3 ng, Rng rng, Guide guide, inout vec4
                 break;
             }
             vec3 dir, value;
+            // This sample index's share of the guide, (y dir, y): its hemisphere ray's, and
+            // with GUIDE_NEE (--sampling-guide all) its next-event estimation's too, so that
+            // the guide follows last frame's whole T (ALGORITHM.md section 6).
+            vec4 share = vec4(0.0);
 #if NUM_AREA_LIGHTS > 0
-            if (area_light_sample(origin, ng, rng, dir, value)) add_sample(accum, value, dir);
+            if (area_light_sample(origin, ng, rng, dir, value)) {
+                add_sample(accum, value, dir);
+                if (GUIDE_NEE != 0) guide_add(share, value, dir, ng);
+            }
 #endif
 #if HAS_SUN
-            if (sun_sample(origin, ng, rng, dir, value)) add_sample(accum, value, dir);
+            if (sun_sample(origin, ng, rng, dir, value)) {
+                add_sample(accum, value, dir);
+                if (GUIDE_NEE != 0) guide_add(share, value, dir, ng);
+            }
 #endif
 #if ENVIRONMENT_NEE
             float pdf;
             if (environment_sample(origin, ng, rng, dir, value, pdf)) {
-                add_sample(accum, value * (mis_weight(pdf, primary_hemisphere_pdf(dir, ng, guide))
-                                           / pdf), dir);
+                value *= mis_weight(pdf, primary_hemisphere_pdf(dir, ng, guide)) / pdf;
+                add_sample(accum, value, dir);
+                if (GUIDE_NEE != 0) guide_add(share, value, dir, ng);
             }
 #endif
 #if HEMISPHERE_RAYS
@@ -340,15 +359,11 @@ bool shade(inout T accum, vec3 origin, vec3 ng, Rng rng, Guide guide, inout vec4
                 float pdf_dir = primary_hemisphere_pdf(dir, ng, guide);
                 value = incident_radiance(origin, dir, pdf_dir, rng) * (1.0 / pdf_dir);
                 add_sample(accum, value, dir);
-                // The guide's weight: luma(L cos / pdf), the irradiance's integrand, bounded
-                // (at most pi L / (1 - lobe)) where T's L / pdf is not (ALGORITHM.md 6).
-                float y = dot(LUMA_WEIGHTS, value) * dot(dir, ng) * u_exposure;
-                if (!isnan(y) && !isinf(y)) {
-                    hemisphere += vec4(dir * y, y);
-                    squares += y * y;
-                }
+                guide_add(share, value, dir, ng);
             }
 #endif
+            hemisphere += share;
+            squares += dot(share.xyz, share.xyz);
         }
         return completed;
 }

@@ -105,6 +105,7 @@ _PROJECTING_PASSES = ("temporal", "variance", "atrous", "resolve")
 REACHES = {
     "spp": (2, {("lighting", "SPP")}),
     "sampling": ("guided", {("lighting", "SAMPLING")}),
+    "sampling_guide": ("all", {("lighting", "GUIDE_NEE")}),
     "bounces": (0, {("lighting", "BOUNCES")}),
     "seed": (9, {("lighting", "u_seed")}),
     "exposure": (1e-3, {("lighting", "u_exposure"), ("resolve", "u_inverse_exposure")}),
@@ -132,7 +133,8 @@ REACHES = {
     "environment_sampling": ("hemisphere", {("lighting", "ENVIRONMENT_NEE")}),
 }
 # Settings that act only on a scene with what they are for (the rest: normalmap.toml).
-REACH_SCENES = {"environment_sampling": TEST_SCENES / "environment.toml"}
+REACH_SCENES = {"environment_sampling": TEST_SCENES / "environment.toml",
+                "sampling_guide": TEST_SCENES / "sunlit_plane.toml"}
 
 
 def test_every_field_is_accounted_for() -> None:
