@@ -107,10 +107,13 @@ _SAMPLING_REASONS = {
               "0.81-1.16x at equal time, uniform 0.64-1.56x (ALGORITHM.md section 6)",
     "uniform": "uniform around Ng at the primary hit (pdf 1/(2 pi)): Y's samples do not "
                "blow up at grazing angles",
-    "guided": "a vMF lobe fitted to the last frames' hemisphere samples (kappa from "
+    "guided": "a vMF lobe fitted to the last frames' {guide} (kappa from "
               f"|v|/Y) + at least {SAMPLING_DEFENSIVE:.0%} cosine, divided by the mixture's "
               "full pdf; cosine where there is no history (first frame, disocclusion)",
 }
+# What --sampling-guide fits guided's lobe to, in that line.
+_GUIDE_SOURCES = {"hemisphere": "hemisphere samples (next-event estimation's left out)",
+                  "all": "samples, next-event estimation's too (--sampling-guide all)"}
 
 
 def _count(n: int, what: str) -> str:
@@ -157,7 +160,8 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
                else "no alpha-masked material" if not scene.has_alpha_masks
                else "no rays to pass through its holes (the G-buffer still discards them)"),
         Effect("hemisphere sampling", hemisphere and direct_sources,
-               _SAMPLING_REASONS[settings.sampling] if hemisphere and direct_sources
+               _SAMPLING_REASONS[settings.sampling].format(
+                   guide=_GUIDE_SOURCES[settings.sampling_guide]) if hemisphere and direct_sources
                else f"no hemisphere rays: --sampling {settings.sampling} has nothing to do"),
         Effect("normal maps", scene.has_normal_maps, "a material has a normal map: detail "
                "normals in the G-buffer" if scene.has_normal_maps else "no normal maps"),

@@ -16,6 +16,16 @@ noise dominates).
 Y's variance: per pixel the sample variance of T's Y over --variance-frames frames of
 --accumulate (t, 1 spp, fp32, --variance-size), over cosine's, median over the pixels
 (cosine's Y has infinite variance: its sample variance understates it).
+The variance estimate's accuracy (sampling_variance.md), per sampling and --variance source
+(moments, t) on the scene's encoding: --variance-seeds runs of --frames frames at
+--variance-size; per pixel with geometry the true variance is the sample variance over the
+seeds of the last frame's temporal stage luma (the a-trous input; projected on the shading
+normal), the estimate the variance pass's output (the blended mean's, variance_scale mean)
+averaged over the seeds; reported: the median over pixels of estimate / true, the median of
+|log2(estimate / true)| and the share of pixels whose estimate is 0. The truth's own
+relative error is sqrt(2 / (seeds - 1)).
+Variants: the three --sampling strategies, and guided_all (--sampling guided
+--sampling-guide all: the guide holds next-event estimation's samples too).
 
     .venv/bin/python scripts/bench_sampling.py [--out docs/bench] [--size 64]
 
@@ -38,16 +48,23 @@ from app.reference import reference
 from app.renderer import Renderer
 from app.scene import load_scene
 from app.shared import SAMPLINGS
+from app.tmath import LUMA
 
 STAGES = ("noisy", "temporal", "denoised")
+# name -> the settings it changes (VARIANTS["cosine"] is every ratio's baseline).
+VARIANTS: dict[str, dict[str, str]] = {
+    **{which: {"sampling": which} for which in SAMPLINGS},
+    "guided_all": {"sampling": "guided", "sampling_guide": "all"},
+}
 
 
-def y_variances(ctx, scene, size: int, frames: int) -> dict[str, np.ndarray]:
-    """Per sampling, per pixel with geometry, the variance of T's Y over the frames."""
+def y_variances(ctx, scene, size: int, frames: int, variants: list[str]
+                ) -> dict[str, np.ndarray]:
+    """Per variant, per pixel with geometry, the variance of T's Y over the frames."""
     variances = {}
-    for seed, which in enumerate(SAMPLINGS):
+    for seed, which in enumerate(variants):
         settings = dataclasses.replace(scene.settings, width=size, height=size, spp=1,
-                                       encoding="t", precision="fp32", sampling=which,
+                                       encoding="t", precision="fp32", **VARIANTS[which],
                                        seed=200 + seed)
         renderer = Renderer(ctx, scene, settings, accumulate=True, jitter=False)
         ys: list[np.ndarray] = []
@@ -61,9 +78,58 @@ def y_variances(ctx, scene, size: int, frames: int) -> dict[str, np.ndarray]:
     return variances
 
 
-def run(ctx, scene, size: int, frames: int, **changes) -> tuple[dict, float, int]:
+def variance_accuracy(ctx, scene, args: argparse.Namespace, which: str, source: str
+                      ) -> dict[str, float]:
+    """The variance pass's estimate against the variance over seeds (see above)."""
+    lumas, estimates = [], []
+    for seed in range(args.variance_seeds):
+        layers, _, _, exposure = run(ctx, scene, args.variance_size, args.frames,
+                                     **VARIANTS[which], variance=source, seed=300 + seed,
+                                     exposure_out=True)
+        lumas.append(layers["temporal"] @ np.asarray(LUMA))
+        estimates.append(layers["variance"][..., 0] / exposure ** 2)
+        covered = layers["mesh_id"][..., 0] >= 0
+    truth = np.array(lumas, np.float64)[:, covered].var(axis=0, ddof=1)
+    estimate = np.array(estimates, np.float64)[:, covered].mean(axis=0)
+    lit = truth > 0
+    ratio = estimate[lit] / truth[lit]
+    with np.errstate(divide="ignore"):
+        log_error = np.abs(np.log2(ratio))
+    return {"ratio": float(np.median(ratio)), "log2_error": float(np.median(log_error)),
+            "zero": float(np.mean(estimate[lit] <= 0))}
+
+
+def variance_table(ctx, args: argparse.Namespace) -> list[str]:
+    lines = [f"# The variance estimate per --sampling ({args.variance_size}x"
+             f"{args.variance_size}, frame {args.frames} of SVGF at 1 spp, "
+             f"{args.variance_seeds} seeds; {describe(ctx)})", "",
+             "Estimate: the variance pass's output (the blended mean's variance), mean over "
+             "the seeds; true: the variance over the seeds of the temporal stage's luma (its "
+             f"own relative error {np.sqrt(2 / (args.variance_seeds - 1)):.2f}). Median over "
+             "lit pixels.", "",
+             "| scene | sampling | --variance | estimate / true | abs log2 error | "
+             "estimate 0 |", "|---|---|---|---|---|---|"]
+    results: dict[str, dict] = {}
+    for name in args.scenes:
+        scene = load_scene(shipped_scene(name))
+        for which in args.variants:
+            for source in ("moments", "t"):
+                row = variance_accuracy(ctx, scene, args, which, source)
+                results.setdefault(name, {})[f"{which}/{source}"] = row
+                lines.append(f"| {name} | {which} | {source} | {row['ratio']:.3g} | "
+                             f"{row['log2_error']:.2f} | {row['zero']:.1%} |")
+                print(lines[-1], flush=True)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "sampling_variance.md").write_text("\n".join(lines) + "\n")
+    (args.out / "sampling_variance.json").write_text(json.dumps(results, indent=1))
+    return lines
+
+
+def run(ctx, scene, size: int, frames: int, exposure_out: bool = False, **changes
+        ) -> tuple:
     """The last frame's stage layers (irradiance on the shading normal), the lighting
-    pass's median frame (milliseconds, the first frame left out) and rays per frame."""
+    pass's median frame (milliseconds, the first frame left out) and rays per frame (and
+    with exposure_out the pre-exposure)."""
     settings = dataclasses.replace(scene.settings, width=size, height=size, spp=1,
                                    frames=frames, **changes)
     renderer = Renderer(ctx, scene, settings, jitter=False)
@@ -71,22 +137,23 @@ def run(ctx, scene, size: int, frames: int, **changes) -> tuple[dict, float, int
         renderer.run(frames)
         layers = {k: v for k, (v, _) in renderer.layers().items()}
         ms = float(np.median([f["lighting"] for f in list(renderer.timers.frames)[1:]]))
-        return layers, ms, renderer.stats.rays // frames
+        result = layers, ms, renderer.stats.rays // frames
+        return (*result, renderer.exposure) if exposure_out else result
     finally:
         renderer.release()
 
 
 def timing(ctx, scene, args: argparse.Namespace, encoding: str
            ) -> dict[str, tuple[float, int]]:
-    """Per sampling the lighting pass's milliseconds and rays per frame (see above)."""
-    times: dict[str, list[float]] = {which: [] for which in SAMPLINGS}
+    """Per variant the lighting pass's milliseconds and rays per frame (see above)."""
+    times: dict[str, list[float]] = {which: [] for which in args.variants}
     rays: dict[str, int] = {}
     for _ in range(args.timing_rounds):
-        for which in SAMPLINGS:
+        for which in args.variants:
             _, ms, rays[which] = run(ctx, scene, args.size, args.frames, encoding=encoding,
-                                     sampling=which)
+                                     **VARIANTS[which])
             times[which].append(ms)
-    return {which: (min(times[which]), rays[which]) for which in SAMPLINGS}
+    return {which: (min(times[which]), rays[which]) for which in args.variants}
 
 
 def timing_table(ctx, args: argparse.Namespace) -> None:
@@ -94,14 +161,17 @@ def timing_table(ctx, args: argparse.Namespace) -> None:
              f"{args.timing_rounds} rounds' median frame; {describe(ctx)})", "",
              "| scene | sampling | lighting ms | x cosine's | rays per frame |",
              "|---|---|---|---|---|"]
+    results: dict[str, dict[str, float]] = {}
     for name in args.scenes:
         scene = load_scene(shipped_scene(name))
         measured = timing(ctx, scene, args, scene.settings.encoding)
+        results[name] = {which: ms for which, (ms, _) in measured.items()}
         for which, (ms, rays) in measured.items():
             lines.append(f"| {name} | {which} | {ms:.2f} | {ms / measured['cosine'][0]:.2f} | "
                          f"{rays} |")
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "sampling_timing.md").write_text("\n".join(lines) + "\n")
+    (args.out / "sampling_timing.json").write_text(json.dumps(results, indent=1))
     print("\n".join(lines))
 
 
@@ -115,13 +185,25 @@ def main() -> None:
     parser.add_argument("--timing-rounds", type=int, default=5)
     parser.add_argument("--variance-size", type=int, default=32)
     parser.add_argument("--variance-frames", type=int, default=128)
+    parser.add_argument("--variance-seeds", type=int, default=16)
     parser.add_argument("--scenes", nargs="*", default=list(SHIPPED_SCENES))
+    parser.add_argument("--variants", nargs="*", default=list(VARIANTS), choices=list(VARIANTS))
     parser.add_argument("--timing-only", action="store_true")
+    parser.add_argument("--variance-only", action="store_true")
+    parser.add_argument("--timing-json", type=Path, help="lighting ms per scene and variant "
+                        "from a --timing-only run (its sampling_timing.json; the scene's "
+                        "encoding's, used for both) instead of timing here")
     args = parser.parse_args()
+    if args.variants[0] != "cosine":
+        parser.error("--variants: the first must be cosine (every ratio's baseline)")
     ctx = create_context("auto")
     if args.timing_only:
         timing_table(ctx, args)
         return
+    if args.variance_only:
+        variance_table(ctx, args)
+        return
+    timings = json.loads(args.timing_json.read_text()) if args.timing_json else None
     results: dict[str, dict] = {}
     for name in args.scenes:
         scene = load_scene(shipped_scene(name))
@@ -131,26 +213,30 @@ def main() -> None:
         covered = truth.covered
         scores: dict[str, dict] = {"truth_noise": truth.noise("irradiance")}
         for encoding in (scene.settings.encoding, "rgb"):
-            for which in SAMPLINGS:
+            for which in args.variants:
                 errors = {stage: [] for stage in STAGES}
                 for seed in range(args.seeds):
                     layers = run(ctx, scene, args.size, args.frames, encoding=encoding,
-                                 sampling=which, seed=100 + seed)[0]
+                                 **VARIANTS[which], seed=100 + seed)[0]
                     for stage in STAGES:
                         errors[stage].append(rel_mse(layers[stage][covered],
                                                      truth.irradiance[covered]))
                 scores[f"{encoding}/{which}"] = {
                     stage: float(np.mean(v)) for stage, v in errors.items()}
-            for which, (ms, _) in timing(ctx, scene, args, encoding).items():
-                scores[f"{encoding}/{which}"]["lighting_ms"] = ms
-        variances = y_variances(ctx, scene, args.variance_size, args.variance_frames)
+            measured = (timings[name] if timings
+                        else {which: ms for which, (ms, _) in
+                              timing(ctx, scene, args, encoding).items()})
+            for which in args.variants:
+                scores[f"{encoding}/{which}"]["lighting_ms"] = measured[which]
+        variances = y_variances(ctx, scene, args.variance_size, args.variance_frames,
+                                args.variants)
         lit = variances["cosine"] > 0
-        for which in SAMPLINGS:
+        for which in args.variants:
             scores[f"{scene.settings.encoding}/{which}"]["y_variance"] = float(np.median(
                 variances[which][lit] / variances["cosine"][lit]))
         for encoding in (scene.settings.encoding, "rgb"):
             base = scores[f"{encoding}/cosine"]
-            for which in SAMPLINGS:
+            for which in args.variants:
                 row = scores[f"{encoding}/{which}"]
                 row["noisy_equal_time"] = row["noisy"] * row["lighting_ms"] / base["lighting_ms"]
         results[name] = scores
