@@ -19,11 +19,11 @@ Y's variance: per pixel the sample variance of T's Y over --variance-frames fram
 The variance estimate's accuracy (sampling_variance.md), per sampling and --variance source
 (moments, t) on the scene's encoding: --variance-seeds runs of --frames frames at
 --variance-size; per pixel with geometry the true variance is the sample variance over the
-seeds of the last frame's temporal stage luma (the a-trous input; projected on the shading
-normal), the estimate the variance pass's output (the blended mean's, variance_scale mean)
-averaged over the seeds; reported: the median over pixels of estimate / true, the median of
-|log2(estimate / true)| and the share of pixels whose estimate is 0. The truth's own
-relative error is sqrt(2 / (seeds - 1)).
+seeds of the last frame's temporal stage luma (the a-trous input, projected on the geometric
+normal as the luma it stops on), the estimate the variance pass's output (the blended
+mean's, variance_scale mean) averaged over the seeds; reported: the median over pixels of
+estimate / true, the median of |log2(estimate / true)| and the share of pixels whose
+estimate is 0. The truth's own relative error is sqrt(2 / (seeds - 1)).
 Variants: the three --sampling strategies, and guided_all (--sampling guided
 --sampling-guide all: the guide holds next-event estimation's samples too).
 
@@ -37,10 +37,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
+from app import tmath
 from app.gl.context import create_context, describe
 from app.metrics import rel_mse
 from app.paths import SHIPPED_SCENES, shipped_scene
@@ -48,7 +50,6 @@ from app.reference import reference
 from app.renderer import Renderer
 from app.scene import load_scene
 from app.shared import SAMPLINGS
-from app.tmath import LUMA
 
 STAGES = ("noisy", "temporal", "denoised")
 # name -> the settings it changes (VARIANTS["cosine"] is every ratio's baseline).
@@ -78,16 +79,30 @@ def y_variances(ctx, scene, size: int, frames: int, variants: list[str]
     return variances
 
 
+def temporal_luma(renderer: Renderer) -> dict[str, np.ndarray]:
+    """The luma the a-trous stops on, of the temporal stage (signal_luma: the signal's
+    irradiance on the geometric normal, the numpy mirror), and the variance pass's estimate,
+    both in physical units."""
+    s = renderer.settings
+    v_I = renderer.read("T_temporal.v_I") / renderer.exposure
+    CoCg = (renderer.read("T_temporal.CoCg")[..., :2] / renderer.exposure
+            if "T_temporal.CoCg" in renderer.pool else np.zeros(v_I.shape[:-1] + (2,)))
+    ng = renderer.read("normal_geometric")[..., :3]
+    irradiance = tmath.signal_irradiance(tmath.T(v_I, CoCg), ng, ng, s.encoding, s.projection,
+                                         s.chroma)
+    return {"temporal_luma": irradiance @ np.asarray(tmath.LUMA),
+            "variance_physical": renderer.read("variance")[..., 0] / renderer.exposure ** 2}
+
+
 def variance_accuracy(ctx, scene, args: argparse.Namespace, which: str, source: str
                       ) -> dict[str, float]:
     """The variance pass's estimate against the variance over seeds (see above)."""
     lumas, estimates = [], []
     for seed in range(args.variance_seeds):
-        layers, _, _, exposure = run(ctx, scene, args.variance_size, args.frames,
-                                     **VARIANTS[which], variance=source, seed=300 + seed,
-                                     exposure_out=True)
-        lumas.append(layers["temporal"] @ np.asarray(LUMA))
-        estimates.append(layers["variance"][..., 0] / exposure ** 2)
+        layers = run(ctx, scene, args.variance_size, args.frames, inspect=temporal_luma,
+                     **VARIANTS[which], variance=source, seed=300 + seed)[0]
+        lumas.append(layers["temporal_luma"])
+        estimates.append(layers["variance_physical"])
         covered = layers["mesh_id"][..., 0] >= 0
     truth = np.array(lumas, np.float64)[:, covered].var(axis=0, ddof=1)
     estimate = np.array(estimates, np.float64)[:, covered].mean(axis=0)
@@ -125,20 +140,22 @@ def variance_table(ctx, args: argparse.Namespace) -> list[str]:
     return lines
 
 
-def run(ctx, scene, size: int, frames: int, exposure_out: bool = False, **changes
-        ) -> tuple:
-    """The last frame's stage layers (irradiance on the shading normal), the lighting
-    pass's median frame (milliseconds, the first frame left out) and rays per frame (and
-    with exposure_out the pre-exposure)."""
+def run(ctx, scene, size: int, frames: int,
+        inspect: Callable[[Renderer], dict[str, np.ndarray]] | None = None, **changes
+        ) -> tuple[dict, float, int]:
+    """The last frame's stage layers (irradiance on the shading normal) and what inspect
+    reads from the renderer, the lighting pass's median frame (milliseconds, the first
+    frame left out) and rays per frame."""
     settings = dataclasses.replace(scene.settings, width=size, height=size, spp=1,
                                    frames=frames, **changes)
     renderer = Renderer(ctx, scene, settings, jitter=False)
     try:
         renderer.run(frames)
         layers = {k: v for k, (v, _) in renderer.layers().items()}
+        if inspect is not None:
+            layers |= inspect(renderer)
         ms = float(np.median([f["lighting"] for f in list(renderer.timers.frames)[1:]]))
-        result = layers, ms, renderer.stats.rays // frames
-        return (*result, renderer.exposure) if exposure_out else result
+        return layers, ms, renderer.stats.rays // frames
     finally:
         renderer.release()
 
@@ -190,9 +207,10 @@ def main() -> None:
     parser.add_argument("--variants", nargs="*", default=list(VARIANTS), choices=list(VARIANTS))
     parser.add_argument("--timing-only", action="store_true")
     parser.add_argument("--variance-only", action="store_true")
-    parser.add_argument("--timing-json", type=Path, help="lighting ms per scene and variant "
-                        "from a --timing-only run (its sampling_timing.json; the scene's "
-                        "encoding's, used for both) instead of timing here")
+    parser.add_argument("--timing-json", type=Path, nargs="+", help="lighting ms per scene "
+                        "and variant from --timing-only runs (their sampling_timing.json; "
+                        "the fastest of them; the scene's encoding's, used for both) "
+                        "instead of timing here")
     args = parser.parse_args()
     if args.variants[0] != "cosine":
         parser.error("--variants: the first must be cosine (every ratio's baseline)")
@@ -203,7 +221,11 @@ def main() -> None:
     if args.variance_only:
         variance_table(ctx, args)
         return
-    timings = json.loads(args.timing_json.read_text()) if args.timing_json else None
+    timings = None
+    if args.timing_json:
+        runs = [json.loads(path.read_text()) for path in args.timing_json]
+        timings = {name: {which: min(run[name][which] for run in runs) for which in args.variants}
+                   for name in args.scenes}
     results: dict[str, dict] = {}
     for name in args.scenes:
         scene = load_scene(shipped_scene(name))
