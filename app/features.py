@@ -102,9 +102,11 @@ class Plan:
 
 # --explain's line for the primary hit's hemisphere strategy (ALGORITHM.md section 6).
 _SAMPLING_REASONS = {
-    "cosine": "cosine around Ng at the primary hit (pdf cos/pi), the default: guided "
-              "measured 0.93-1.25x cosine's single-frame accuracy at equal samples, "
-              "0.81-1.16x at equal time, uniform 0.64-1.56x (ALGORITHM.md section 6)",
+    "cosine": "cosine around Ng at the primary hit (pdf cos/pi), the default: on the 8 "
+              "shipped scenes guided measured 0.94-1.25x cosine's single-frame accuracy at "
+              "equal samples but 0.81-1.12x at equal time (worse on 3), its guide with "
+              "next-event estimation 0.78-1.17x, uniform 0.63-1.57x (better on Normalmap "
+              "alone) (ALGORITHM.md section 6)",
     "uniform": "uniform around Ng at the primary hit (pdf 1/(2 pi)): Y's samples do not "
                "blow up at grazing angles",
     "guided": "a vMF lobe fitted to the last frames' {guide} (kappa from "

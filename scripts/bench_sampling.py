@@ -209,7 +209,8 @@ def main() -> None:
     parser.add_argument("--variance-only", action="store_true")
     parser.add_argument("--timing-json", type=Path, nargs="+", help="lighting ms per scene "
                         "and variant from --timing-only runs (their sampling_timing.json; "
-                        "the fastest of them; the scene's encoding's, used for both) "
+                        "per scene the fastest of those that have it; the scene's "
+                        "encoding's, used for both) "
                         "instead of timing here")
     args = parser.parse_args()
     if args.variants[0] != "cosine":
@@ -224,8 +225,8 @@ def main() -> None:
     timings = None
     if args.timing_json:
         runs = [json.loads(path.read_text()) for path in args.timing_json]
-        timings = {name: {which: min(run[name][which] for run in runs) for which in args.variants}
-                   for name in args.scenes}
+        timings = {name: {which: min(run[name][which] for run in runs if name in run)
+                          for which in args.variants} for name in args.scenes}
     results: dict[str, dict] = {}
     for name in args.scenes:
         scene = load_scene(shipped_scene(name))
