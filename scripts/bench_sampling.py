@@ -37,6 +37,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import shlex
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -114,10 +116,15 @@ def variance_accuracy(ctx, scene, args: argparse.Namespace, which: str, source: 
             "zero": float(np.mean(estimate[lit] <= 0))}
 
 
+def command() -> str:
+    """This run's command line, for the tables' headers."""
+    return f"`{shlex.join(['scripts/bench_sampling.py', *sys.argv[1:]])}`"
+
+
 def variance_table(ctx, args: argparse.Namespace) -> list[str]:
     lines = [f"# The variance estimate per --sampling ({args.variance_size}x"
              f"{args.variance_size}, frame {args.frames} of SVGF at 1 spp, "
-             f"{args.variance_seeds} seeds; {describe(ctx)})", "",
+             f"{args.variance_seeds} seeds; {describe(ctx)})", "", command(), "",
              "Estimate: the variance pass's output (the blended mean's variance), mean over "
              "the seeds; true: the variance over the seeds of the temporal stage's luma (its "
              f"own relative error {np.sqrt(2 / (args.variance_seeds - 1)):.2f}). Median over "
@@ -175,7 +182,7 @@ def timing(ctx, scene, args: argparse.Namespace, encoding: str
 
 def timing_table(ctx, args: argparse.Namespace) -> None:
     lines = [f"# Lighting pass per --sampling ({args.size}x{args.size}, fastest of "
-             f"{args.timing_rounds} rounds' median frame; {describe(ctx)})", "",
+             f"{args.timing_rounds} rounds' median frame; {describe(ctx)})", "", command(), "",
              "| scene | sampling | lighting ms | x cosine's | rays per frame |",
              "|---|---|---|---|---|"]
     results: dict[str, dict[str, float]] = {}
@@ -265,7 +272,7 @@ def main() -> None:
         results[name] = scores
         print(name, json.dumps(scores, indent=1), flush=True)
     lines = [f"# Lighting relMSE per --sampling ({args.size}x{args.size}, {args.frames} frames "
-             f"of SVGF at 1 spp, mean of {args.seeds} seeds; {describe(ctx)})", "",
+             f"of SVGF at 1 spp, mean of {args.seeds} seeds; {describe(ctx)})", "", command(), "",
              "Noisy: the last frame's input (1 spp); equal time: noisy x lighting ms / "
              "cosine's. Lower is better; in brackets, cosine's over this one's.", "",
              "| scene | encoding | sampling | noisy | equal time | temporal | SVGF | "

@@ -78,9 +78,11 @@ class LightingPass(Pass):
     GUIDE = {
         "guide": ("sampling_guide", Resource(
             "rgba32f", "per pixel the running mean of its primary hemisphere samples' "
-            "(y dir, y), y = luma(L cos / pdf): the next frame's sampling guide")),
+            "(y dir, y), y = luma(L cos / pdf), and with --sampling-guide all its next-event "
+            "samples' too: the next frame's sampling guide")),
         "guide_moment": ("sampling_guide_moment", Resource(
-            "r32f", "the running mean of y^2 (the guide's noise, which its fit subtracts)")),
+            "r32f", "the running mean of each sample index's |y dir|^2 (the guide's noise, "
+            "which its fit subtracts)")),
         "guide_surface": ("sampling_guide_surface", Resource(
             "rgba32f", "the guide's surface point and frames (fp32: a world position)")),
     }
