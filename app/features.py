@@ -104,7 +104,7 @@ class Plan:
 _SAMPLING_REASONS = {
     "cosine": "cosine around Ng at the primary hit (pdf cos/pi), the default: on the 8 "
               "shipped scenes guided measured 0.94-1.25x cosine's single-frame accuracy at "
-              "equal samples but 0.81-1.12x at equal time (worse on 3), its guide with "
+              "equal samples but 0.81-1.12x at equal time (below 0.95x on 3), its guide with "
               "next-event estimation 0.78-1.17x, uniform 0.63-1.57x (better on Normalmap "
               "alone) (ALGORITHM.md section 6)",
     "uniform": "uniform around Ng at the primary hit (pdf 1/(2 pi)): Y's samples do not "
