@@ -102,15 +102,20 @@ class Plan:
 
 # --explain's line for the primary hit's hemisphere strategy (ALGORITHM.md section 6).
 _SAMPLING_REASONS = {
-    "cosine": "cosine around Ng at the primary hit (pdf cos/pi), the default: guided "
-              "measured 0.93-1.25x cosine's single-frame accuracy at equal samples, "
-              "0.81-1.16x at equal time, uniform 0.64-1.56x (ALGORITHM.md section 6)",
+    "cosine": "cosine around Ng at the primary hit (pdf cos/pi), the default: on the 8 "
+              "shipped scenes guided measured 0.94-1.25x cosine's single-frame accuracy at "
+              "equal samples but 0.81-1.12x at equal time (below 0.95x on 3), its guide with "
+              "next-event estimation 0.78-1.17x, uniform 0.63-1.57x (better on Normalmap "
+              "alone) (ALGORITHM.md section 6)",
     "uniform": "uniform around Ng at the primary hit (pdf 1/(2 pi)): Y's samples do not "
                "blow up at grazing angles",
-    "guided": "a vMF lobe fitted to the last frames' hemisphere samples (kappa from "
+    "guided": "a vMF lobe fitted to the last frames' {guide} (kappa from "
               f"|v|/Y) + at least {SAMPLING_DEFENSIVE:.0%} cosine, divided by the mixture's "
               "full pdf; cosine where there is no history (first frame, disocclusion)",
 }
+# What --sampling-guide fits guided's lobe to, in that line.
+_GUIDE_SOURCES = {"hemisphere": "hemisphere samples (next-event estimation's left out)",
+                  "all": "samples, next-event estimation's too (--sampling-guide all)"}
 
 
 def _count(n: int, what: str) -> str:
@@ -157,7 +162,8 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
                else "no alpha-masked material" if not scene.has_alpha_masks
                else "no rays to pass through its holes (the G-buffer still discards them)"),
         Effect("hemisphere sampling", hemisphere and direct_sources,
-               _SAMPLING_REASONS[settings.sampling] if hemisphere and direct_sources
+               _SAMPLING_REASONS[settings.sampling].format(
+                   guide=_GUIDE_SOURCES[settings.sampling_guide]) if hemisphere and direct_sources
                else f"no hemisphere rays: --sampling {settings.sampling} has nothing to do"),
         Effect("normal maps", scene.has_normal_maps, "a material has a normal map: detail "
                "normals in the G-buffer" if scene.has_normal_maps else "no normal maps"),
@@ -168,6 +174,8 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
     )
     stochastic = direct_sources
     gradients = asvgf_gradients(settings, accumulate) and direct_sources
+    # the primary hit's hemisphere strategy; without hemisphere rays there is none
+    sampling = settings.sampling if hemisphere and direct_sources else "cosine"
     lighting_defines = {
         "NUM_QUAD_LIGHTS": n_quads,
         "NUM_AREA_LIGHTS": n_quads + n_spheres,
@@ -181,9 +189,9 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
         "ALPHA_MASK": int(alpha_masks),
         "HEMISPHERE_RAYS": int(hemisphere and direct_sources),
         "SPP": settings.spp,
-        # the primary hit's hemisphere strategy; without hemisphere rays there is none
-        **enum_define("SAMPLING", settings.sampling if hemisphere and direct_sources
-                      else "cosine"),
+        **enum_define("SAMPLING", sampling),
+        # --sampling-guide all: the guide holds next-event estimation's samples too
+        "GUIDE_NEE": int(sampling == "guided" and settings.sampling_guide == "all"),
         # the gradient samples' luma is the temporal pass's (signal_luma): it projects
         **signal_defines(settings.encoding, settings.precision, chroma=settings.chroma,
                          projection=settings.projection if gradients else None),
