@@ -10,6 +10,7 @@ import pytest
 from app.gl import shaders
 from app.gl.shaders import ProgramCache, ShaderError, compose
 from app.shared import (
+    ATROUS_KERNELS,
     BVH_MAX_DEPTH,
     CHROMAS,
     DISPLAY_MODES,
@@ -111,6 +112,10 @@ _UNKNOWN_ENUM_VALUES = {
                        {**_SIGNAL, "ENCODING": 0, "VARIANCE_SOURCE": 0,
                         "VARIANCE_SCALE": len(VARIANCE_SCALES)},
                        "variance/variance_estimate.comp"),
+    "ATROUS_KERNEL": (("atrous/atrous_step.comp",),
+                      {**_SIGNAL, "ENCODING": 0, "ATROUS_KERNEL": len(ATROUS_KERNELS),
+                       "NORMAL_SQUARINGS": 7, "ATROUS_TILE": 0},
+                      "atrous/atrous_step.comp"),
     "NORMAL_MAP": (("gbuffer/gbuffer.vert", "gbuffer/gbuffer.frag"),
                    {"MOTION_VECTORS": 0, "ALBEDO_TEXTURE": 0, "NORMAL_MAP": len(NORMAL_MAP_KINDS)},
                    "gbuffer/gbuffer.frag"),
