@@ -17,7 +17,15 @@ from app.gl.shaders import ProgramCache
 from app.gpu_scene import GpuScene
 from app.passes.accumulate import AccumulatePass
 from app.passes.atrous import AtrousStep
-from app.passes.base import FrameState, GpuTimers, Pass, RunningStat, TexturePool, texture_bytes
+from app.passes.base import (
+    FrameState,
+    GpuTimers,
+    Pass,
+    RunningStat,
+    TexturePool,
+    scaled_size,
+    texture_bytes,
+)
 from app.passes.gbuffer import OCTAHEDRAL_NORMALS, GBufferPass
 from app.passes.gradient import GradientPass
 from app.passes.lifetimes import aliases
@@ -130,7 +138,7 @@ class Renderer:
                                                exposure, target=p.target),
             "accumulate": lambda p: AccumulatePass(ctx, programs, s.encoding, s.precision,
                                                    p.source, p.target),
-            "gradient": lambda p: GradientPass(ctx, programs),
+            "gradient": lambda p: GradientPass(ctx, programs, s.precision),
             "temporal": lambda p: TemporalPass(ctx, programs, s, p.history_source, p.source,
                                                p.target),
             "variance": lambda p: VariancePass(ctx, programs, s, p.source, p.variance_target),
@@ -159,7 +167,8 @@ class Renderer:
     def _allocate_and_check(self) -> None:
         """Allocate every declared output, aliased where lifetimes allow; every input must
         have a producer of its format."""
-        produced: dict[str, str] = {}
+        # History is last frame's: any pass may read it, before the pass that keeps it too.
+        produced = {name: r.format for p in self.passes for name, r in p.history.items()}
         alias = aliases(self.passes, self.kept())
         _check_memory(self.passes, alias, self.size, self.max_memory)
         try:
@@ -169,7 +178,7 @@ class Renderer:
                         raise RuntimeError(f"pass {p.name}: input {name} ({fmt}) has no producer "
                                            f"(have {produced.get(name)})")
                 for name, resource in {**p.outputs, **p.history}.items():
-                    self.pool.allocate(name, resource.format, alias.get(name))
+                    self.pool.allocate(name, resource.format, alias.get(name), resource.scale)
                     produced[name] = resource.format
         except moderngl.Error as exc:
             raise RenderError(f"--size {self.size[0]}x{self.size[1]}: the GL implementation "
@@ -242,7 +251,7 @@ class Renderer:
         texture = self.pool[name]
         dtype = np.float16 if texture.dtype == "f2" else np.float32
         data = np.frombuffer(texture.read(), dtype).astype(np.float32)
-        w, h = self.size
+        w, h = texture.size
         image = data.reshape(h, w, texture.components)[::-1]
         if name in OCTAHEDRAL_NORMALS:
             return packing.decode_normal_texels(image)
@@ -346,9 +355,10 @@ def _check_memory(passes: list[Pass], alias: dict[str, str], size: tuple[int, in
                   limit: int) -> None:
     """Refuse a frame whose declared textures (outputs and history, those that alias
     another counted once) would take more than `limit` bytes."""
-    formats = {name: resource.format for p in passes
-               for name, resource in {**p.outputs, **p.history}.items() if name not in alias}
-    estimate = sum(texture_bytes(fmt, size) for fmt in formats.values())
+    resources = {name: resource for p in passes
+                 for name, resource in {**p.outputs, **p.history}.items() if name not in alias}
+    estimate = sum(texture_bytes(r.format, scaled_size(size, r.scale))
+                   for r in resources.values())
     if estimate > limit:
         raise RenderError(f"--size {size[0]}x{size[1]}: the frame's textures would take "
                           f"{_bytes_text(estimate)}, over the limit of {_bytes_text(limit)} "

@@ -14,5 +14,5 @@ from app.scene import load_scene
 if __name__ == "__main__":
     ctx = create_context()
     for key, row in memory_per_pixel(ctx, load_scene(shipped_scene("cornell"))).items():
-        print(f"{key:<10}", "  ".join(f"{k} {v}" for k, v in row.items()))
+        print(f"{key:<13}", "  ".join(f"{k} {v}" for k, v in row.items()))
     ctx.release()

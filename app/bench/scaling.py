@@ -12,6 +12,7 @@ from app.bench.configs import AXES
 from app.paths import SCENE_DIR, shipped_scene
 from app.renderer import Renderer
 from app.scene import Scene, load_scene
+from app.shared import TEMPORAL_FILTERS
 
 
 def _frame_ms(ctx, scene: Scene, size, frames: int = 3, **changes) -> dict[str, float]:
@@ -77,35 +78,36 @@ def subdivided(source: Path, splits: int, out: Path) -> Path:
 DENOISER_PASSES = ("gradient", "temporal", "variance", "atrous")
 
 
-def memory_per_pixel(ctx, scene: Scene) -> dict[str, dict[str, int]]:
+def memory_per_pixel(ctx, scene: Scene) -> dict[str, dict[str, float]]:
     """Per encoding/precision, the bytes per pixel of the frame's textures (each texture
-    once, aliases sharing it not counted again): the signal's (T_*), the signal's and the
-    denoiser's own, and every texture, with the frame as the bench and the viewer's display
-    render it, and every texture when the EXR's denoiser stage layers are kept."""
-    memory = {}
-    for encoding in AXES["encoding"]:
-        for precision in AXES["precision"]:
-            sizes = {}
-            for stage_layers in (False, True):
-                renderer = Renderer(ctx, scene, dataclasses.replace(
-                    scene.settings, width=8, height=8, encoding=encoding, precision=precision),
-                    stage_layers=stage_layers)
-                pool = renderer.pool
-                denoiser = {name for p, spec in zip(renderer.passes, renderer.plan.passes,
-                                                    strict=True)
-                            if spec.kind in DENOISER_PASSES for name in {*p.outputs, *p.history}}
-                sizes[stage_layers] = (
-                    pool.bytes_per_pixel(n for n in pool.names if n.startswith("T_")),
-                    pool.bytes_per_pixel(n for n in pool.names
-                                         if n.startswith("T_") or n in denoiser),
-                    pool.bytes_per_pixel())
-                renderer.release()
-            signal, denoised, total = sizes[False]
-            memory[f"{encoding}/{precision}"] = {"signal_bytes": signal,
-                                                 "denoiser_bytes": denoised,
-                                                 "all_bytes": total,
-                                                 "all_with_stages_bytes": sizes[True][2]}
-    return memory
+    once, aliases sharing it not counted again; a texture of a coarser grid by its share of
+    a pixel): the signal's (T_*), the signal's and the denoiser's own, and every texture,
+    with the frame as the bench and the viewer's display render it, and every texture when
+    the EXR's denoiser stage layers are kept. Then the t/fp16 frame with each temporal
+    filter (t/fp16/svgf, t/fp16/asvgf), whichever the scene's default is."""
+    rows = {f"{encoding}/{precision}": {"encoding": encoding, "precision": precision}
+            for encoding in AXES["encoding"] for precision in AXES["precision"]}
+    rows |= {f"t/fp16/{temporal}": {"encoding": "t", "precision": "fp16", "temporal": temporal}
+             for temporal in TEMPORAL_FILTERS}
+    return {key: _frame_memory(ctx, scene, changes) for key, changes in rows.items()}
+
+
+def _frame_memory(ctx, scene: Scene, changes: dict[str, str]) -> dict[str, float]:
+    sizes = {}
+    for stage_layers in (False, True):
+        renderer = Renderer(ctx, scene, dataclasses.replace(
+            scene.settings, width=8, height=8, **changes), stage_layers=stage_layers)
+        pool = renderer.pool
+        denoiser = {name for p, spec in zip(renderer.passes, renderer.plan.passes, strict=True)
+                    if spec.kind in DENOISER_PASSES for name in {*p.outputs, *p.history}}
+        sizes[stage_layers] = tuple(round(pool.bytes_per_pixel(names), 1) for names in (
+            [n for n in pool.names if n.startswith("T_")],
+            [n for n in pool.names if n.startswith("T_") or n in denoiser],
+            None))
+        renderer.release()
+    signal, denoised, total = sizes[False]
+    return {"signal_bytes": signal, "denoiser_bytes": denoised, "all_bytes": total,
+            "all_with_stages_bytes": sizes[True][2]}
 
 
 def scaling(ctx, quick: bool, work: Path) -> dict:

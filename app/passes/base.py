@@ -32,46 +32,60 @@ WORKGROUP = WORKGROUP_SIZE  # compute passes' local_size, square (app/shared.py)
 
 @dataclass(frozen=True)
 class Resource:
-    """A per-frame texture a pass writes: its format and why that format."""
+    """A per-frame texture a pass writes: its format and why that format, and its size:
+    `scale` 1 is the frame's, n a grid of ceil(size / n) texels each way (A-SVGF's strata)."""
 
     format: str
     reason: str
+    scale: int = 1
+
+
+def scaled_size(size: tuple[int, int], scale: int) -> tuple[int, int]:
+    """The size of a texture of `scale` (Resource) in a frame of `size`."""
+    return -(-size[0] // scale), -(-size[1] // scale)
 
 
 @dataclass
 class TexturePool:
-    """Named textures of one size; passes look inputs up by name. A name may alias an
-    earlier one (app/passes/lifetimes.py): it is backed by that name's texture, and
-    follows it through swaps."""
+    """Named textures of the frame's size (or a coarser grid of it, Resource.scale);
+    passes look inputs up by name. A name may alias an earlier one of its format and scale
+    (app/passes/lifetimes.py): it is backed by that name's texture, and follows it through
+    swaps."""
 
     ctx: moderngl.Context
     size: tuple[int, int]
     textures: dict[str, moderngl.Texture] = field(default_factory=dict)  # own memory
     formats: dict[str, str] = field(default_factory=dict)  # every name, aliases too
     aliases: dict[str, str] = field(default_factory=dict)  # name -> the name it borrows
+    scales: dict[str, int] = field(default_factory=dict)  # every name's Resource.scale
 
-    def allocate(self, name: str, fmt: str, alias_of: str | None = None) -> moderngl.Texture:
+    def allocate(self, name: str, fmt: str, alias_of: str | None = None,
+                 scale: int = 1) -> moderngl.Texture:
         if name in self.formats:
-            if self.formats[name] != fmt:
-                raise ValueError(f"texture {name}: declared as {self.formats[name]} and {fmt}")
+            if (self.formats[name], self.scales[name]) != (fmt, scale):
+                raise ValueError(f"texture {name}: declared as {self.formats[name]} (scale "
+                                 f"{self.scales[name]}) and {fmt} (scale {scale})")
             return self[name]
         if alias_of is not None:
-            if self.formats[alias_of] != fmt or alias_of in self.aliases:
-                raise ValueError(f"texture {name} ({fmt}): cannot alias {alias_of} "
-                                 f"({self.formats[alias_of]})")
+            if ((self.formats[alias_of], self.scales[alias_of]) != (fmt, scale)
+                    or alias_of in self.aliases):
+                raise ValueError(f"texture {name} ({fmt}, scale {scale}): cannot alias "
+                                 f"{alias_of} ({self.formats[alias_of]}, scale "
+                                 f"{self.scales[alias_of]})")
             self.aliases[name] = alias_of
-            self.formats[name] = fmt
+            self.formats[name], self.scales[name] = fmt, scale
             return self[name]
         components, dtype = FORMATS[fmt]
+        size = scaled_size(self.size, scale)
         if dtype == "depth":
-            texture = self.ctx.depth_texture(self.size)
+            texture = self.ctx.depth_texture(size)
         else:
-            texture = self.ctx.texture(self.size, components, dtype=dtype,
+            texture = self.ctx.texture(size, components, dtype=dtype,
                                        internal_format=INTERNAL_FORMATS.get(fmt))
         texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
         texture.repeat_x = texture.repeat_y = False
         self.textures[name] = texture
-        self.formats[name] = fmt
+        self.formats[name], self.scales[name] = fmt, scale
         return texture
 
     def __getitem__(self, name: str) -> moderngl.Texture:
@@ -91,10 +105,13 @@ class TexturePool:
         a, b = self.aliases.get(a, a), self.aliases.get(b, b)
         self.textures[a], self.textures[b] = self.textures[b], self.textures[a]
 
-    def bytes_per_pixel(self, names: Iterable[str] | None = None) -> int:
-        """Bytes per pixel of the memory behind `names` (default all), each texture once."""
+    def bytes_per_pixel(self, names: Iterable[str] | None = None) -> float:
+        """Bytes per pixel of the memory behind `names` (default all), each texture once; a
+        texture of scale n counts 1/n^2 of its texel's bytes (the rate of a large frame,
+        where the grid's rounding up is negligible)."""
         owners = {self.aliases.get(n, n) for n in (self.names if names is None else names)}
-        return sum(texture_bytes(self.formats[n], (1, 1)) for n in owners)
+        return sum(texture_bytes(self.formats[n], (1, 1)) / self.scales[n] ** 2
+                   for n in owners)
 
     def release(self) -> None:
         for texture in self.textures.values():
@@ -102,6 +119,7 @@ class TexturePool:
         self.textures.clear()
         self.formats.clear()
         self.aliases.clear()
+        self.scales.clear()
 
 
 GlProgram = moderngl.ComputeShader | moderngl.Program

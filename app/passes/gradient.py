@@ -10,8 +10,10 @@ changed in the scene (a light moved or went off, an occluder moved). Here the sa
 kept where q saw the same mesh, filtered by GRADIENT_ATROUS_STEPS a-trous steps on the
 stratum grid (|delta| and max(luma) separately), and turned into
 alpha = clamp(GRADIENT_SCALE |delta| / max(luma), ASVGF_ALPHA_MIN, 1) per stratum, which the
-temporal pass (ADAPTIVE_ALPHA) takes instead of the constant floor. Textures of the pool's
-size; only the stratum grid's corner of them is used.
+temporal pass (ADAPTIVE_ALPHA) takes instead of the constant floor. The per-pixel lumas are
+one scalar each (include/gradient_luma.glsl); the mesh test reads the edges' mesh class (last
+frame's: previous_edges). The samples, their a-trous ping-pong and the alpha are textures of
+the stratum grid's size (Resource scale GRADIENT_STRATUM).
 """
 
 from __future__ import annotations
@@ -27,39 +29,56 @@ from app.passes.base import (
     bind_images,
     bind_samplers,
     groups,
+    scaled_size,
     set_uniforms,
 )
+from app.passes.signal import SCALAR_FORMAT
 from app.shared import GRADIENT_ATROUS_STEPS, GRADIENT_STRATUM
 
 GRADIENT_LUMA = "gradient_luma"  # written by the lighting pass (GRADIENT_SAMPLES)
 ALPHA = "asvgf_alpha"  # read by the temporal pass (ADAPTIVE_ALPHA)
+ALPHA_FORMAT = "r16f"
+# gradient_luma's format by the signal's precision (include/gradient_luma.glsl).
+LUMA_FORMAT = SCALAR_FORMAT
+LUMA_REASON = ("per pixel its samples' luma (>= 0, within the signal's range), the sign set "
+               "at gradient pixels; in the signal's precision: fp16 moves alpha by < 0.01 "
+               "and keeps delta = 0 exact; the mesh is the edges' class")
 
 
 def strata(size: tuple[int, int]) -> tuple[int, int]:
     """The stratum grid of an image of `size`."""
-    return tuple(-(-n // GRADIENT_STRATUM) for n in size)  # type: ignore[return-value]
+    return scaled_size(size, GRADIENT_STRATUM)
 
 
 class GradientPass(Pass):
     name = "gradient"
 
-    def __init__(self, ctx: moderngl.Context, programs: ProgramCache) -> None:
+    def __init__(self, ctx: moderngl.Context, programs: ProgramCache, precision: str) -> None:
         self.ctx = ctx
-        self.samples = programs.compute("gradient/gradient_samples.comp", {})
+        defines = {"T_PRECISION_FP32": int(precision == "fp32")}
+        self.samples = programs.compute("gradient/gradient_samples.comp", defines)
         self.atrous = programs.compute("gradient/gradient_atrous.comp", {})
         self.shader = self.samples
-        self.inputs = {GRADIENT_LUMA: "rgba32f", "motion": "rg16f", "position": "rgba32f"}
+        self.inputs = {GRADIENT_LUMA: LUMA_FORMAT[precision], "motion": "rg16f",
+                       "position": "rgba32f", "previous_edges": "rg32f"}
         self.history = {f"{GRADIENT_LUMA}_history": Resource(
-            "rgba32f", "last frame's gradient_luma (its per-pixel luma and mesh id)")}
+            LUMA_FORMAT[precision], f"last frame's gradient_luma ({LUMA_REASON})")}
+        # |delta luma| and max luma are at most the lumas' 60000 (fp16's range) and need
+        # only the relative precision that alpha = GRADIENT_SCALE |delta| / max does: fp16.
+        samples = ("per stratum (|delta luma|, max luma), max -1 without a sample: fp16, "
+                   "within its range and alpha's precision")
         self.outputs = {
-            "gradient0": Resource("rgba32f", "gradient samples and a-trous ping-pong: "
-                                  "|delta luma|, max luma, weight"),
-            "gradient1": Resource("rgba32f", "a-trous ping-pong"),
-            ALPHA: Resource("r32f", "per stratum the temporal blend floor, or -1"),
+            "gradient0": Resource("rg16f", f"gradient samples and a-trous ping-pong: {samples}",
+                                  GRADIENT_STRATUM),
+            "gradient1": Resource("rg16f", "a-trous ping-pong, as gradient0", GRADIENT_STRATUM),
+            ALPHA: Resource(ALPHA_FORMAT, "per stratum the temporal blend floor in [1/64, 1], "
+                            "or -1: fp16's 2^-11 relative step is finer than the blend needs",
+                            GRADIENT_STRATUM),
         }
         self.carried = frozenset({GRADIENT_LUMA})  # begin_frame swaps it into history
         self.samplers = {"gradient_luma": GRADIENT_LUMA,
                          "gradient_luma_history": f"{GRADIENT_LUMA}_history",
+                         "previous_edges": "previous_edges",
                          "gb_motion": "motion", "gb_position": "position"}
         # The samples program's image (the a-trous program ping-pongs its own, in run).
         self.images = {"out_gradient": "gradient0"}
@@ -82,7 +101,7 @@ class GradientPass(Pass):
         self.ctx.memory_barrier()
         source, target = "gradient0", "gradient1"
         for step in range(GRADIENT_ATROUS_STEPS):
-            set_uniforms(self.atrous, {"u_step": 1 << step, "u_strata": grid,
+            set_uniforms(self.atrous, {"u_step": 1 << step,
                                        "u_last": step == GRADIENT_ATROUS_STEPS - 1})
             bind_samplers(self.atrous, {"gradient_in": pool[source]})
             bind_images(self.atrous, {"out_gradient": pool[target], "out_alpha": pool[ALPHA]})

@@ -6,8 +6,8 @@ it. A history texture holds last frame's content from the frame's start to its l
 reader; after that nothing reads it (next frame's history is the swapped-in partner), so
 its memory is free. A texture read next frame (a pass's `carried`) or by the host after
 the frame (`keep`: the EXR's layers) lives to the frame's end; a carried one is never
-aliased at all. Two textures of one format whose lifetimes do not overlap may share one
-texture: the later name aliases the earlier.
+aliased at all. Two textures of one format and size (Resource.scale) whose lifetimes do
+not overlap may share one texture: the later name aliases the earlier.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from app.passes.base import Pass
 @dataclass(frozen=True)
 class Lifetime:
     format: str
+    scale: int       # Resource.scale: textures share memory only at the same size
     first: int       # index of the first pass that uses it (-1: alive from the frame's start)
     last: int        # index of the last (len(passes): alive past the frame's end)
     carried: bool    # read next frame: never shares memory
@@ -34,35 +35,37 @@ def lifetimes(passes: Sequence[Pass], keep: Iterable[str] = ()) -> dict[str, Lif
     that reads and writes a texture uses both at once: lifetimes that touch one pass
     overlap."""
     end = len(passes)
-    formats: dict[str, str] = {}
+    formats: dict[str, tuple[str, int]] = {}
     uses: dict[str, list[int]] = {}
     history: set[str] = set()
     carried: set[str] = set()
     for index, p in enumerate(passes):
         for name, resource in {**p.outputs, **p.history}.items():
-            formats.setdefault(name, resource.format)
+            formats.setdefault(name, (resource.format, resource.scale))
         history.update(p.history)
         carried.update(p.carried)
         for name in {*p.inputs, *p.outputs, *p.history, *p.samplers.values(),
                      *p.images.values()}:
             uses.setdefault(name, []).append(index)
     kept = set(keep) | carried
-    return {name: Lifetime(fmt, -1 if name in history or name in carried else min(uses[name]),
+    return {name: Lifetime(fmt, scale,
+                           -1 if name in history or name in carried else min(uses[name]),
                            end if name in kept else max(uses[name]), name in carried)
-            for name, fmt in formats.items()}
+            for name, (fmt, scale) in formats.items()}
 
 
 def aliases(passes: Sequence[Pass], keep: Iterable[str] = ()) -> dict[str, str]:
     """Name -> the earlier name whose texture it may use: greedily, in order of first use,
-    each texture takes the first texture of its format whose every user is dead by then."""
+    each texture takes the first texture of its format and scale whose every user is dead
+    by then."""
     spans = lifetimes(passes, keep)
     users: dict[str, list[Lifetime]] = {}  # a texture's first name -> every user's lifetime
     result: dict[str, str] = {}
     for name, span in sorted(spans.items(), key=lambda item: item[1].first):
         owner = None if span.carried else next(
             (o for o, us in users.items()
-             if all(u.format == span.format and not u.carried and not u.overlaps(span)
-                    for u in us)), None)
+             if all((u.format, u.scale) == (span.format, span.scale) and not u.carried
+                    and not u.overlaps(span) for u in us)), None)
         if owner is None:
             users[name] = [span]
         else:

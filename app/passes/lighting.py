@@ -10,6 +10,7 @@ import numpy as np
 from app.environment import irradiance_bound
 from app.gl.shaders import ProgramCache
 from app.gpu_scene import GpuScene
+from app.passes import gradient
 from app.passes.base import (
     FrameState,
     Pass,
@@ -71,7 +72,7 @@ class LightingPass(Pass):
     # several): fp32, since a sum of many samples in fp16 would lose the later ones.
     PARTIAL = "lighting_partial"
     # A-SVGF's gradient samples (GRADIENT_SAMPLES; shaders/lighting/lighting.comp).
-    GRADIENT_LUMA = "gradient_luma"
+    GRADIENT_LUMA = gradient.GRADIENT_LUMA
     # --sampling guided: the guide this frame writes (image out_<key>), and last frame's,
     # <texture>_history, that it reads (sampler <key>_history): key -> texture, resource.
     GUIDE = {
@@ -93,8 +94,7 @@ class LightingPass(Pass):
         self.gradient_samples = bool(defines.get("GRADIENT_SAMPLES"))
         if self.gradient_samples:
             self.outputs = {**self.outputs, self.GRADIENT_LUMA: Resource(
-                "rgba32f", "per pixel its samples' luma, the re-shaded luma at gradient "
-                "pixels and the mesh id (exact in fp32)")}
+                gradient.LUMA_FORMAT[settings.precision], gradient.LUMA_REASON)}
         self.guided = defines.get("SAMPLING") == enum_value("SAMPLING", "guided")
         if self.guided:
             self.outputs = {**self.outputs, **dict(self.GUIDE.values())}

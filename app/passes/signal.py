@@ -13,6 +13,9 @@ NO_GEOMETRIC_NORMAL = ("ENCODING == ENCODING_RGB or (CHROMA == CHROMA_DOCUMENT a
                        "(ENCODING == ENCODING_SH or PROJECTION not in "
                        "(PROJECTION_HEMISPHERE, PROJECTION_HEMISPHERE_RING)))")
 NO_SHADING_NORMAL = "ENCODING == ENCODING_RGB"
+# A per-pixel scalar in the signal's precision: the history length and the variance
+# (include/moments.glsl SCALAR_FORMAT), A-SVGF's luma (include/gradient_luma.glsl).
+SCALAR_FORMAT = {"fp16": "r16f", "fp32": "r32f"}
 
 
 def has_cocg(encoding: str) -> bool:

@@ -15,7 +15,14 @@ from app.passes.base import (
     groups,
     set_uniforms,
 )
-from app.passes.signal import signal_defines, signal_inputs, signal_outputs, signal_uniforms
+from app.passes.gradient import ALPHA, ALPHA_FORMAT
+from app.passes.signal import (
+    SCALAR_FORMAT,
+    signal_defines,
+    signal_inputs,
+    signal_outputs,
+    signal_uniforms,
+)
 from app.settings import RenderSettings
 from app.shared import SSBO_BINDINGS
 
@@ -27,8 +34,6 @@ _GBUFFER = {"linear_depth": "rg32f", "normal_geometric": "rg16", "position": "rg
 # The moments in the signal's precision (include/moments.glsl), and the names that hold
 # them encoded (the test harness decodes them).
 MOMENTS_FORMAT = {"fp16": "rg16f", "fp32": "rg32f"}
-# The history length and the variance, likewise (include/moments.glsl SCALAR_FORMAT).
-SCALAR_FORMAT = {"fp16": "r16f", "fp32": "r32f"}
 ENCODED_MOMENTS = ("moments", "moments_history")
 
 
@@ -78,8 +83,8 @@ class TemporalPass(Pass):
         # A-SVGF (--temporal asvgf): the blend floor is the gradient pass's per-pixel alpha.
         adaptive = settings.temporal == "asvgf"
         if adaptive:
-            self.inputs = {**self.inputs, "asvgf_alpha": "r32f"}
-            self.samplers = {**self.samplers, "adaptive_alpha": "asvgf_alpha"}
+            self.inputs = {**self.inputs, ALPHA: ALPHA_FORMAT}
+            self.samplers = {**self.samplers, "adaptive_alpha": ALPHA}
         defines = {**signal_defines(enc, prec, chroma=settings.chroma,
                                     projection=settings.projection),
                    "ADAPTIVE_ALPHA": int(adaptive), "FALLBACK_GROUP": WORKGROUP ** 2}

@@ -56,10 +56,10 @@ uniform float u_guide_distance;  // how far last frame's point may be from this 
 uniform float u_guide_samples;   // the samples a frame adds to it: the first dispatch's
 #endif
 #if GRADIENT_SAMPLES
-// x: luma of this frame's samples (the first dispatch's, per sample), y: the re-shaded luma
-// at the stratum's chosen pixel (-1 elsewhere), z: the mesh id + 1 (position.w), w: 1 where
-// the samples used another pixel's random numbers (the gradient pixel), else 0.
-layout(rgba32f) writeonly uniform image2D out_gradient_luma;
+// The luma of this frame's samples (the first dispatch's, per sample), signed where they
+// used another pixel's random numbers (the gradient pixel): include/gradient_luma.glsl.
+#include "include/gradient_luma.glsl"
+layout(GRADIENT_LUMA_FORMAT) writeonly uniform image2D out_gradient_luma;
 #endif
 layout(T_VI_FORMAT) writeonly uniform image2D out_v_I;
 #if SIGNAL_HAS_COCG
@@ -420,7 +420,6 @@ void main() {
     float guide_moment = 0.0, guide_frames = 0.0;
 #endif
 #if GRADIENT_SAMPLES
-    float reshaded = -1.0;
     bool gradient = false;
 #endif
     if (position.w > 0.0) {
@@ -461,17 +460,13 @@ void main() {
                                     pooled_frames * u_guide_samples);
 #endif
         completed = shade(accum, origin, ng, rng, guide, hemisphere, squares);
-#if GRADIENT_SAMPLES
-        if (gradient) reshaded = signal_luma(accum, ng) * float(SPP) / float(u_sample_count);
-#endif
     }
 #if GRADIENT_SAMPLES
     if (u_sample_begin == 0u) {
         float own = position.w > 0.0 ? signal_luma(accum, fetch_normal(gb_normal_geometric,
                                        pixel)) * float(SPP) / float(u_sample_count)
                                      : 0.0;
-        imageStore(out_gradient_luma, pixel, vec4(own, reshaded, position.w,
-                                                  gradient ? 1.0 : 0.0));
+        imageStore(out_gradient_luma, pixel, vec4(gradient_luma_texel(own, gradient)));
     }
 #endif
 #if SAMPLING == SAMPLING_GUIDED

@@ -11,6 +11,8 @@ import pytest
 
 import app.renderer
 from app.bench.scaling import memory_per_pixel
+from app.passes.base import Pass, Resource, scaled_size
+from app.passes.lifetimes import aliases
 from app.paths import shipped_scene
 from app.renderer import Renderer
 from app.scene import load_scene
@@ -71,6 +73,10 @@ def test_textures_alive_together_never_share(ctx, case, stage_layers) -> None:
         for frame in range(3):  # the swaps move textures between names: check after each
             uses, carried = _uses(renderer), _read_next_frame(renderer)
             shared = _sharing(renderer)
+            for p in renderer.passes:  # every name, aliases too, at its declared size
+                for name, resource in {**p.outputs, **p.history}.items():
+                    assert renderer.pool[name].size == scaled_size(renderer.size,
+                                                                   resource.scale), name
             for a, b in shared:
                 assert a not in carried and b not in carried, (frame, a, b)
                 assert max(uses[a]) < min(uses[b]) or max(uses[b]) < min(uses[a]), (frame, a, b)
@@ -103,10 +109,28 @@ def test_layers_are_the_same_with_aliasing(ctx, monkeypatch, case, stage_layers)
         np.testing.assert_array_equal(aliased[layer], pixels, err_msg=layer)
 
 
+def _pass(name: str, outputs: dict[str, Resource], reads: tuple[str, ...] = ()) -> Pass:
+    p = Pass()
+    p.name, p.outputs, p.samplers = name, outputs, {f"u_{t}": t for t in reads}
+    return p
+
+
+def test_only_textures_of_one_format_and_size_share() -> None:
+    """Disjoint lifetimes share memory only at the same format and Resource.scale: a
+    full-size texture never takes a stratum grid's (nor the reverse)."""
+    full, coarse = Resource("rg16f", "full size"), Resource("rg16f", "a third a side", 3)
+    passes = [_pass("a", {"x": full, "g": coarse}), _pass("b", {}, ("x", "g")),
+              _pass("c", {"y": coarse, "z": full, "w": Resource("rg16f", "", 2)}),
+              _pass("d", {}, ("y", "z", "w"))]
+    assert aliases(passes) == {"y": "g", "z": "x"}
+
+
 def test_t_fp16_frame_within_issue_15s_memory_target(ctx) -> None:
     """The bench's memory table (docs/memory.md): a t/fp16 frame at most 120 bytes per pixel
-    (114 with the packing), the signal and the denoiser's own textures 66 (issue 15 asks 53,
-    out of reach with three signals alive at once: docs/memory.md)."""
-    memory = memory_per_pixel(ctx, load_scene(shipped_scene("cornell")))["t/fp16"]
-    assert memory["all_bytes"] <= 120, memory
-    assert memory["denoiser_bytes"] <= 66, memory
+    (114 with the packing) with either temporal filter (A-SVGF's gradients on the stratum
+    grid: docs/memory.md), the signal and the denoiser's own textures 66 with SVGF (issue 15
+    asks 53, out of reach with three signals alive at once: docs/memory.md)."""
+    memory = memory_per_pixel(ctx, load_scene(shipped_scene("cornell")))
+    for key in ("t/fp16/svgf", "t/fp16/asvgf"):
+        assert memory[key]["all_bytes"] <= 120, (key, memory[key])
+    assert memory["t/fp16/svgf"]["denoiser_bytes"] <= 66, memory
