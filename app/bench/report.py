@@ -241,8 +241,11 @@ def write_report(out: Path, results: dict[str, list[dict]], truths: dict[str, Re
     lines += ["", "Memory per pixel (bytes; textures whose lifetimes do not overlap share "
               "memory, app/passes/lifetimes.py): the signal's textures (noisy, history, "
               "temporal, a-trous ping-pong), those and the denoiser's own (moments, "
-              "variance, history length, edges), every texture of the frame, and every "
-              "texture when the EXR's denoiser stage layers are kept (tlight render):", "",
+              "variance, history length, edges, A-SVGF's gradients), every texture of the "
+              "frame, and every texture when the EXR's denoiser stage layers are kept "
+              "(tlight render); a texture on A-SVGF's stratum grid counts 1/9; the rows "
+              "t/fp16/svgf and t/fp16/asvgf are the t/fp16 frame with each temporal "
+              "filter:", "",
               "| encoding/precision | signal | signal + denoiser | all | all, with stage "
               "layers |", "|---|---|---|---|---|"]
     for key, m in scaling_results["memory_per_pixel"].items():

@@ -31,7 +31,7 @@ def fill(pool: TexturePool, name: str, image: np.ndarray) -> None:
 def read(pool: TexturePool, name: str) -> np.ndarray:
     texture = pool[name]
     dtype = np.float16 if texture.dtype == "f2" else np.float32
-    w, h = pool.size
+    w, h = texture.size
     image = np.frombuffer(texture.read(), dtype).astype(np.float64).reshape(h, w, -1)
     if name in OCTAHEDRAL_NORMALS:
         return packing.decode_normal_texels(image).astype(np.float64)
@@ -40,11 +40,12 @@ def read(pool: TexturePool, name: str) -> np.ndarray:
 
 def allocate(ctx: moderngl.Context, size: tuple[int, int], *passes: Pass) -> TexturePool:
     pool = TexturePool(ctx, size)
+    for p in passes:  # at their declared sizes first, then the inputs no pass here writes
+        for name, resource in {**p.outputs, **p.history}.items():
+            pool.allocate(name, resource.format, scale=resource.scale)
     for p in passes:
         for name, fmt in p.inputs.items():
-            pool.allocate(name, fmt)
-        for name, resource in {**p.outputs, **p.history}.items():
-            pool.allocate(name, resource.format)
+            pool.allocate(name, fmt, scale=pool.scales.get(name, 1))
     return pool
 
 
