@@ -6,10 +6,11 @@ import dataclasses
 
 import numpy as np
 
+from app import tmath
 from app.passes.gradient import ALPHA, strata
 from app.renderer import Renderer
 from app.scene import load_scene
-from app.shared import ASVGF_ALPHA_MIN
+from app.shared import ASVGF_ALPHA_MIN, GRADIENT_STRATUM
 from tests.helpers import write_scene
 
 # A floor seen from above (image x = world x), split by a wall at x = 0; over each half a
@@ -87,3 +88,35 @@ def test_a_light_switched_off_gives_alpha_1_where_it_lit_and_the_floor_elsewhere
     np.testing.assert_allclose(switch[left], 1.0, atol=1e-6)
     # the left half starts over (history length 1), the right half keeps its frames
     assert lengths[3][:, :30].max() == 1.0 and lengths[3][:, 90:].min() == 4.0
+
+
+
+def test_gradient_luma_is_the_signals_luma_signed_at_one_pixel_per_stratum(ctx, tmp_path) -> None:
+    """The lighting pass's gradient_luma (include/gradient_luma.glsl): its magnitude is the
+    luma of the pixel's noisy signal on the geometric normal (tmath.signal_irradiance; that
+    signal is stored in fp16, hence the tolerance), its sign bit set at exactly one pixel of
+    each stratum from the second frame on, never the same pixel on consecutive frames. After
+    the switch the left half is black: its gradient pixels are -0.0, still flagged."""
+    scene = load_scene(write_scene(tmp_path, SWITCH_OFF))
+    settings = dataclasses.replace(scene.settings, frames=5)
+    renderer = Renderer(ctx, scene, settings, keep={"gradient_luma"})
+    w, h = strata(renderer.size)
+    flagged = []
+    try:
+        for frame in range(5):
+            renderer.render(frame / 30.0)
+            luma = renderer.read("gradient_luma")[::-1, :, 0]  # bottom row first, as strata
+            normal = renderer.read("normal_geometric")[::-1]
+            signal = tmath.T(renderer.read("T_noisy.v_I")[::-1],
+                             renderer.read("T_noisy.CoCg")[::-1, :, :2])
+            expected = tmath.signal_irradiance(signal, normal, normal, settings.encoding,
+                                               settings.projection, settings.chroma) @ tmath.LUMA
+            np.testing.assert_allclose(np.abs(luma), expected, rtol=4e-3, atol=1e-4)
+            signs = np.signbit(luma)
+            per_stratum = signs.reshape(h, GRADIENT_STRATUM, w, GRADIENT_STRATUM).sum(axis=(1, 3))
+            np.testing.assert_array_equal(per_stratum, 0 if frame == 0 else 1)
+            flagged.append(signs)
+    finally:
+        renderer.release()
+    assert not any((a & b).any() for a, b in zip(flagged, flagged[1:], strict=False))
+    assert (luma[:, :30] == 0.0).all() and signs[:, :30].sum() == 10 * h
