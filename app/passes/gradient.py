@@ -55,8 +55,7 @@ class GradientPass(Pass):
 
     def __init__(self, ctx: moderngl.Context, programs: ProgramCache, precision: str) -> None:
         self.ctx = ctx
-        defines = {"T_PRECISION_FP32": int(precision == "fp32")}
-        self.samples = programs.compute("gradient/gradient_samples.comp", defines)
+        self.samples = programs.compute("gradient/gradient_samples.comp", {})
         self.atrous = programs.compute("gradient/gradient_atrous.comp", {})
         self.shader = self.samples
         self.inputs = {GRADIENT_LUMA: LUMA_FORMAT[precision], "motion": "rg16f",
