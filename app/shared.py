@@ -76,6 +76,10 @@ GRADIENT_STRATUM = 3
 GRADIENT_ATROUS_STEPS = 3
 GRADIENT_SCALE = 8.0
 ASVGF_ALPHA_MIN = 1.0 / 64.0
+# A gradient pixel repeats last frame's sample (its random numbers) at its history: not where
+# that history is shorter than this, where the blend weighs the repeat as 1/n of the mean
+# (a 2-frame history would hold one sample's noise) and alpha is >= 1/4 without a gradient.
+GRADIENT_MIN_HISTORY = 2.0
 # --sampling guided (ALGORITHM.md section 6): at least SAMPLING_DEFENSIVE of the mixture is
 # cosine, the lobe's concentration is at most SAMPLING_KAPPA_MAX (a cone of 8.4 degrees
 # holds half of it), and the guide is a running mean of at most SAMPLING_GUIDE_FRAMES frames.
@@ -138,7 +142,7 @@ def glsl_defines() -> dict[str, int | float | str]:
         "T_LENGTH_MARGIN": T_LENGTH_MARGIN, "MAX_HISTORY": MAX_HISTORY,
         "MOVED_MIN_PIXELS": MOVED_MIN_PIXELS,
         "GRADIENT_STRATUM": GRADIENT_STRATUM, "GRADIENT_SCALE": GRADIENT_SCALE,
-        "ASVGF_ALPHA_MIN": ASVGF_ALPHA_MIN,
+        "ASVGF_ALPHA_MIN": ASVGF_ALPHA_MIN, "GRADIENT_MIN_HISTORY": GRADIENT_MIN_HISTORY,
         "SAMPLING_DEFENSIVE": SAMPLING_DEFENSIVE, "SAMPLING_KAPPA_MAX": SAMPLING_KAPPA_MAX,
         "SAMPLING_GUIDE_FRAMES": SAMPLING_GUIDE_FRAMES,
         "LUMA_WEIGHTS": _vec3(LUMA),

@@ -600,10 +600,10 @@ time = 1.0
 position = [0.1, 0.45, 0.1]
 target = [0.45, 0.05, 0.5]
 """
-# Measured here (stop 19): svgf 1 (the jump frame itself is 2.4x a fresh start), asvgf, the
-# default, 2 (the next frame is still 1.7x: 0.0295 vs 0.0173); docs/denoiser.md "A-SVGF as
-# the default", Left.
-GHOST_FRAMES = 2
+# Measured here (stop 19): svgf and asvgf, the default, 1 (the jump frame itself is 2.4x a
+# fresh start). asvgf was 2 while a gradient pixel repeated last frame's sample on a 2-frame
+# history (GRADIENT_MIN_HISTORY; docs/denoiser.md "A-SVGF as the default").
+GHOST_FRAMES = 1
 
 
 def test_teleport_ghosting_is_bounded(ctx, tmp_path) -> None:

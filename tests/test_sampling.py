@@ -19,7 +19,13 @@ from app.passes.lighting import LightingPass
 from app.paths import SCENE_DIR
 from app.renderer import Renderer
 from app.scene import load_scene
-from app.shared import ASVGF_ALPHA_MIN, LUMA, SAMPLING_KAPPA_MAX, SAMPLINGS
+from app.shared import (
+    ASVGF_ALPHA_MIN,
+    GRADIENT_MIN_HISTORY,
+    LUMA,
+    SAMPLING_KAPPA_MAX,
+    SAMPLINGS,
+)
 from tests.helpers import write_scene
 from tests.passes.test_gradient import SWITCH_OFF
 from tests.passes.test_lighting import TEST_SCENES
@@ -282,7 +288,8 @@ def test_guided_keeps_asvgf_gradients_exact_where_nothing_changed(ctx, tmp_path)
     last frame's sample exactly and every stratum's alpha is the floor (a guide that moved
     between the two frames would move their directions). The switch-off scene of
     tests/passes/test_gradient.py with a sky, so that there are hemisphere rays, before the
-    switch (frames 1 and 2 at 30 fps)."""
+    switch (five frames at 60 fps, from the third on: before it no gradient pixel has the
+    history of GRADIENT_MIN_HISTORY frames it needs)."""
     text = SWITCH_OFF + '[sky]\ntype = "constant"\nradiance = [0.3, 0.3, 0.3]\n'
     scene = load_scene(write_scene(tmp_path, text))
     renderer = Renderer(ctx, scene, dataclasses.replace(scene.settings, sampling="guided"),
@@ -290,15 +297,15 @@ def test_guided_keeps_asvgf_gradients_exact_where_nothing_changed(ctx, tmp_path)
     try:
         assert renderer.plan.lighting_defines["SAMPLING"] == SAMPLINGS.index("guided")
         alphas = []
-        for frame in range(3):
-            renderer.render(frame / 30.0)
+        for frame in range(5):
+            renderer.render(frame / 60.0)
             w, h = strata(renderer.size)
             alphas.append(renderer.read(ALPHA)[::-1][:h, :w, 0])
         guide_frames = renderer.read("sampling_guide_surface")[..., 3]
     finally:
         renderer.release()
-    assert guide_frames.max() == 3.0  # the guide was there to be used
-    for alpha in alphas[1:]:
+    assert guide_frames.max() == 5.0  # the guide was there to be used
+    for alpha in alphas[int(GRADIENT_MIN_HISTORY):]:
         np.testing.assert_array_equal(alpha, ASVGF_ALPHA_MIN)
 
 

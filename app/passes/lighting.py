@@ -19,7 +19,12 @@ from app.passes.base import (
     groups,
     set_uniforms,
 )
-from app.passes.signal import signal_formats, signal_outputs, signal_uniforms
+from app.passes.signal import (
+    SCALAR_FORMAT,
+    signal_formats,
+    signal_outputs,
+    signal_uniforms,
+)
 from app.scene import Scene
 from app.settings import RenderSettings
 from app.shared import SSBO_BINDINGS, enum_value
@@ -64,6 +69,7 @@ class LightingPass(Pass):
                     "gb_normal_shading": "ENCODING != ENCODING_RGB",  # rgb projects on it
                     "u_last_chunk": "CHUNKED == 0",
                     "gb_motion": "GRADIENT_SAMPLES == 0 and SAMPLING != SAMPLING_GUIDED",
+                    "history_length_previous": "GRADIENT_SAMPLES == 0",
                     **dict.fromkeys(("guide_history", "guide_surface_history",
                                      "guide_moment_history", "u_guide_reset",
                                      "u_guide_distance", "u_guide_samples"),
@@ -116,9 +122,11 @@ class LightingPass(Pass):
         self._use_program(chunked=False)
         self.declare_reads({**{f"gb_{name}": name for name in self._GBUFFER},
                             "gb_motion": "motion",
+                            "history_length_previous": "history_length_history",
                             **{f"{key}_history": f"{name}_history"
                                for key, (name, _) in self.GUIDE.items()}},
-                           {**self._GBUFFER, "motion": "rg16f"})
+                           {**self._GBUFFER, "motion": "rg16f",
+                            "history_length_history": SCALAR_FORMAT[settings.precision]})
         self.counter = ctx.buffer(reserve=4)
         self.truncated = ctx.buffer(reserve=4)
         self.rays_total = 0

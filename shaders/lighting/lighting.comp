@@ -61,6 +61,7 @@ uniform float u_guide_samples;   // the samples a frame adds to it: the first di
 // used another pixel's random numbers (the gradient pixel): include/gradient_luma.glsl.
 #include "include/gradient_luma.glsl"
 layout(GRADIENT_LUMA_FORMAT) writeonly uniform image2D out_gradient_luma;
+uniform sampler2D history_length_previous;  // the temporal pass's, last frame's
 #endif
 layout(T_VI_FORMAT) writeonly uniform image2D out_v_I;
 #if SIGNAL_HAS_COCG
@@ -450,13 +451,17 @@ void main() {
         // These are also its samples this frame (as in A-SVGF): no second shading. Not
         // where the pixel moved: the temporal pass takes the motion floor there, not the
         // gradient, and a sample repeating last frame's at its history would only be noise
-        // the blend does not average out (docs/denoiser.md, "A-SVGF as the default").
+        // the blend does not average out (docs/denoiser.md, "A-SVGF as the default"); nor
+        // where its history is short (GRADIENT_MIN_HISTORY: after a cut the repeat was a
+        // second frame's whole noise, the teleport test).
         vec2 motion = texelFetch(gb_motion, pixel, 0).xy;
         ivec2 previous = ivec2(floor(vec2(pixel) + 0.5 + motion));
         gradient = u_sample_begin == 0u && u_frame > 0u && gradient_pixel(pixel, u_frame)
                    && length(motion) <= MOVED_MIN_PIXELS
                    && all(greaterThanEqual(previous, ivec2(0)))
-                   && all(lessThan(previous, imageSize(out_v_I)));
+                   && all(lessThan(previous, imageSize(out_v_I)))
+                   && texelFetch(history_length_previous, previous, 0).x
+                      >= GRADIENT_MIN_HISTORY;
         if (gradient) rng = rng_init(uvec2(previous), u_frame - 1u, u_seed);
 #endif
         Guide guide = NO_GUIDE;

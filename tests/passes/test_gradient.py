@@ -10,8 +10,12 @@ from app import tmath
 from app.passes.gradient import ALPHA, strata
 from app.renderer import Renderer
 from app.scene import load_scene
-from app.shared import ASVGF_ALPHA_MIN, GRADIENT_STRATUM
+from app.shared import ASVGF_ALPHA_MIN, GRADIENT_MIN_HISTORY, GRADIENT_STRATUM
 from tests.helpers import write_scene
+
+# The first frame with gradient pixels: frame k reads the history length k that frame
+# k - 1 left, and a gradient pixel needs GRADIENT_MIN_HISTORY of it.
+FIRST_GRADIENT_FRAME = int(GRADIENT_MIN_HISTORY)
 
 # A floor seen from above (image x = world x), split by a wall at x = 0; over each half a
 # small downward quad light. The left one switches off at t = 0.1 s (frame 3 at 30 fps),
@@ -68,7 +72,9 @@ def test_a_light_switched_off_gives_alpha_1_where_it_lit_and_the_floor_elsewhere
     """Re-shading with last frame's random numbers makes the gradient exact where nothing
     changed: the right half (its light unchanged) gets exactly ASVGF_ALPHA_MIN, the left
     half, lit only by the light that went off, alpha 1; before and after the switch every
-    stratum is at the floor. The temporal pass then restarts the left half's history."""
+    stratum is at the floor (from FIRST_GRADIENT_FRAME on: before it no gradient pixel has
+    the history it needs, alpha -1). The temporal pass then restarts the left half's
+    history, so that the next frame has no gradient pixel there (alpha -1)."""
     scene = load_scene(write_scene(tmp_path, SWITCH_OFF))
     renderer = Renderer(ctx, scene, dataclasses.replace(scene.settings, frames=5), keep={ALPHA})
     try:
@@ -81,13 +87,18 @@ def test_a_light_switched_off_gives_alpha_1_where_it_lit_and_the_floor_elsewhere
         renderer.release()
     # strata more than the filter's reach (1 + 2 + 4 strata) from the wall at column 20
     left, right = np.s_[:, :12], np.s_[:, 28:]
-    for frame in (1, 2, 4):  # no change (frame 0 has no last frame)
-        np.testing.assert_array_equal(alphas[frame], ASVGF_ALPHA_MIN)
+    assert FIRST_GRADIENT_FRAME < 3
+    for frame in range(3):  # no change
+        np.testing.assert_array_equal(alphas[frame], ASVGF_ALPHA_MIN
+                                      if frame >= FIRST_GRADIENT_FRAME else -1.0)
     switch = alphas[3]
     np.testing.assert_array_equal(switch[right], ASVGF_ALPHA_MIN)
     np.testing.assert_allclose(switch[left], 1.0, atol=1e-6)
     # the left half starts over (history length 1), the right half keeps its frames
     assert lengths[3][:, :30].max() == 1.0 and lengths[3][:, 90:].min() == 4.0
+    # the next frame: no change; the left half's 1-frame history has no gradient pixel yet
+    np.testing.assert_array_equal(alphas[4][right], ASVGF_ALPHA_MIN)
+    np.testing.assert_array_equal(alphas[4][left], -1.0)
 
 
 
@@ -95,13 +106,15 @@ def test_gradient_luma_is_the_signals_luma_signed_at_one_pixel_per_stratum(ctx, 
     """The lighting pass's gradient_luma (include/gradient_luma.glsl): its magnitude is the
     luma of the pixel's noisy signal on the geometric normal (tmath.signal_irradiance; that
     signal is stored in fp16, hence the tolerance), its sign bit set at exactly one pixel of
-    each stratum from the second frame on, never the same pixel on consecutive frames. After
-    the switch the left half is black: its gradient pixels are -0.0, still flagged."""
+    each stratum whose pixels have GRADIENT_MIN_HISTORY frames, never the same pixel on
+    consecutive frames. At the switch the left half goes black: its gradient pixels are -0.0,
+    still flagged; the next frame it has none (the switch restarted its history)."""
     scene = load_scene(write_scene(tmp_path, SWITCH_OFF))
     settings = dataclasses.replace(scene.settings, frames=5)
     renderer = Renderer(ctx, scene, settings, keep={"gradient_luma"})
     w, h = strata(renderer.size)
     flagged = []
+    history = np.zeros(renderer.size[::-1])  # last frame's history length, as strata
     try:
         for frame in range(5):
             renderer.render(frame / 30.0)
@@ -114,9 +127,21 @@ def test_gradient_luma_is_the_signals_luma_signed_at_one_pixel_per_stratum(ctx, 
             np.testing.assert_allclose(np.abs(luma), expected, rtol=4e-3, atol=1e-4)
             signs = np.signbit(luma)
             per_stratum = signs.reshape(h, GRADIENT_STRATUM, w, GRADIENT_STRATUM).sum(axis=(1, 3))
-            np.testing.assert_array_equal(per_stratum, 0 if frame == 0 else 1)
+            # one where the stratum's pixels all had the history (a still camera: their own),
+            # none where none had
+            enough = (history >= GRADIENT_MIN_HISTORY).reshape(
+                h, GRADIENT_STRATUM, w, GRADIENT_STRATUM)
+            assert frame > 0 or not enough.any()
+            np.testing.assert_array_equal(per_stratum[enough.all(axis=(1, 3))], 1)
+            np.testing.assert_array_equal(per_stratum[~enough.any(axis=(1, 3))], 0)
+            assert (history[signs] >= GRADIENT_MIN_HISTORY).all()
+            history = renderer.read("history_length")[::-1, :, 0]
             flagged.append(signs)
+            if frame == 3:  # the switch
+                assert (luma[:, :30] == 0.0).all() and signs[:, :30].sum() == 10 * h
     finally:
         renderer.release()
     assert not any((a & b).any() for a, b in zip(flagged, flagged[1:], strict=False))
-    assert (luma[:, :30] == 0.0).all() and signs[:, :30].sum() == 10 * h
+    # the switch (frame 3) restarted the left half's history: no gradient pixel there at 4
+    assert (luma[:, :30] == 0.0).all() and signs[:, :30].sum() == 0
+    assert sum(f[:, 90:].sum() for f in flagged) == 3 * 10 * h  # frames 2-4, 10 strata wide
