@@ -16,11 +16,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 from pathlib import Path
 
 import numpy as np
 
+from app.bench.report import write_tables
 from app.gl.context import create_context, describe
 from app.metrics import rel_mse
 from app.paths import SHIPPED_SCENES, shipped_scene
@@ -95,9 +95,7 @@ def main() -> None:
         for config, r in configs.items():
             lines.append(f"| {name} | {config} | {r['noisy_vs_own']:.4f} | {r['svgf_vs_own']:.4f}"
                          f" | {r['svgf_vs_truth']:.4f} | {r['converged_bias']:.4f} |")
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "errors.md").write_text("\n".join(lines) + "\n")
-    (args.out / "errors.json").write_text(json.dumps(results, indent=1))
+    write_tables(args.out, "errors", lines, results)
     print("\n".join(lines))
 
 

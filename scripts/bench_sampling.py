@@ -45,6 +45,7 @@ from pathlib import Path
 import numpy as np
 
 from app import tmath
+from app.bench.report import write_tables
 from app.gl.context import create_context, describe
 from app.metrics import rel_mse
 from app.paths import SHIPPED_SCENES, shipped_scene
@@ -141,9 +142,7 @@ def variance_table(ctx, args: argparse.Namespace) -> list[str]:
                 lines.append(f"| {name} | {which} | {source} | {row['ratio']:.3g} | "
                              f"{row['log2_error']:.2f} | {row['zero']:.1%} |")
                 print(lines[-1], flush=True)
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "sampling_variance.md").write_text("\n".join(lines) + "\n")
-    (args.out / "sampling_variance.json").write_text(json.dumps(results, indent=1))
+    write_tables(args.out, "sampling_variance", lines, results)
     return lines
 
 
@@ -193,9 +192,7 @@ def timing_table(ctx, args: argparse.Namespace) -> None:
         for which, (ms, rays) in measured.items():
             lines.append(f"| {name} | {which} | {ms:.2f} | {ms / measured['cosine'][0]:.2f} | "
                          f"{rays} |")
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "sampling_timing.md").write_text("\n".join(lines) + "\n")
-    (args.out / "sampling_timing.json").write_text(json.dumps(results, indent=1))
+    write_tables(args.out, "sampling_timing", lines, results)
     print("\n".join(lines))
 
 
@@ -294,9 +291,7 @@ def main() -> None:
                          f"{cell('denoised')} | {row['lighting_ms']:.2f} | {y_variance} |")
     lines += ["", "Ground truth's own relMSE: " + ", ".join(
         f"{name} {scores['truth_noise']:.2g}" for name, scores in results.items())]
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "sampling.md").write_text("\n".join(lines) + "\n")
-    (args.out / "sampling.json").write_text(json.dumps(results, indent=1))
+    write_tables(args.out, "sampling", lines, results)
     print("\n".join(lines))
 
 

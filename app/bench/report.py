@@ -255,6 +255,14 @@ def write_report(out: Path, results: dict[str, list[dict]], truths: dict[str, Re
     return head
 
 
+def write_tables(out: Path, stem: str, lines: list[str], results: object) -> None:
+    """A bench script's outputs: its table as out/<stem>.md and its figures as
+    out/<stem>.json."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / f"{stem}.md").write_text("\n".join(lines) + "\n")
+    (out / f"{stem}.json").write_text(json.dumps(results, indent=1))
+
+
 def update_readme(readme: Path, head: list[str], command: str, section: str = "bench") -> None:
     """Replace the README's section between the `section` markers (bench: the headline
     table; peers: `tlight bench --peers`'s) with `head`."""
