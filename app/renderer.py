@@ -299,7 +299,9 @@ class Renderer:
             "normal_geometric": (read("normal_geometric") * surface, ("X", "Y", "Z")),
             "position": (position[..., :3], ("X", "Y", "Z")),
             "depth": (read("linear_depth")[..., :1], ("Z",)),
-            "motion": (read("motion"), None),
+            # GL keeps y up; the layer is in the EXR's row order (y down), so that this
+            # frame's pixel (x, y) saw last frame at (x + 0.5 + X, y + 0.5 + Y)
+            "motion": (read("motion") * np.array([1.0, -1.0], np.float32), None),
             "mesh_id": (position[..., 3:4] - 1.0, None),  # -1 where no surface
         }
         # Stages of the denoiser, as irradiance on the shading normal.

@@ -39,9 +39,8 @@ def test_motion_vectors_match_a_known_camera_motion(ctx) -> None:
     ys, xs = np.mgrid[0:SIZE[1], 0:SIZE[0]]
     centres = np.stack([xs + 0.5, ys + 0.5], -1)
     expected = _pixel_of(previous, layers["position"].astype(np.float64)) - centres
-    motion = layers["motion"].copy()
-    motion[..., 1] *= -1  # the layer is in GL's y-up pixel space
-    assert np.abs(expected[covered]).max() > 1.0, "the camera must move by pixels"
+    motion = layers["motion"]  # in the rows' order, y down, as _pixel_of
+    assert np.abs(expected[covered][:, 1]).max() > 1.0, "the camera must move by pixels in y"
     np.testing.assert_allclose(motion[covered], expected[covered], atol=0.05)
 
 
