@@ -145,6 +145,12 @@ class RenderSettings:
                               "normals", bounds=NON_NEGATIVE)
     sigma_l: float = _setting(4.0, "a-trous edge-stopping on luminance, scaled by the "
                               "filtered standard deviation", bounds=POSITIVE)
+    luma_stop_own: float = _setting(8.0, "the a-trous luminance stop's variance at most this x "
+                                    "the centre's own (widened where its deviation is a "
+                                    "large part of its luma), so a bright neighbour's noise "
+                                    "does not open the stop of a certain dark pixel; a "
+                                    "centre of variance 0 keeps the 3x3 blur (0: off, "
+                                    "SVGF's blur alone)", bounds=NON_NEGATIVE)
     feedback: str = _setting("temporal", "the next frame's history: the temporal result, or "
                              "the first a-trous output (SVGF's)",
                              choices=("temporal", "atrous"))

@@ -64,6 +64,11 @@ T_STORAGE_ULP = {"fp16": 4.88e-4, "fp32": 5.96e-8}
 T_LENGTH_MARGIN = 4.8e-7
 # Temporal accumulation keeps at most this many frames of history per pixel.
 MAX_HISTORY = 64.0
+# The a-trous luminance stop's bound by the centre's own variance (settings.luma_stop_own,
+# docs/denoiser.md "Stop 20"): k x var x (1 + var / (LUMA_STOP_RELATIVE x luma)^2). A mean
+# whose deviation is a large part of it rests on a few samples, which say little of its
+# noise (Sponza's rarely lit pixels hold means 10-30x below their truth): its bound widens.
+LUMA_STOP_RELATIVE = 0.5
 # A pixel whose motion vector is longer than this (pixels) moved: alpha_motion and
 # variance_motion_scale act on it (docs/denoiser.md, "Motion").
 MOVED_MIN_PIXELS = 1e-3
@@ -140,6 +145,7 @@ def glsl_defines() -> dict[str, int | float | str]:
         **{f"T_STORAGE_MAX_{p.upper()}": v for p, v in T_STORAGE_MAX.items()},
         **{f"T_STORAGE_ULP_{p.upper()}": v for p, v in T_STORAGE_ULP.items()},
         "T_LENGTH_MARGIN": T_LENGTH_MARGIN, "MAX_HISTORY": MAX_HISTORY,
+        "LUMA_STOP_RELATIVE": LUMA_STOP_RELATIVE,
         "MOVED_MIN_PIXELS": MOVED_MIN_PIXELS,
         "GRADIENT_STRATUM": GRADIENT_STRATUM, "GRADIENT_SCALE": GRADIENT_SCALE,
         "ASVGF_ALPHA_MIN": ASVGF_ALPHA_MIN, "GRADIENT_MIN_HISTORY": GRADIENT_MIN_HISTORY,

@@ -78,7 +78,7 @@ def main() -> None:
             final = rel_mse(r.beauty[covered], ref["beauty"][covered])
             lighting = (rel_mse(r.irradiance[covered], ref["irradiance"][covered])
                         if r.irradiance is not None else float("nan"))
-            print(f"| {name} | {config.label} | {final:.4f} | {lighting:.4f} |", flush=True)
+            print(f"| {name} | {config.label} | {final:.4g} | {lighting:.4g} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -11,7 +11,7 @@ import numpy as np
 
 from app import packing, tmath
 from app.settings import default
-from app.shared import MAX_HISTORY, MOVED_MIN_PIXELS
+from app.shared import LUMA_STOP_RELATIVE, MAX_HISTORY, MOVED_MIN_PIXELS
 from app.tmath import LUMA
 
 DEFAULT_PROJECTION = default("projection")  # the passes under test use the defaults
@@ -239,9 +239,10 @@ def edge_normals(gbuffer: dict[str, np.ndarray]) -> np.ndarray:
 def atrous_step(v_I: np.ndarray, CoCg: np.ndarray, variance: np.ndarray,
                 gbuffer: dict[str, np.ndarray], step: int, sigma_z: float, sigma_n: float,
                 sigma_l: float, encoding: str = "t", projection: str = DEFAULT_PROJECTION,
-                only: np.ndarray | None = None, kernel: str = "5x5"
+                only: np.ndarray | None = None, kernel: str = "5x5", luma_stop_own: float = 0.0
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """only: a (H, W) mask of the pixels to compute (others keep their input)."""
+    """only: a (H, W) mask of the pixels to compute (others keep their input);
+    luma_stop_own: settings.luma_stop_own (0: the blurred variance alone)."""
     taps = ATROUS_KERNELS[kernel]
     radius = len(taps) // 2
     h, w = v_I.shape[:2]
@@ -262,7 +263,12 @@ def atrous_step(v_I: np.ndarray, CoCg: np.ndarray, variance: np.ndarray,
                         k = gauss[dx + 1] * gauss[dy + 1]
                         blur += k * variance[y + dy, x + dx]
                         blur_w += k
-            phi_l = sigma_l * np.sqrt(max(blur / blur_w, 0.0) + 1e-10)
+            guide = blur / blur_w
+            own, centre = variance[y, x], luma[y, x]
+            if luma_stop_own > 0 and own > 0 and centre > 0:
+                relative = own / (centre * centre * LUMA_STOP_RELATIVE ** 2)
+                guide = min(guide, luma_stop_own * own * (1 + relative))
+            phi_l = sigma_l * np.sqrt(max(guide, 0.0) + 1e-10)
             phi_z = max(depth[y, x, 1], 1e-8) * sigma_z * step
             sv, sc, sw, svar = np.zeros(4), np.zeros(2), 0.0, 0.0
             for dy in range(-radius, radius + 1):

@@ -71,7 +71,8 @@ class AtrousStep(Pass):
                                         "ATROUS_TILE": step if self._paired else 0})
         self._uniforms = {"u_step": step,
                           "u_sigma_z": settings.sigma_z, "u_sigma_n": settings.sigma_n,
-                          "u_sigma_l": settings.sigma_l}
+                          "u_sigma_l": settings.sigma_l,
+                          "u_luma_stop_own": settings.luma_stop_own}
 
     def run(self, pool: TexturePool, frame: FrameState) -> None:
         set_uniforms(self.shader, self._uniforms, self.compiled_out)

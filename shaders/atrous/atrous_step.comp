@@ -2,9 +2,10 @@
 // One a-trous wavelet step of SVGF (section 4.3): taps at spacing u_step in a 5x5 B3 spline
 // (ATROUS_KERNEL_5X5) or a 3x3 binomial (ATROUS_KERNEL_3X3: (1/4, 1/2, 1/4) per axis, whose
 // square is the B3; 9 taps instead of 25, as Quake II RTX's A-SVGF filters), weighted by
-// edge_stopping_weight with the 3x3-blurred variance at the centre. All signal
-// channels (v_I and CoCg) share the weights: non-negative weights keep |v| <= Y. The taps'
-// depth, normal and mesh come packed in one texel (include/edges.glsl, the temporal pass's).
+// edge_stopping_weight with the 3x3-blurred variance at the centre, bounded by its own
+// (own_variance_bound). All signal channels (v_I and CoCg) share the weights: non-negative
+// weights keep |v| <= Y. The taps' depth, normal and mesh come packed in one texel
+// (include/edges.glsl, the temporal pass's).
 // ATROUS_TILE > 0 (the step's spacing, small): the workgroup first stages its pixels and a
 // halo of RADIUS spacings in shared memory, each texel with its luma (the projection), so a
 // pixel's taps and 9 variances read that instead of textures, and each luma is computed
@@ -32,6 +33,7 @@ uniform int u_step;  // equal to ATROUS_TILE where that is > 0
 uniform float u_sigma_z;
 uniform float u_sigma_n;
 uniform float u_sigma_l;
+uniform float u_luma_stop_own;  // settings.luma_stop_own
 
 #if ATROUS_KERNEL == ATROUS_KERNEL_5X5
 const int RADIUS = 2;
@@ -142,6 +144,18 @@ float blurred_variance(ivec2 pixel, ivec2 size) {
     return sum / weight_sum;
 }
 
+// The luminance stop's variance at most u_luma_stop_own x the centre's own (0: no bound),
+// widened by (1 + its relative variance / LUMA_STOP_RELATIVE^2), docs/denoiser.md "Stop 20".
+// The 3x3 blur brings a bright noisy neighbour's variance into a dark pixel whose own is
+// small, and opens its stop to that neighbour's light (the helmet's metal). A centre of
+// variance 0 (no two samples differed) or of luma 0 has no measure of its own noise: the
+// blur alone, as without the bound (Sponza's unlit-so-far pixels need it).
+float own_variance_bound(Tap p) {
+    if (u_luma_stop_own <= 0.0 || p.variance <= 0.0 || p.luma <= 0.0) return 1e30;
+    float relative = p.variance / (p.luma * p.luma * (LUMA_STOP_RELATIVE * LUMA_STOP_RELATIVE));
+    return u_luma_stop_own * p.variance * (1.0 + relative);
+}
+
 // A pixel's filter state: its centre, its stops' scales and its sums.
 struct Filter {
     Tap p;
@@ -155,7 +169,7 @@ Filter start_filter(ivec2 pixel, ivec2 size) {
     bool valid = inside(pixel, size);  // one outside the image passes through, unstored
     f.p = valid ? tap_at(pixel) : Tap(init_T(), -1.0, vec3(0.0), 0.0, 0.0);
     float depth_derivative = valid ? texelFetch(gb_linear_depth, pixel, 0).y : 0.0;
-    float variance = valid ? blurred_variance(pixel, size) : 0.0;
+    float variance = valid ? min(blurred_variance(pixel, size), own_variance_bound(f.p)) : 0.0;
     f.phi_luma = u_sigma_l * sqrt(max(variance, 0.0) + 1e-10);
     f.phi_depth = max(depth_derivative, 1e-8) * u_sigma_z * float(u_step);
     f.sum = init_T();

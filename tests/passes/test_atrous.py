@@ -67,7 +67,8 @@ def test_atrous_step_matches_numpy(ctx, encoding: str, projection: str, step: in
                                "edges": reference.pack_edges(gbuffer)})
     ref_v, ref_c, ref_var = reference.atrous_step(v_I, CoCg, variance, gbuffer, step, 1.0,
                                                   sigma_n, 4.0, encoding, projection,
-                                                  kernel=kernel)
+                                                  kernel=kernel,
+                                                  luma_stop_own=s.luma_stop_own)
     # llvmpipe's pow() goes through approximate exp2/log2, and sigma_n = 100 amplifies that
     # error 100x in the normal weight: 2e-3 absolute on values of order 1 (with sigma_n = 1
     # the match is 3e-6); exp2 is approximate too.
@@ -79,6 +80,63 @@ def test_atrous_step_matches_numpy(ctx, encoding: str, projection: str, step: in
     out = harness.read(pool, "out.v_I")
     assert (np.linalg.norm(out[..., :3], axis=-1) <= out[..., 3] * (1 + 1e-5)).all()
     pool.release()
+
+
+def _run_atrous(ctx, s: RenderSettings, step: int, gbuffer: dict[str, np.ndarray],
+                v_I: np.ndarray, CoCg: np.ndarray, variance: np.ndarray) -> np.ndarray:
+    """One a-trous step on the GPU: its v_I."""
+    atrous = AtrousStep(ctx, ProgramCache(ctx), s, step.bit_length(), "in", "out", "var_in",
+                        "var_out")
+    pool = harness.allocate(ctx, SIZE, atrous)
+    harness.run(pool, atrous, {"in.v_I": v_I, "in.CoCg": CoCg, "var_in": variance[..., None],
+                               "linear_depth": gbuffer["linear_depth"],
+                               "edges": reference.pack_edges(gbuffer)})
+    out = harness.read(pool, "out.v_I")
+    pool.release()
+    return out
+
+
+@pytest.mark.parametrize("step", [1, 4])  # tiled (shared memory) and not
+def test_luma_stop_bound_by_the_centres_own_variance(ctx, step: int) -> None:
+    """luma_stop_own (stop 20): a dark centre whose own variance is small next to its
+    neighbours' keeps their light out; the bound matches the numpy reference, changes the
+    output where it binds, and leaves a centre of variance 0 (no measure of its noise) to the
+    blurred variance, as without it."""
+    rng = np.random.default_rng(20)
+    gbuffer = _gbuffer(rng)
+    # One plane facing the light: the luminance stop alone decides.
+    w, h = SIZE
+    up = np.broadcast_to([0.0, 0.0, 1.0], (h, w, 3))
+    gbuffer["normal_geometric"] = packing.stored_normals(up).astype(np.float64)
+    gbuffer["linear_depth"][..., 0] = 1.0
+    Y = rng.uniform(0.5, 3.0, (h, w))
+    v_I = np.concatenate([up * 0.5 * Y[..., None], Y[..., None]], -1)
+    CoCg = np.zeros((h, w, 2))
+    variance = rng.uniform(0.0, 0.5, (h, w))
+    dark = np.zeros((h, w), bool)
+    dark[1::3, 1::3] = True  # certain and 100x darker than their neighbours
+    v_I[dark] *= 0.01
+    luma = reference.signal_luma(v_I, CoCg, reference.edge_normals(gbuffer), "t",
+                                 reference.DEFAULT_PROJECTION)
+    variance[dark] = (0.2 * luma[dark]) ** 2  # a deviation of 20% of the mean
+    unknown = np.zeros_like(dark)
+    unknown[2::4, ::3] = True
+    unknown &= ~dark
+    variance[unknown] = 0.0
+    outputs = {}
+    for own in (0.0, 8.0):
+        s = dataclasses.replace(RenderSettings(), precision="fp32", sigma_z=1.0, sigma_n=128.0,
+                                sigma_l=4.0, atrous_max_spacing=step, luma_stop_own=own)
+        outputs[own] = _run_atrous(ctx, s, step, gbuffer, v_I, CoCg, variance)
+        ref_v = reference.atrous_step(v_I, CoCg, variance, gbuffer, step, 1.0, 128.0, 4.0,
+                                      s.encoding, s.projection, luma_stop_own=own)[0]
+        np.testing.assert_allclose(outputs[own], ref_v, rtol=1e-3, atol=2e-3)
+    surface = gbuffer["position"][..., 3] > 0
+    # The blur lets the neighbours in (the dark Y grows several-fold); the bound keeps them out.
+    Y0, Y8 = outputs[0.0][..., 3], outputs[8.0][..., 3]
+    assert (Y0[dark & surface] > 2 * v_I[dark & surface, 3]).all()
+    assert (Y8[dark & surface] < 1.2 * v_I[dark & surface, 3]).all()
+    np.testing.assert_allclose(Y8[unknown & surface], Y0[unknown & surface], rtol=1e-5)
 
 
 def test_normal_squarings_only_for_exact_powers_of_two() -> None:

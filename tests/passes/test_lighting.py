@@ -128,6 +128,7 @@ REACHES = {
     "sigma_z": (2.0, {("variance", "u_sigma_z"), ("atrous", "u_sigma_z")}),
     "sigma_n": (64.0, {("variance", "u_sigma_n"), ("atrous", "NORMAL_SQUARINGS")}),
     "sigma_l": (8.0, {("atrous", "u_sigma_l")}),
+    "luma_stop_own": (0.0, {("atrous", "u_luma_stop_own")}),
     "atrous_max_spacing": (16, {("atrous", "u_step")}),
     "atrous_kernel": ("3x3", {("atrous", "ATROUS_KERNEL")}),
     "poison": (0.5, {("lighting", "POISON"), ("lighting", "u_poison")}),
