@@ -69,6 +69,9 @@ MAX_HISTORY = 64.0
 # whose deviation is a large part of it rests on a few samples, which say little of its
 # noise (Sponza's rarely lit pixels hold means 10-30x below their truth): its bound widens.
 LUMA_STOP_RELATIVE = 0.5
+# ... and only where the pixel's moments hold at least this many frames: fewer samples'
+# variance says little of the noise (the dynamic scene's lit-anew pixels, 4-8 frames).
+LUMA_STOP_MIN_HISTORY = 8.0
 # A pixel whose motion vector is longer than this (pixels) moved: alpha_motion and
 # variance_motion_scale act on it (docs/denoiser.md, "Motion").
 MOVED_MIN_PIXELS = 1e-3
@@ -146,6 +149,7 @@ def glsl_defines() -> dict[str, int | float | str]:
         **{f"T_STORAGE_ULP_{p.upper()}": v for p, v in T_STORAGE_ULP.items()},
         "T_LENGTH_MARGIN": T_LENGTH_MARGIN, "MAX_HISTORY": MAX_HISTORY,
         "LUMA_STOP_RELATIVE": LUMA_STOP_RELATIVE,
+        "LUMA_STOP_MIN_HISTORY": LUMA_STOP_MIN_HISTORY,
         "MOVED_MIN_PIXELS": MOVED_MIN_PIXELS,
         "GRADIENT_STRATUM": GRADIENT_STRATUM, "GRADIENT_SCALE": GRADIENT_SCALE,
         "ASVGF_ALPHA_MIN": ASVGF_ALPHA_MIN, "GRADIENT_MIN_HISTORY": GRADIENT_MIN_HISTORY,

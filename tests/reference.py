@@ -11,7 +11,12 @@ import numpy as np
 
 from app import packing, tmath
 from app.settings import default
-from app.shared import LUMA_STOP_RELATIVE, MAX_HISTORY, MOVED_MIN_PIXELS
+from app.shared import (
+    LUMA_STOP_MIN_HISTORY,
+    LUMA_STOP_RELATIVE,
+    MAX_HISTORY,
+    MOVED_MIN_PIXELS,
+)
 from app.tmath import LUMA
 
 DEFAULT_PROJECTION = default("projection")  # the passes under test use the defaults
@@ -239,10 +244,12 @@ def edge_normals(gbuffer: dict[str, np.ndarray]) -> np.ndarray:
 def atrous_step(v_I: np.ndarray, CoCg: np.ndarray, variance: np.ndarray,
                 gbuffer: dict[str, np.ndarray], step: int, sigma_z: float, sigma_n: float,
                 sigma_l: float, encoding: str = "t", projection: str = DEFAULT_PROJECTION,
-                only: np.ndarray | None = None, kernel: str = "5x5", luma_stop_own: float = 0.0
+                only: np.ndarray | None = None, kernel: str = "5x5", luma_stop_own: float = 0.0,
+                history_length: np.ndarray | None = None
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """only: a (H, W) mask of the pixels to compute (others keep their input);
-    luma_stop_own: settings.luma_stop_own (0: the blurred variance alone)."""
+    luma_stop_own: settings.luma_stop_own (0: the blurred variance alone), where
+    history_length (H, W) is at least LUMA_STOP_MIN_HISTORY (None: everywhere)."""
     taps = ATROUS_KERNELS[kernel]
     radius = len(taps) // 2
     h, w = v_I.shape[:2]
@@ -265,7 +272,8 @@ def atrous_step(v_I: np.ndarray, CoCg: np.ndarray, variance: np.ndarray,
                         blur_w += k
             guide = blur / blur_w
             own, centre = variance[y, x], luma[y, x]
-            if luma_stop_own > 0 and own > 0 and centre > 0:
+            long = history_length is None or history_length[y, x] >= LUMA_STOP_MIN_HISTORY
+            if luma_stop_own > 0 and own > 0 and centre > 0 and long:
                 relative = own / (centre * centre * LUMA_STOP_RELATIVE ** 2)
                 guide = min(guide, luma_stop_own * own * (1 + relative))
             phi_l = sigma_l * np.sqrt(max(guide, 0.0) + 1e-10)

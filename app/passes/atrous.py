@@ -47,11 +47,12 @@ class AtrousStep(Pass):
         self.source, self.target = source, target
         self.variance_source, self.variance_target = variance_source, variance_target
         # The taps' depth, normal and mesh in one texel (the temporal pass's `edges`); the
-        # depth derivative only at the centre.
+        # depth derivative and the history length (luma_stop_own's) only at the centre.
         gbuffer = {"linear_depth": "rg32f", "edges": "rg32f"}
         self.inputs = {**signal_inputs(source, enc, prec), variance_source: SCALAR_FORMAT[prec],
-                       **gbuffer}
+                       "history_length": SCALAR_FORMAT[prec], **gbuffer}
         self.samplers = {**signal_uniforms("in", source, enc), "in_variance": variance_source,
+                         "in_history_length": "history_length",
                          **{f"gb_{name}": name for name in gbuffer}}
         self.images = {**signal_uniforms("out", target, enc), "out_variance": variance_target}
         self.outputs = {**signal_outputs(target, enc, prec, f"after a-trous step {iteration}"),

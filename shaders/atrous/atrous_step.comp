@@ -21,6 +21,7 @@ layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 uniform sampler2D in_v_I;
 uniform sampler2D in_CoCg;
 uniform sampler2D in_variance;
+uniform sampler2D in_history_length;  // the temporal pass's (frames of moments)
 uniform sampler2D gb_linear_depth;  // the centre's depth derivative (.y)
 uniform sampler2D gb_edges;
 layout(T_VI_FORMAT) writeonly uniform image2D out_v_I;
@@ -148,10 +149,12 @@ float blurred_variance(ivec2 pixel, ivec2 size) {
 // widened by (1 + its relative variance / LUMA_STOP_RELATIVE^2), docs/denoiser.md "Stop 20".
 // The 3x3 blur brings a bright noisy neighbour's variance into a dark pixel whose own is
 // small, and opens its stop to that neighbour's light (the helmet's metal). A centre of
-// variance 0 (no two samples differed) or of luma 0 has no measure of its own noise: the
-// blur alone, as without the bound (Sponza's unlit-so-far pixels need it).
-float own_variance_bound(Tap p) {
-    if (u_luma_stop_own <= 0.0 || p.variance <= 0.0 || p.luma <= 0.0) return 1e30;
+// variance 0 (no two samples differed), of luma 0 or of fewer than LUMA_STOP_MIN_HISTORY
+// frames has no reliable measure of its own noise: the blur alone, as without the bound
+// (Sponza's unlit-so-far pixels and the dynamic scene's newly lit ones need it).
+float own_variance_bound(Tap p, float history_length) {
+    if (u_luma_stop_own <= 0.0 || p.variance <= 0.0 || p.luma <= 0.0
+        || history_length < LUMA_STOP_MIN_HISTORY) return 1e30;
     float relative = p.variance / (p.luma * p.luma * (LUMA_STOP_RELATIVE * LUMA_STOP_RELATIVE));
     return u_luma_stop_own * p.variance * (1.0 + relative);
 }
@@ -169,7 +172,9 @@ Filter start_filter(ivec2 pixel, ivec2 size) {
     bool valid = inside(pixel, size);  // one outside the image passes through, unstored
     f.p = valid ? tap_at(pixel) : Tap(init_T(), -1.0, vec3(0.0), 0.0, 0.0);
     float depth_derivative = valid ? texelFetch(gb_linear_depth, pixel, 0).y : 0.0;
-    float variance = valid ? min(blurred_variance(pixel, size), own_variance_bound(f.p)) : 0.0;
+    float variance = valid ? min(blurred_variance(pixel, size),
+                                 own_variance_bound(f.p, texelFetch(in_history_length, pixel, 0).x))
+                           : 0.0;
     f.phi_luma = u_sigma_l * sqrt(max(variance, 0.0) + 1e-10);
     f.phi_depth = max(depth_derivative, 1e-8) * u_sigma_z * float(u_step);
     f.sum = init_T();

@@ -12,6 +12,7 @@ from app.gl.shaders import ProgramCache
 from app.passes.atrous import AtrousStep, normal_squarings
 from app.passes.variance import VariancePass
 from app.settings import RenderSettings
+from app.shared import LUMA_STOP_MIN_HISTORY
 from tests import reference
 from tests.passes import harness
 
@@ -61,14 +62,18 @@ def test_atrous_step_matches_numpy(ctx, encoding: str, projection: str, step: in
     pool = harness.allocate(ctx, SIZE, atrous)
     # The taps' depth, normal and mesh come packed (the temporal pass's edges); the centre's
     # depth derivative from the G-buffer.
-    assert set(atrous.inputs) == {"in.v_I", "in.CoCg", "var_in", "linear_depth", "edges"}
+    # The history length (luma_stop_own's) only at the centre: short and long ones here.
+    assert set(atrous.inputs) == {"in.v_I", "in.CoCg", "var_in", "linear_depth", "edges",
+                                  "history_length"}
+    history = rng.integers(1, 17, SIZE[::-1]).astype(np.float64)
     harness.run(pool, atrous, {"in.v_I": v_I, "in.CoCg": CoCg, "var_in": variance[..., None],
                                "linear_depth": gbuffer["linear_depth"],
-                               "edges": reference.pack_edges(gbuffer)})
+                               "edges": reference.pack_edges(gbuffer),
+                               "history_length": history[..., None]})
     ref_v, ref_c, ref_var = reference.atrous_step(v_I, CoCg, variance, gbuffer, step, 1.0,
                                                   sigma_n, 4.0, encoding, projection,
-                                                  kernel=kernel,
-                                                  luma_stop_own=s.luma_stop_own)
+                                                  kernel=kernel, luma_stop_own=s.luma_stop_own,
+                                                  history_length=history)
     # llvmpipe's pow() goes through approximate exp2/log2, and sigma_n = 100 amplifies that
     # error 100x in the normal weight: 2e-3 absolute on values of order 1 (with sigma_n = 1
     # the match is 3e-6); exp2 is approximate too.
@@ -83,14 +88,16 @@ def test_atrous_step_matches_numpy(ctx, encoding: str, projection: str, step: in
 
 
 def _run_atrous(ctx, s: RenderSettings, step: int, gbuffer: dict[str, np.ndarray],
-                v_I: np.ndarray, CoCg: np.ndarray, variance: np.ndarray) -> np.ndarray:
+                v_I: np.ndarray, CoCg: np.ndarray, variance: np.ndarray,
+                history: np.ndarray) -> np.ndarray:
     """One a-trous step on the GPU: its v_I."""
     atrous = AtrousStep(ctx, ProgramCache(ctx), s, step.bit_length(), "in", "out", "var_in",
                         "var_out")
     pool = harness.allocate(ctx, SIZE, atrous)
     harness.run(pool, atrous, {"in.v_I": v_I, "in.CoCg": CoCg, "var_in": variance[..., None],
                                "linear_depth": gbuffer["linear_depth"],
-                               "edges": reference.pack_edges(gbuffer)})
+                               "edges": reference.pack_edges(gbuffer),
+                               "history_length": history[..., None]})
     out = harness.read(pool, "out.v_I")
     pool.release()
     return out
@@ -100,8 +107,9 @@ def _run_atrous(ctx, s: RenderSettings, step: int, gbuffer: dict[str, np.ndarray
 def test_luma_stop_bound_by_the_centres_own_variance(ctx, step: int) -> None:
     """luma_stop_own (stop 20): a dark centre whose own variance is small next to its
     neighbours' keeps their light out; the bound matches the numpy reference, changes the
-    output where it binds, and leaves a centre of variance 0 (no measure of its noise) to the
-    blurred variance, as without it."""
+    output where it binds, and leaves a centre of variance 0 or of a history shorter than
+    LUMA_STOP_MIN_HISTORY (no reliable measure of its noise) to the blurred variance, as
+    without it."""
     rng = np.random.default_rng(20)
     gbuffer = _gbuffer(rng)
     # One plane facing the light: the luminance stop alone decides.
@@ -123,20 +131,27 @@ def test_luma_stop_bound_by_the_centres_own_variance(ctx, step: int) -> None:
     unknown[2::4, ::3] = True
     unknown &= ~dark
     variance[unknown] = 0.0
+    history = np.full((h, w), 16.0)
+    short = dark.copy()
+    short[1::6] = False  # every other row of dark pixels: a history of 7 frames
+    history[short] = LUMA_STOP_MIN_HISTORY - 1
+    dark &= ~short
     outputs = {}
     for own in (0.0, 8.0):
         s = dataclasses.replace(RenderSettings(), precision="fp32", sigma_z=1.0, sigma_n=128.0,
                                 sigma_l=4.0, atrous_max_spacing=step, luma_stop_own=own)
-        outputs[own] = _run_atrous(ctx, s, step, gbuffer, v_I, CoCg, variance)
+        outputs[own] = _run_atrous(ctx, s, step, gbuffer, v_I, CoCg, variance, history)
         ref_v = reference.atrous_step(v_I, CoCg, variance, gbuffer, step, 1.0, 128.0, 4.0,
-                                      s.encoding, s.projection, luma_stop_own=own)[0]
+                                      s.encoding, s.projection, luma_stop_own=own,
+                                      history_length=history)[0]
         np.testing.assert_allclose(outputs[own], ref_v, rtol=1e-3, atol=2e-3)
     surface = gbuffer["position"][..., 3] > 0
     # The blur lets the neighbours in (the dark Y grows several-fold); the bound keeps them out.
     Y0, Y8 = outputs[0.0][..., 3], outputs[8.0][..., 3]
     assert (Y0[dark & surface] > 2 * v_I[dark & surface, 3]).all()
     assert (Y8[dark & surface] < 1.2 * v_I[dark & surface, 3]).all()
-    np.testing.assert_allclose(Y8[unknown & surface], Y0[unknown & surface], rtol=1e-5)
+    for blurred in (unknown, short):
+        np.testing.assert_allclose(Y8[blurred & surface], Y0[blurred & surface], rtol=1e-5)
 
 
 def test_normal_squarings_only_for_exact_powers_of_two() -> None:
