@@ -145,7 +145,7 @@ class RenderSettings:
                               "normals", bounds=NON_NEGATIVE)
     sigma_l: float = _setting(4.0, "a-trous edge-stopping on luminance, scaled by the "
                               "filtered standard deviation", bounds=POSITIVE)
-    luma_stop_own: float = _setting(8.0, "the a-trous luminance stop's variance at most this x "
+    luma_stop_own: float = _setting(4.0, "the a-trous luminance stop's variance at most this x "
                                     "the centre's own (widened where its deviation is a "
                                     "large part of its luma), so a bright neighbour's noise "
                                     "does not open the stop of a certain dark pixel; a "

@@ -68,7 +68,7 @@ MAX_HISTORY = 64.0
 # docs/denoiser.md "Stop 20"): k x var x (1 + var / (LUMA_STOP_RELATIVE x luma)^2). A mean
 # whose deviation is a large part of it rests on a few samples, which say little of its
 # noise (Sponza's rarely lit pixels hold means 10-30x below their truth): its bound widens.
-LUMA_STOP_RELATIVE = 0.5
+LUMA_STOP_RELATIVE = 0.2
 # ... and only where the pixel's moments hold at least this many frames: fewer samples'
 # variance says little of the noise (the dynamic scene's lit-anew pixels, 4-8 frames).
 LUMA_STOP_MIN_HISTORY = 8.0

@@ -137,7 +137,8 @@ def test_luma_stop_bound_by_the_centres_own_variance(ctx, step: int) -> None:
     history[short] = LUMA_STOP_MIN_HISTORY - 1
     dark &= ~short
     outputs = {}
-    for own in (0.0, 8.0):
+    shipped = RenderSettings().luma_stop_own
+    for own in (0.0, shipped):
         s = dataclasses.replace(RenderSettings(), precision="fp32", sigma_z=1.0, sigma_n=128.0,
                                 sigma_l=4.0, atrous_max_spacing=step, luma_stop_own=own)
         outputs[own] = _run_atrous(ctx, s, step, gbuffer, v_I, CoCg, variance, history)
@@ -147,11 +148,12 @@ def test_luma_stop_bound_by_the_centres_own_variance(ctx, step: int) -> None:
         np.testing.assert_allclose(outputs[own], ref_v, rtol=1e-3, atol=2e-3)
     surface = gbuffer["position"][..., 3] > 0
     # The blur lets the neighbours in (the dark Y grows several-fold); the bound keeps them out.
-    Y0, Y8 = outputs[0.0][..., 3], outputs[8.0][..., 3]
-    assert (Y0[dark & surface] > 2 * v_I[dark & surface, 3]).all()
-    assert (Y8[dark & surface] < 1.2 * v_I[dark & surface, 3]).all()
-    for blurred in (unknown, short):
-        np.testing.assert_allclose(Y8[blurred & surface], Y0[blurred & surface], rtol=1e-5)
+    blur, bound = outputs[0.0][..., 3], outputs[shipped][..., 3]
+    assert (blur[dark & surface] > 2 * v_I[dark & surface, 3]).all()
+    assert (bound[dark & surface] < 1.2 * v_I[dark & surface, 3]).all()
+    for unbounded in (unknown, short):
+        np.testing.assert_allclose(bound[unbounded & surface], blur[unbounded & surface],
+                                   rtol=1e-5)
 
 
 def test_normal_squarings_only_for_exact_powers_of_two() -> None:
