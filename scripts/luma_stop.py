@@ -259,7 +259,9 @@ def main() -> None:
           + " | lighting after steps 0..5, " + args.scenes[0]
           + " | largest rise: step on step / over any fewer steps |\n|"
           + "---|" * (len(args.scenes) + 3))
-    base: dict[str, float] = {}
+    svgf = CANDIDATES["luma_stop_own 0 (SVGF's blur)"]
+    base = {name: chain_final(data, ref, chain(data, settings, svgf)[-1])
+            for name, (data, settings, ref) in scored.items()}
     for label, weight in (grid() if args.grid else CANDIDATES).items():
         cells, steps = [], []
         for name, (data, settings, ref) in scored.items():
@@ -267,7 +269,6 @@ def main() -> None:
             irradiances = chain(data, settings, weight)
             lighting = [rel_mse(e[covered], ref["irradiance"][covered]) for e in irradiances]
             last = chain_final(data, ref, irradiances[-1])
-            base.setdefault(name, last)
             cells.append(f"{last:.4g} ({last / base[name]:.3f}) / {lighting[-1]:.4g}")
             steps = steps or lighting
         rise = max(b / a for a, b in zip(steps, steps[1:], strict=False))
@@ -278,7 +279,7 @@ def main() -> None:
     for name, (data, settings, ref) in scored.items():
         covered = ref["covered"]
         gpu = rel_mse(data["irradiance_gpu"][covered], ref["irradiance"][covered])
-        mirror = chain(data, settings, CANDIDATES["luma_stop_own 0 (SVGF's blur)"])[-1]
+        mirror = chain(data, settings, svgf)[-1]
         print(f"check {name}: GPU lighting {gpu:.5g}, numpy "
               f"{rel_mse(mirror[covered], ref['irradiance'][covered]):.5g}")
 
