@@ -78,10 +78,13 @@ def test_denoised_normal_mapped_scene_is_closer_to_the_reference(ctx, references
 
 def test_directional_encoding_keeps_normal_map_detail(ctx, references) -> None:
     """rgb filters irradiance that holds the bumps, which its edge stops (on geometric
-    normals) blur; t filters the direction and projects it on the shading normal."""
+    normals) blur; t filters the direction and projects it on the shading normal.
+    Measured (32 frames, 48x48): t 0.029, rgb 0.042 (1.47x). Before luma_stop_own (stop 20)
+    t 0.031, rgb 0.092 (2.97x, when this asked for 2.5x): the bound keeps rgb's dark bump
+    sides out of their bright neighbours' blur, so rgb gained far more than t did."""
     _, t_error = _errors(ctx, references, "normalmap", "t")
     _, rgb_error = _errors(ctx, references, "normalmap", "rgb")
-    assert t_error < rgb_error / 2.5, f"t {t_error:.3f} vs rgb {rgb_error:.3f}"
+    assert t_error < rgb_error / 1.25, f"t {t_error:.3f} vs rgb {rgb_error:.3f}"
 
 
 def test_camera_cut_resets_history(ctx) -> None:
