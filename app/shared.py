@@ -55,6 +55,12 @@ WORKGROUP_SIZE = 8
 BVH_MAX_DEPTH = 40
 # |det| at or below this is a ray parallel to (or a degenerate) triangle.
 BVH_DET_EPSILON = 1e-30
+# Ray origins (shaders/include/ray_offset.glsl, docs/ray_offset.md): each coordinate moves
+# RAY_OFFSET_ULPS x n_i of its own float steps towards the normal's side, and at least
+# RAY_OFFSET_FLOOR x the scene's extent x n_i (rounded to a power of two) near 0. Both
+# powers of two.
+RAY_OFFSET_ULPS = 64
+RAY_OFFSET_FLOOR = 2.0 ** -21
 # Largest |component| written to T storage, and the relative rounding of stored values, per
 # precision: fp16 tops out at 65504 (ALGORITHM.md section 3), its ulp is 2^-11; fp32's 2^-24.
 T_STORAGE_MAX = {"fp16": 60000.0, "fp32": 1e30}
@@ -137,6 +143,7 @@ def glsl_defines() -> dict[str, int | float | str]:
         **{f"MATERIAL_KIND_{name.upper()}": i for i, name in enumerate(MATERIAL_KINDS)},
         "WORKGROUP_SIZE": WORKGROUP_SIZE,
         "BVH_MAX_DEPTH": BVH_MAX_DEPTH, "BVH_DET_EPSILON": BVH_DET_EPSILON,
+        "RAY_OFFSET_ULPS": RAY_OFFSET_ULPS,
         **{f"T_STORAGE_MAX_{p.upper()}": v for p, v in T_STORAGE_MAX.items()},
         **{f"T_STORAGE_ULP_{p.upper()}": v for p, v in T_STORAGE_ULP.items()},
         "T_LENGTH_MARGIN": T_LENGTH_MARGIN, "MAX_HISTORY": MAX_HISTORY,

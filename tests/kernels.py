@@ -108,3 +108,24 @@ def run_packing(ctx: moderngl.Context, programs: ProgramCache, normals: np.ndarr
     return Packing(out[:, 0, :2].copy(), out[:, 0, 2:].copy(), out[:, 1, :3].copy(),
                    out[:, 1, 3].astype(np.int64), out[:, 2, :2].copy(), out[:, 3, :3].copy(),
                    out[:, 4, :3].copy())
+
+
+def run_ray_offset(ctx: moderngl.Context, programs: ProgramCache, points: np.ndarray,
+                   normals: np.ndarray, floor_offset: np.ndarray) -> np.ndarray:
+    """shaders/tests/ray_offset.comp: offset_ray_origin of n points (n, 3), normals (n, 3)
+    and floors (n,), float32 (n, 3)."""
+    n = len(points)
+    items = np.zeros((n, 2, 4), np.float32)
+    items[:, 0, :3], items[:, 0, 3], items[:, 1, :3] = points, floor_offset, normals
+    program = programs.compute("tests/ray_offset.comp", {})
+    source, result = ctx.buffer(items.tobytes()), ctx.buffer(reserve=n * 16)
+    try:
+        source.bind_to_storage_buffer(0)
+        result.bind_to_storage_buffer(1)
+        program["count"] = n
+        program.run((n + 63) // 64)
+        ctx.memory_barrier()
+        return np.frombuffer(result.read(), np.float32).reshape(n, 4)[:, :3].copy()
+    finally:
+        for obj in (source, result):
+            obj.release()

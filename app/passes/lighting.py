@@ -25,6 +25,7 @@ from app.passes.signal import (
     signal_outputs,
     signal_uniforms,
 )
+from app.ray_offset import ray_offset_floor
 from app.scene import Scene
 from app.settings import RenderSettings
 from app.shared import SSBO_BINDINGS, enum_value
@@ -64,7 +65,7 @@ class LightingPass(Pass):
     _GBUFFER = {"position": "rgba32f", "normal_geometric": "rg16", "normal_shading": "rg16"}
     # Declared for every scene, used only where the permutation needs them.
     compiled_out = {"u_poison": "POISON == 0",
-                    "u_ray_epsilon": "HEMISPHERE_RAYS == 0 and NUM_AREA_LIGHTS == 0 "
+                    "u_ray_offset_floor": "HEMISPHERE_RAYS == 0 and NUM_AREA_LIGHTS == 0 "
                                      "and HAS_SUN == 0",
                     "gb_normal_shading": "ENCODING != ENCODING_RGB",  # rgb projects on it
                     "u_last_chunk": "CHUNKED == 0",
@@ -133,7 +134,7 @@ class LightingPass(Pass):
         sun = scene.scene.sun
         self._uniforms: dict[str, object] = {
             "u_seed": settings.seed, "u_exposure": exposure, "u_poison": settings.poison,
-            "u_ray_epsilon": 1e-4 * scene.extent,
+            "u_ray_offset_floor": ray_offset_floor(scene.extent),
             # Last frame's guide stands for this pixel's when its point is this near: a
             # nearest-pixel reprojection misses by up to a pixel's footprint.
             "u_guide_distance": 1e-2 * scene.extent,

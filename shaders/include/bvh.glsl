@@ -209,6 +209,14 @@ bool trace_any(vec3 origin, vec3 dir, float t_max) {
     return false;
 }
 
+// The hit point from its barycentrics, v0 + u e1 + v e2: off the triangle's plane by a few
+// ulps of its vertices, however long or grazing the ray (include/ray_offset.glsl).
+vec3 hit_position(Hit hit) {
+    vec3 v0, e1, e2;
+    bvh_triangle_edges(hit.triangle, v0, e1, e2);
+    return v0 + e1 * hit.barycentric.x + e2 * hit.barycentric.y;
+}
+
 int triangle_material(int triangle) { return floatBitsToInt(bvh_triangles[3 * triangle].w); }
 
 // Unit geometric normal, cross(e1, e2) normalised; a zero-area triangle gives +y, not NaN.

@@ -24,6 +24,7 @@ layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 #define BVH_ALPHA_MASK
 #endif
 #include "include/bvh.glsl"
+#include "include/ray_offset.glsl"
 #if NUM_AREA_LIGHTS > 0
 #include "include/lights.glsl"
 #endif
@@ -135,7 +136,7 @@ uniform bool u_last_chunk;
 #endif
 uniform uint u_seed;
 uniform float u_exposure;       // pre-exposure: keeps stored fp16 values near 1
-uniform float u_ray_epsilon;    // origin offset along the geometric normal, scene-scaled
+uniform float u_ray_offset_floor;  // offset_ray_origin's near 0 (include/ray_offset.glsl)
 #if HAS_SUN
 uniform vec3 u_sun_direction;   // toward the sun
 uniform vec3 u_sun_irradiance;
@@ -244,7 +245,9 @@ vec3 incident_radiance(vec3 origin, vec3 dir, float dir_pdf, inout Rng rng) {
         if (bounce >= BOUNCES) break;
         vec3 n = triangle_normal(hit.triangle);
         n = dot(n, dir) < 0.0 ? n : -n;
-        origin = origin + hit.t * dir + n * u_ray_epsilon;
+        // the hit from its barycentrics: on the triangle's plane to a few ulps, where
+        // origin + t dir is off it by t's own error too
+        origin = offset_ray_origin(hit_position(hit), n, u_ray_offset_floor);
         throughput *= hit_albedo(material, hit);  // Lambert, cosine-sampled: f cos / pdf = albedo
         radiance += throughput * direct_irradiance(origin, n, rng) * (1.0 / PI);
         dir = sample_cosine(n, vec2(rng_next(rng), rng_next(rng)));
@@ -442,7 +445,7 @@ void main() {
         vec3 ng = fetch_normal(gb_normal_geometric, pixel);
         shading_normal = fetch_normal(gb_normal_shading, pixel);
         geometric_normal = ng;
-        vec3 origin = position.xyz + ng * u_ray_epsilon;
+        vec3 origin = offset_ray_origin(position.xyz, ng, u_ray_offset_floor);
         Rng rng = chunk_rng(pixel);
 #if GRADIENT_SAMPLES
         // The gradient pixel shades this surface with last frame's random numbers of the
