@@ -59,7 +59,7 @@ BVH_DET_EPSILON = 1e-30
 # RAY_OFFSET_ULPS x n_i of its own float steps towards the normal's side, and at least
 # RAY_OFFSET_FLOOR x the scene's extent x n_i (rounded to a power of two) near 0. Both
 # powers of two.
-RAY_OFFSET_ULPS = 64
+RAY_OFFSET_ULPS = 256
 RAY_OFFSET_FLOOR = 2.0 ** -21
 # Largest |component| written to T storage, and the relative rounding of stored values, per
 # precision: fp16 tops out at 65504 (ALGORITHM.md section 3), its ulp is 2^-11; fp32's 2^-24.

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from app.bench.rays import cone_directions, false_hits_of, surface_rays
 from app.bvh import build_bvh
 from app.gl.shaders import ProgramCache
 from app.ray_offset import offset_ray_origin, ray_offset_floor
@@ -46,38 +47,6 @@ def test_shader_matches_the_mirror_bit_for_bit(ctx, programs) -> None:
                                              normals) > 0).all()
 
 
-def _surface_rays(triangles: np.ndarray, n: int, rng: np.random.Generator,
-                  ) -> tuple[np.ndarray, ...]:
-    """Points on random triangles computed as hit_position does (v0 + u e1 + v e2, float32),
-    each triangle's normal on a random side, and grazing directions on that side (cosine
-    1e-4 .. 0.1): (source triangle, point, normal, direction)."""
-    v0 = triangles[:, 0]
-    e1, e2 = triangles[:, 1] - v0, triangles[:, 2] - v0
-    normals = np.cross(e1.astype(np.float64), e2.astype(np.float64))
-    source = rng.choice(np.flatnonzero(np.linalg.norm(normals, axis=1) > 0), n)
-    uv = rng.uniform(size=(n, 2)).astype(np.float32)
-    uv = np.where(uv.sum(1, keepdims=True) > 1, 1 - uv, uv)
-    points = v0[source] + e1[source] * uv[:, :1] + e2[source] * uv[:, 1:]
-    side = rng.choice([-1.0, 1.0], (n, 1))
-    normal = _unit(normals[source]) * side
-    tangent = _unit(np.cross(normal, rng.normal(size=(n, 3))))
-    cos = rng.uniform(1e-4, 0.1, (n, 1))
-    dirs = cos * normal + np.sqrt(1 - cos**2) * tangent
-    return source, points, normal.astype(np.float32), dirs.astype(np.float32)
-
-
-def _false_hits(triangles: np.ndarray, source: np.ndarray, origins: np.ndarray,
-                dirs: np.ndarray, hit: np.ndarray) -> np.ndarray:
-    """Per ray, whether its closest hit is its own triangle, or a triangle whose plane the
-    exact (float64) ray meets behind its origin or never."""
-    tri = triangles[np.maximum(hit, 0)].astype(np.float64)
-    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = (np.einsum("ij,ij->i", tri[:, 0] - origins, normal)
-             / np.einsum("ij,ij->i", dirs.astype(np.float64), normal))
-    return (hit >= 0) & ((hit == source) | ~(t > 0))
-
-
 def _soups(rng: np.random.Generator) -> dict[str, np.ndarray]:
     """Triangles of all sizes and shapes (slivers too), near the origin and 1000 units from
     it; and a tilted square of two large triangles centred on the origin, where coordinates
@@ -104,14 +73,14 @@ def test_no_self_intersection_at_grazing_angles(ctx, soup: str) -> None:
     triangles = _soups(rng)[soup].astype(np.float32)
     bvh = build_bvh(triangles)
     extent = float(np.linalg.norm(np.ptp(triangles.reshape(-1, 3), axis=0)))
-    source, points, normals, dirs = _surface_rays(triangles, 200_000, rng)
+    source, points, normals, dirs = surface_rays(triangles, 200_000, rng)
     programs = ProgramCache(ctx)  # a cache of its own, as tests/test_lights.py says why
     materials = np.zeros(len(triangles), np.int32)
 
     def false_hits(origins: np.ndarray) -> int:
         hits = _trace_gpu(ctx, programs, bvh, materials, origins, dirs,
                           np.full(len(origins), np.inf, np.float32))["triangle"]
-        return int(_false_hits(triangles, source, origins.astype(np.float64), dirs,
+        return int(false_hits_of(triangles, source, origins.astype(np.float64), dirs,
                                hits).sum())
 
     try:
@@ -159,18 +128,6 @@ irradiance = [1.0, 1.0, 1.0]
 """
 
 
-def _cone(axis: np.ndarray, radius_deg: float, n: int) -> np.ndarray:
-    """n directions covering the cone evenly (a Fibonacci spiral in cos theta and phi)."""
-    k = np.arange(n) + 0.5
-    cos_t = 1.0 - k / n * (1.0 - np.cos(np.radians(radius_deg)))
-    sin_t = np.sqrt(1.0 - cos_t**2)
-    phi = k * np.pi * (3.0 - np.sqrt(5.0))
-    t = _unit(np.cross(axis, [1.0, 0.0, 0.0]))
-    b = np.cross(axis, t)
-    return (np.outer(sin_t * np.cos(phi), t) + np.outer(sin_t * np.sin(phi), b)
-            + np.outer(cos_t, axis))
-
-
 def test_grazing_sun_under_a_thin_overhang_matches_the_analytic_answer(ctx, tmp_path) -> None:
     """Per image row (32 pixels) the converged sun irradiance on the wall equals the exact
     one at the G-buffer's points, the sun's cone integrated numerically: within 0.02 of the
@@ -181,7 +138,7 @@ def test_grazing_sun_under_a_thin_overhang_matches_the_analytic_answer(ctx, tmp_
     wall = (layers["mesh_id"][..., 0] == 0)
     assert wall.all()
     y = layers["position"][..., 1].astype(np.float64)
-    dirs = _cone(_unit(np.array([0.0, 0.9945219, 0.1045285])), 0.27, 4096)
+    dirs = cone_directions(_unit(np.array([0.0, 0.9945219, 0.1045285])), 0.27, 4096)
     # a ray from (x, y, 0) clears the lip when, at y = 1, it is more than 5 cm out
     clears = (1.0 - y[..., None]) * dirs[:, 2] / dirs[:, 1] > 0.05
     exact = (clears * dirs[:, 2]).mean(-1)

@@ -1,6 +1,8 @@
 """Rays in Sponza through tlight's BVH traversal (shaders/tests/bvh_trace.comp), shared by
 `tlight bench --peers` and scripts/bench_bvh.py: incoherent closest-hit rays (random origins
-in the courtyard, uniform directions) and shadow rays from their hits to a light above it."""
+in the courtyard, uniform directions) and shadow rays from their hits to a light above it;
+and grazing rays from surface points with the check for self-intersections, shared by
+tests/test_ray_offset.py and scripts/ray_offset.py."""
 
 from __future__ import annotations
 
@@ -49,6 +51,55 @@ def shadow_rays(origins: np.ndarray, dirs: np.ndarray,
     to_light = LIGHT - start
     distance = np.linalg.norm(to_light, axis=1)
     return start, to_light / distance[:, None], distance
+
+
+def _unit_rows(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def surface_rays(triangles: np.ndarray, n: int,
+                 rng: np.random.Generator) -> tuple[np.ndarray, ...]:
+    """Points on random triangles computed as hit_position does (v0 + u e1 + v e2, float32),
+    each triangle's normal on a random side, and grazing directions on that side (cosine
+    1e-4 .. 0.1): (source triangle, point, normal, direction)."""
+    v0 = triangles[:, 0]
+    e1, e2 = triangles[:, 1] - v0, triangles[:, 2] - v0
+    normals = np.cross(e1.astype(np.float64), e2.astype(np.float64))
+    source = rng.choice(np.flatnonzero(np.linalg.norm(normals, axis=1) > 0), n)
+    uv = rng.uniform(size=(n, 2)).astype(np.float32)
+    uv = np.where(uv.sum(1, keepdims=True) > 1, 1 - uv, uv)
+    points = v0[source] + e1[source] * uv[:, :1] + e2[source] * uv[:, 1:]
+    side = rng.choice([-1.0, 1.0], (n, 1))
+    normal = _unit_rows(normals[source]) * side
+    tangent = _unit_rows(np.cross(normal, rng.normal(size=(n, 3))))
+    cos = rng.uniform(1e-4, 0.1, (n, 1))
+    dirs = cos * normal + np.sqrt(1 - cos**2) * tangent
+    return source, points, normal.astype(np.float32), dirs.astype(np.float32)
+
+
+def false_hits_of(triangles: np.ndarray, source: np.ndarray, origins: np.ndarray,
+                  dirs: np.ndarray, hit: np.ndarray) -> np.ndarray:
+    """Per ray, whether its closest hit is its own triangle, or a triangle whose plane the
+    exact (float64) ray meets behind its origin or never."""
+    tri = triangles[np.maximum(hit, 0)].astype(np.float64)
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (np.einsum("ij,ij->i", tri[:, 0] - origins, normal)
+             / np.einsum("ij,ij->i", dirs.astype(np.float64), normal))
+    return (hit >= 0) & ((hit == source) | ~(t > 0))
+
+
+def cone_directions(axis: np.ndarray, radius_deg: float, n: int) -> np.ndarray:
+    """n directions covering the cone of `radius_deg` around the unit `axis` evenly, uniform
+    in solid angle (a Fibonacci spiral: cos theta in equal steps, phi by the golden angle)."""
+    k = np.arange(n) + 0.5
+    cos_t = 1.0 - k / n * (1.0 - np.cos(np.radians(radius_deg)))
+    sin_t = np.sqrt(1.0 - cos_t**2)
+    phi = k * np.pi * (3.0 - np.sqrt(5.0))
+    t = _unit_rows(np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0]))
+    b = np.cross(axis, t)
+    return (np.outer(sin_t * np.cos(phi), t) + np.outer(sin_t * np.sin(phi), b)
+            + np.outer(cos_t, axis))
 
 
 def pack_rays(origins: np.ndarray, dirs: np.ndarray, t_max: np.ndarray) -> bytes:
