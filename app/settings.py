@@ -126,12 +126,17 @@ class RenderSettings:
                                             "signal's spread over the pixel, not only noise "
                                             "(1: off)", bounds=Bounds(0.0, 1.0,
                                                                       low_open=True))
+    variance_history_boost: float = _setting(16.0, "the a-trous variance x max(1, this / n) "
+                                             "on an n-frame history: a short history (a "
+                                             "restart, a light that changes every frame) "
+                                             "filters harder (0: off)", bounds=NON_NEGATIVE)
     alpha: float = _setting(0.2, "temporal blend floor for the signal, as in the SVGF paper "
                             "(asvgf: where the gradient has no sample)",
                             bounds=Bounds(0.0, 1.0, low_open=True))
-    alpha_motion: float = _setting(0.7, "temporal blend floor where the pixel moved: its "
+    alpha_motion: float = _setting(0.5, "temporal blend floor where the pixel moved: its "
                                    "history is resampled at a sub-pixel shift, which "
-                                   "spreads it over the pixel (0: alpha's)",
+                                   "spreads it over the pixel (0: alpha's; asvgf: the "
+                                   "gradient's alpha around it may raise it)",
                                    bounds=UNIT_INTERVAL)
     temporal: str = _setting("asvgf", "temporal blend floor: svgf, the constant alpha; asvgf, "
                              "a per-pixel alpha from temporal gradients (A-SVGF, HPG 2018): "
@@ -157,6 +162,11 @@ class RenderSettings:
                                        "clamped to the bilinear taps' range where all pass "
                                        "the reprojection tests (sharper under motion)",
                                        choices=("bilinear", "catmull_rom"))
+    history_rescale: str = _setting("gradient", "asvgf, where the pixel did not move and "
+                                    "the gradient has a sample: the reprojected history x "
+                                    "the strata's filtered luma ratio now / before "
+                                    "(gradient), so it follows a changing light, or as it "
+                                    "is (none)", choices=("gradient", "none"))
     history_clamp: float = _setting(0.0, "history rectification: the reprojected history's "
                                     "linear luma clamped to the current 3x3 mean +- this "
                                     "many standard deviations (0: off)", bounds=NON_NEGATIVE)

@@ -76,6 +76,10 @@ GRADIENT_STRATUM = 3
 GRADIENT_ATROUS_STEPS = 3
 GRADIENT_SCALE = 8.0
 ASVGF_ALPHA_MIN = 1.0 / 64.0
+# history_rescale = gradient: the history is multiplied by the stratum's filtered luma ratio
+# now / before, bounded to [1 / GRADIENT_RATIO_MAX, GRADIENT_RATIO_MAX] (a light switched off
+# has ratio 0, and alpha 1 there replaces the history anyway).
+GRADIENT_RATIO_MAX = 2.0
 # A gradient pixel repeats last frame's sample (its random numbers) at its history: not where
 # that history is shorter than this, where the blend weighs the repeat as 1/n of the mean
 # (a 2-frame history would hold one sample's noise) and alpha is >= 1/4 without a gradient.
@@ -143,6 +147,7 @@ def glsl_defines() -> dict[str, int | float | str]:
         "MOVED_MIN_PIXELS": MOVED_MIN_PIXELS,
         "GRADIENT_STRATUM": GRADIENT_STRATUM, "GRADIENT_SCALE": GRADIENT_SCALE,
         "ASVGF_ALPHA_MIN": ASVGF_ALPHA_MIN, "GRADIENT_MIN_HISTORY": GRADIENT_MIN_HISTORY,
+        "GRADIENT_RATIO_MAX": GRADIENT_RATIO_MAX,
         "SAMPLING_DEFENSIVE": SAMPLING_DEFENSIVE, "SAMPLING_KAPPA_MAX": SAMPLING_KAPPA_MAX,
         "SAMPLING_GUIDE_FRAMES": SAMPLING_GUIDE_FRAMES,
         "LUMA_WEIGHTS": _vec3(LUMA),

@@ -37,7 +37,7 @@ from app.shared import GRADIENT_ATROUS_STEPS, GRADIENT_STRATUM
 
 GRADIENT_LUMA = "gradient_luma"  # written by the lighting pass (GRADIENT_SAMPLES)
 ALPHA = "asvgf_alpha"  # read by the temporal pass (ADAPTIVE_ALPHA)
-ALPHA_FORMAT = "r16f"
+ALPHA_FORMAT = "rg16f"
 # gradient_luma's format by the signal's precision (include/gradient_luma.glsl).
 LUMA_FORMAT = SCALAR_FORMAT
 LUMA_REASON = ("per pixel its samples' luma (>= 0, within the signal's range), the sign set "
@@ -64,14 +64,15 @@ class GradientPass(Pass):
             LUMA_FORMAT[precision], f"last frame's gradient_luma ({LUMA_REASON})")}
         # |delta luma| and max luma are at most the lumas' 60000 (fp16's range) and need
         # only the relative precision that alpha = GRADIENT_SCALE |delta| / max does: fp16.
-        samples = ("per stratum (|delta luma|, max luma), max -1 without a sample: fp16, "
-                   "within its range and alpha's precision")
+        samples = ("per stratum (|delta luma|, max luma, delta luma, luma before), max -1 "
+                   "without a sample: fp16, within its range and alpha's precision")
         self.outputs = {
-            "gradient0": Resource("rg16f", f"gradient samples and a-trous ping-pong: {samples}",
+            "gradient0": Resource("rgba16f", f"gradient samples and a-trous ping-pong: {samples}",
                                   GRADIENT_STRATUM),
-            "gradient1": Resource("rg16f", "a-trous ping-pong, as gradient0", GRADIENT_STRATUM),
+            "gradient1": Resource("rgba16f", "a-trous ping-pong, as gradient0", GRADIENT_STRATUM),
             ALPHA: Resource(ALPHA_FORMAT, "per stratum the temporal blend floor in [1/64, 1], "
-                            "or -1: fp16's 2^-11 relative step is finer than the blend needs",
+                            "or -1, and the luma ratio now / before in [1/2, 2]: fp16's "
+                            "2^-11 relative step is finer than the blend needs",
                             GRADIENT_STRATUM),
         }
         self.carried = frozenset({GRADIENT_LUMA})  # begin_frame swaps it into history

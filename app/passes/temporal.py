@@ -41,7 +41,8 @@ class TemporalPass(Pass):
     name = "temporal"
     # Settings at their "off" value compile their code out (the shader says why).
     compiled_out = {"u_history_clamp": "HISTORY_CLAMP == 0",
-                    "u_firefly_clamp": "FIREFLY_CLAMP == 0"}
+                    "u_firefly_clamp": "FIREFLY_CLAMP == 0",
+                    "u_history_rescale": "ADAPTIVE_ALPHA == 0"}  # svgf has no gradient
 
     def __init__(self, ctx: moderngl.Context, programs: ProgramCache, settings: RenderSettings,
                  feedback: str, source: str = "T_noisy", target: str = "T_temporal") -> None:
@@ -104,7 +105,8 @@ class TemporalPass(Pass):
                           "u_alpha_motion": settings.alpha_motion,
                           "u_history_clamp": settings.history_clamp,
                           "u_firefly_clamp": settings.firefly_clamp,
-                          "u_moments_nearest": settings.moments_reprojection == "nearest"}
+                          "u_moments_nearest": settings.moments_reprojection == "nearest",
+                          "u_history_rescale": settings.history_rescale == "gradient"}
         self._reset = True
 
     def begin_frame(self, pool: TexturePool, reset: bool) -> None:

@@ -18,15 +18,13 @@ class VariancePass(Pass):
     # The document's estimate reads only T (its v_I) and the mesh id; the moments' estimate
     # reads the moments, the history length and, for its spatial fallback with edge-stopping
     # weights, the temporal pass's packed edges and the depth derivative.
-    # Scaled to the blended mean's variance, either estimate reads the history length and
-    # the blend's alpha floor.
+    # Scaled to the blended mean's variance, either estimate reads the blend's alpha floor;
+    # both read the history length (variance_history_boost).
     compiled_out = {
         "temporal_v_I": "VARIANCE_SOURCE == VARIANCE_SOURCE_MOMENTS",
         **dict.fromkeys(("u_sigma_n", "u_sigma_z", "u_fallback_radius", "moments_in",
                          "gb_linear_depth", "gb_edges"), "VARIANCE_SOURCE == VARIANCE_SOURCE_T"),
-        **dict.fromkeys(("u_alpha", "u_alpha_motion"), "VARIANCE_SCALE == VARIANCE_SCALE_SAMPLE"),
-        "history_length_in": "VARIANCE_SOURCE == VARIANCE_SOURCE_T and "
-                             "VARIANCE_SCALE == VARIANCE_SCALE_SAMPLE"}
+        **dict.fromkeys(("u_alpha", "u_alpha_motion"), "VARIANCE_SCALE == VARIANCE_SCALE_SAMPLE")}
 
     def __init__(self, ctx: moderngl.Context, programs: ProgramCache,
                  settings: RenderSettings, source: str = "T_temporal",
@@ -58,7 +56,8 @@ class VariancePass(Pass):
         self._uniforms = {"u_sigma_n": settings.sigma_n, "u_sigma_z": settings.sigma_z,
                           "u_alpha": floor, "u_alpha_motion": settings.alpha_motion,
                           "u_motion_scale": settings.variance_motion_scale,
-                          "u_fallback_radius": settings.variance_fallback_radius}
+                          "u_fallback_radius": settings.variance_fallback_radius,
+                          "u_history_boost": settings.variance_history_boost}
 
     def run(self, pool: TexturePool, frame: FrameState) -> None:
         set_uniforms(self.shader, self._uniforms, self.compiled_out)

@@ -6,8 +6,9 @@
 // |luma(re-shaded) - luma(q's samples last frame)|, kept only where q saw the same mesh
 // (by the edges' mesh class, include/edges.glsl: meshes 253 ids apart pass too, as in the
 // reprojection) and had used its own random numbers (was not itself a gradient pixel).
-// Out: (|delta|, max(luma now, luma before)), or (0, -1) where the stratum has no sample
-// (first frame, off screen, disoccluded, no surface).
+// Out: (|delta|, max(luma now, luma before), delta = now - before, luma before), or
+// (0, -1, 0, 0) where the stratum has no sample (first frame, off screen, disoccluded, no
+// surface).
 #include "include/edges.glsl"
 #include "include/gradient_luma.glsl"
 layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
@@ -18,13 +19,13 @@ uniform sampler2D previous_edges;         // last frame's mesh classes (temporal
 uniform sampler2D gb_motion;
 uniform sampler2D gb_position;
 uniform bool u_reset;
-layout(rg16f) writeonly uniform image2D out_gradient;
+layout(rgba16f) writeonly uniform image2D out_gradient;
 
 void main() {
     ivec2 stratum = ivec2(gl_GlobalInvocationID.xy);
     ivec2 size = textureSize(gb_position, 0);
     if (any(greaterThanEqual(stratum * GRADIENT_STRATUM, size))) return;
-    vec2 result = vec2(0.0, -1.0);
+    vec4 result = vec4(0.0, -1.0, 0.0, 0.0);
     for (int i = 0; i < GRADIENT_STRATUM * GRADIENT_STRATUM && !u_reset; ++i) {
         ivec2 pixel = stratum * GRADIENT_STRATUM + ivec2(i % GRADIENT_STRATUM,
                                                          i / GRADIENT_STRATUM);
@@ -36,8 +37,8 @@ void main() {
         float mesh = edge_mesh(texelFetch(gb_position, pixel, 0).w);
         if (mesh > 0.0 && fetch_edge(previous_edges, previous).mesh == mesh
             && !gradient_luma_reshaded(before))
-            result = vec2(abs(-now - before), max(-now, before));
+            result = vec4(abs(-now - before), max(-now, before), -now - before, before);
         break;
     }
-    imageStore(out_gradient, stratum, vec4(result, 0.0, 0.0));
+    imageStore(out_gradient, stratum, result);
 }

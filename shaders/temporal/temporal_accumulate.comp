@@ -76,8 +76,10 @@ layout(std430, binding = TEMPORAL_FALLBACK_BINDING) buffer FallbackPixels {
 };
 #if ADAPTIVE_ALPHA
 // A-SVGF (app/passes/gradient.py): per GRADIENT_STRATUM^2 stratum, the blend floor from the
-// temporal gradient, in [ASVGF_ALPHA_MIN, 1]; -1 where it has no sample (then u_alpha).
+// temporal gradient, in [ASVGF_ALPHA_MIN, 1]; -1 where it has no sample (then u_alpha); and
+// the strata's luma ratio now / before (gradient_atrous.comp).
 uniform sampler2D adaptive_alpha;
+uniform bool u_history_rescale;  // history_rescale = gradient
 #endif
 
 // Can the previous frame's pixel q stand in for this pixel's surface?
@@ -223,16 +225,30 @@ void temporal(ivec2 pixel, ivec2 size) {
         float alpha_floor = u_alpha;
         bool moved = length(texelFetch(gb_motion, pixel, 0).xy) > MOVED_MIN_PIXELS;
 #if ADAPTIVE_ALPHA
-        float adaptive = texelFetch(adaptive_alpha, pixel / GRADIENT_STRATUM, 0).x;
-        // Only where the pixel did not move: there the re-shaded sample differs from last
-        // frame's by the point's sub-pixel change too, and the gradient's alpha in place of
-        // the motion floor let the resampling blur build up (animated scene, 128x128:
-        // lighting relMSE 0.245 against 0.086; docs/denoiser.md "A-SVGF as the default").
-        if (adaptive > 0.0 && !moved) {
+        vec2 adaptive_ratio = texelFetch(adaptive_alpha, pixel / GRADIENT_STRATUM, 0).xy;
+        float adaptive = adaptive_ratio.x;
+        if (adaptive > 0.0) {
+            // A moving pixel has no gradient sample of its own (its re-shade would differ
+            // by the point's sub-pixel change too), but the filtered alpha of the static
+            // strata around it sees a light change there: it may raise the motion floor
+            // below, never lower it (the gradient in place of the floor let the resampling
+            // blur build up: animated 128x128 lighting 0.245 against 0.086), and a light
+            // switched off then leaves the moving box at once (docs/denoiser.md, stop 20).
             alpha_floor = adaptive;
             // The history then holds about 1/alpha frames' worth: the following frames
             // blend as after a restart (1/n), not with the floor of a long history.
-            history_length = min(history_length, 1.0 / adaptive);
+            if (!moved) {
+                history_length = min(history_length, 1.0 / adaptive);
+                if (u_history_rescale) {
+                    // The light changed by this ratio since last frame (the strata's mean
+                    // re-shaded luma over their mean luma then): the history follows it
+                    // instead of lagging by about 1/alpha frames of the change.
+                    float ratio = adaptive_ratio.y;
+                    history = scaleT(history, ratio);
+                    moments *= vec2(ratio, ratio * ratio);
+                    nearest_moments *= vec2(ratio, ratio * ratio);
+                }
+            }
         }
 #endif
         if (moved) alpha_floor = max(alpha_floor, u_alpha_motion);

@@ -36,6 +36,7 @@ uniform float u_alpha;  // the temporal blend's floor (the signal's, not the mom
 uniform float u_motion_scale;
 uniform int u_fallback_radius;  // the spatial estimate's window: (2r + 1)^2 (SVGF: 7x7)
 uniform float u_alpha_motion;  // the temporal blend's floor where the pixel moved
+uniform float u_history_boost;  // variance_history_boost
 
 // The blended mean's variance per unit of one sample's variance, after n frames.
 float blend_variance_factor(float n, bool moved) {
@@ -103,6 +104,10 @@ void main() {
         variance *= blend_variance_factor(texelFetch(history_length_in, pixel, 0).x, moved);
 #endif
         if (moved) variance *= u_motion_scale;
+        // A history shorter than u_history_boost frames (a restart, or a light that changes
+        // every frame, where asvgf caps it at 1/alpha) filters harder: the a-trous then
+        // trades a little blur for the noise of few frames (docs/denoiser.md, stop 20).
+        variance *= max(1.0, u_history_boost / texelFetch(history_length_in, pixel, 0).x);
     }
     imageStore(out_variance, pixel,
                variance_texel(isnan(variance) || isinf(variance) ? 0.0 : variance));
