@@ -107,7 +107,8 @@ void main() {
         // A history shorter than u_history_boost frames (a restart, or a light that changes
         // every frame, where asvgf caps it at 1/alpha) filters harder: the a-trous then
         // trades a little blur for the noise of few frames (docs/denoiser.md, stop 20).
-        variance *= max(1.0, u_history_boost / texelFetch(history_length_in, pixel, 0).x);
+        variance *= max(1.0, u_history_boost
+                                / max(texelFetch(history_length_in, pixel, 0).x, 1.0));
     }
     imageStore(out_variance, pixel,
                variance_texel(isnan(variance) || isinf(variance) ? 0.0 : variance));

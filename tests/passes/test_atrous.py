@@ -16,6 +16,9 @@ from tests import reference
 from tests.passes import harness
 
 SIZE = (13, 11)  # not a multiple of the 8x8 workgroup
+# The variance tests below check one factor each; the short-history boost (default 16) is
+# off there and checked by test_short_history_boosts_the_variance.
+NO_BOOST = dataclasses.replace(RenderSettings(), variance_history_boost=0.0)
 
 
 def _gbuffer(rng: np.random.Generator) -> dict[str, np.ndarray]:
@@ -102,14 +105,15 @@ def test_document_variance_pass_matches_numpy(ctx) -> None:
     rng = np.random.default_rng(7)
     gbuffer = _gbuffer(rng)
     v_I, CoCg = _signal(rng)
-    s = dataclasses.replace(RenderSettings(), precision="fp32", variance="t",
+    s = dataclasses.replace(NO_BOOST, precision="fp32", variance="t",
                             variance_scale="sample")
     variance = VariancePass(ctx, ProgramCache(ctx), s)
     pool = harness.allocate(ctx, SIZE, variance)
-    # The document's estimate of one sample reads only v_I, the mesh id and the motion (for
-    # variance_motion_scale); scaled to the blend's, it reads the history length too.
-    assert set(variance.inputs) == {"T_temporal.v_I", "position", "motion"}
-    harness.run(pool, variance, {"T_temporal.v_I": v_I, "position": gbuffer["position"]})
+    # The document's estimate of one sample reads only v_I, the mesh id, the motion (for
+    # variance_motion_scale) and the history length (variance_history_boost).
+    assert set(variance.inputs) == {"T_temporal.v_I", "position", "motion", "history_length"}
+    harness.run(pool, variance, {"T_temporal.v_I": v_I, "position": gbuffer["position"],
+                                 "history_length": np.full((*SIZE[::-1], 1), 8.0)})
     expected = np.where(gbuffer["position"][..., 3] > 0, tmath.variance_estimate(v_I), 0)
     np.testing.assert_allclose(harness.read(pool, "variance")[..., 0], expected, rtol=1e-5,
                                atol=1e-6)
@@ -134,7 +138,7 @@ def test_moment_variance_uses_temporal_moments_once_history_is_long(
     v_I, CoCg = _signal(rng)
     m1 = rng.uniform(0.5, 1.0, SIZE[::-1])
     moments = np.stack([m1, m1 ** 2 + rng.uniform(0.0, 0.3, m1.shape)], -1)
-    s = dataclasses.replace(RenderSettings(), precision="fp32", variance="moments",
+    s = dataclasses.replace(NO_BOOST, precision="fp32", variance="moments",
                             variance_scale=scale, alpha=0.2, temporal=temporal)
     variance = VariancePass(ctx, ProgramCache(ctx), s)
     pool = harness.allocate(ctx, SIZE, variance)
@@ -146,6 +150,31 @@ def test_moment_variance_uses_temporal_moments_once_history_is_long(
                                  "edges": reference.pack_edges(gbuffer)})
     expected = np.where(gbuffer["position"][..., 3] > 0,
                         (moments[..., 1] - m1 ** 2) * factor, 0)
+    np.testing.assert_allclose(harness.read(pool, "variance")[..., 0], expected, rtol=1e-4,
+                               atol=1e-6)
+    pool.release()
+
+
+@pytest.mark.parametrize(("boost", "history"), [(16.0, 4.0), (16.0, 10.0), (16.0, 16.0),
+                                                 (16.0, 40.0), (0.0, 4.0), (8.0, 10.0)])
+def test_short_history_boosts_the_variance(ctx, boost: float, history: float) -> None:
+    """variance_history_boost B: on an n-frame history the estimate times max(1, B / n), so
+    a short history (a restart, a light that changes every frame) filters harder; none
+    from B frames on, and none at B = 0."""
+    rng = np.random.default_rng(12)
+    gbuffer = _gbuffer(rng)
+    m1 = rng.uniform(0.5, 1.0, SIZE[::-1])
+    moments = np.stack([m1, m1 ** 2 + rng.uniform(0.0, 0.3, m1.shape)], -1)
+    s = dataclasses.replace(RenderSettings(), precision="fp32", variance="moments",
+                            variance_scale="sample", variance_history_boost=boost)
+    variance = VariancePass(ctx, ProgramCache(ctx), s)
+    pool = harness.allocate(ctx, SIZE, variance)
+    inputs = {"moments": moments, "history_length": np.full((*SIZE[::-1], 1), history),
+              "motion": np.zeros((*SIZE[::-1], 2)), **gbuffer,
+              "edges": reference.pack_edges(gbuffer)}
+    harness.run(pool, variance, {k: inputs[k] for k in variance.inputs})
+    expected = np.where(gbuffer["position"][..., 3] > 0,
+                        (moments[..., 1] - m1 ** 2) * max(1.0, boost / history), 0)
     np.testing.assert_allclose(harness.read(pool, "variance")[..., 0], expected, rtol=1e-4,
                                atol=1e-6)
     pool.release()
@@ -167,7 +196,7 @@ def test_variance_is_scaled_where_the_pixel_moved(ctx, variance_source: str) -> 
               "edges": reference.pack_edges(gbuffer)}
     out = []
     for scale, frame_motion in ((1.0, motion), (0.3, motion), (0.3, 0.0 * motion)):
-        s = dataclasses.replace(RenderSettings(), precision="fp32", variance=variance_source,
+        s = dataclasses.replace(NO_BOOST, precision="fp32", variance=variance_source,
                                 variance_motion_scale=scale, alpha_motion=0.0)
         variance = VariancePass(ctx, ProgramCache(ctx), s)
         pool = harness.allocate(ctx, SIZE, variance)
@@ -192,7 +221,7 @@ def test_moment_variance_of_the_mean_uses_alpha_motion_where_the_pixel_moved(ctx
     moments = np.stack([m1, m1 ** 2 + rng.uniform(0.0, 0.3, m1.shape)], -1)
     motion = np.zeros((*SIZE[::-1], 2))
     motion[:, : SIZE[0] // 2] = [0.25, -0.125]
-    s = dataclasses.replace(RenderSettings(), precision="fp32", variance="moments",
+    s = dataclasses.replace(NO_BOOST, precision="fp32", variance="moments",
                             variance_scale="mean", alpha=0.2, alpha_motion=0.6,
                             variance_motion_scale=1.0, temporal="svgf")
     variance = VariancePass(ctx, ProgramCache(ctx), s)
@@ -220,7 +249,7 @@ def test_short_history_uses_the_spatial_estimate_over_its_window(ctx, radius: in
     m1 = rng.uniform(0.2, 1.0, SIZE[::-1])
     moments = np.stack([m1, m1 ** 2 + rng.uniform(0.0, 0.3, m1.shape)], -1)
     history = 2.0
-    s = dataclasses.replace(RenderSettings(), precision="fp32", variance="moments",
+    s = dataclasses.replace(NO_BOOST, precision="fp32", variance="moments",
                             variance_scale="sample", variance_fallback_radius=radius)
     variance = VariancePass(ctx, ProgramCache(ctx), s)
     pool = harness.allocate(ctx, SIZE, variance)
@@ -246,7 +275,7 @@ def test_fp16_variance_keeps_its_range_and_precision(ctx) -> None:
     h, w = SIZE[::-1]
     mean = np.where(np.arange(w) < w // 2, 50.0, 2000.0) * np.ones((h, 1))
     variance = np.where(np.arange(w) < w // 2, 1e-2, 1e6) * rng.uniform(0.5, 1.0, (h, w))
-    s = dataclasses.replace(RenderSettings(), precision="fp16", variance="moments",
+    s = dataclasses.replace(NO_BOOST, precision="fp16", variance="moments",
                             variance_scale="sample")
     variance_pass = VariancePass(ctx, ProgramCache(ctx), s)
     pool = harness.allocate(ctx, SIZE, variance_pass)

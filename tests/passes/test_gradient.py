@@ -5,12 +5,13 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 
 from app import tmath
 from app.passes.gradient import ALPHA, strata
 from app.renderer import Renderer
 from app.scene import load_scene
-from app.shared import ASVGF_ALPHA_MIN, GRADIENT_MIN_HISTORY, GRADIENT_STRATUM
+from app.shared import ASVGF_ALPHA_MIN, GRADIENT_MIN_HISTORY, GRADIENT_SCALE, GRADIENT_STRATUM
 from tests.helpers import write_scene
 
 # The first frame with gradient pixels: frame k reads the history length k that frame
@@ -145,3 +146,51 @@ def test_gradient_luma_is_the_signals_luma_signed_at_one_pixel_per_stratum(ctx, 
     # the switch (frame 3) restarted the left half's history: no gradient pixel there at 4
     assert (luma[:, :30] == 0.0).all() and signs[:, :30].sum() == 0
     assert sum(f[:, 90:].sum() for f in flagged) == 3 * 10 * h  # frames 2-4, 10 strata wide
+
+
+# SWITCH_OFF's left light dims by 2.5% at t = 0.2 s (frame 6) instead of switching off.
+DIMMED = SWITCH_OFF.replace("time = 0.1\nradiance = [0.0, 0.0, 0.0]",
+                            "time = 0.2\nradiance = [39.0, 39.0, 39.0]")
+
+
+@pytest.mark.parametrize("rescale", ["gradient", "none"])
+def test_a_dimmed_light_rescales_the_history_by_its_ratio(ctx, tmp_path, rescale: str) -> None:
+    """history_rescale: the gradient pass's second channel is the strata's luma ratio now /
+    before, 39/40 where only the dimmed light lit (the same random numbers: the re-shade is
+    exactly 0.975 of last frame's sample) and exactly 1 where nothing changed; its alpha is
+    GRADIENT_SCALE x 0.025. The temporal pass then blends the history times that ratio
+    (gradient) or as it is (none): mix(r x history, sample, max(1/n, alpha))."""
+    assert "time = 0.2" in DIMMED
+    scene = load_scene(write_scene(tmp_path, DIMMED))
+    settings = dataclasses.replace(scene.settings, frames=7, history_rescale=rescale)
+    renderer = Renderer(ctx, scene, settings, keep={ALPHA})
+    try:
+        for frame in range(7):
+            renderer.render(frame / 30.0)
+            if frame == 5:
+                history = renderer.read("T_temporal.v_I")
+                length = renderer.read("history_length")[..., 0]
+        w, h = strata(renderer.size)
+        alpha_ratio = renderer.read(ALPHA)[::-1][:h, :w][::-1]
+        sample = renderer.read("T_noisy.v_I")
+        blended = renderer.read("T_temporal.v_I")
+    finally:
+        renderer.release()
+    left, right = np.s_[:, :12], np.s_[:, 28:]  # strata beyond the filter's reach of the wall
+    alpha, ratio = alpha_ratio[..., 0], alpha_ratio[..., 1]
+    np.testing.assert_allclose(ratio[left], 39.0 / 40.0, atol=2e-3)  # fp16 lumas
+    np.testing.assert_array_equal(ratio[right], 1.0)
+    # fp16 lumas: 2^-12 of each, 2% of a 2.5% change
+    np.testing.assert_allclose(alpha[left], GRADIENT_SCALE * (1.0 - 39.0 / 40.0), rtol=0.05)
+    np.testing.assert_array_equal(alpha[right], ASVGF_ALPHA_MIN)
+    # per pixel (the strata tile the 120x30 image exactly), on a still camera: each pixel's
+    # history is its own; the left strata's pixels
+    def per_pixel(strata_map: np.ndarray) -> np.ndarray:
+        return np.repeat(np.repeat(strata_map, GRADIENT_STRATUM, 0), GRADIENT_STRATUM, 1)
+
+    pixels = np.s_[:, :12 * GRADIENT_STRATUM]
+    assert (length[pixels] == 6.0).all()
+    a = np.maximum(1.0 / (length + 1.0), per_pixel(alpha))[pixels][..., None]
+    r = per_pixel(ratio)[pixels][..., None] if rescale == "gradient" else 1.0
+    expected = (1.0 - a) * r * history[pixels] + a * sample[pixels]
+    np.testing.assert_allclose(blended[pixels], expected, rtol=2e-3, atol=1e-3)  # fp16 T
