@@ -58,7 +58,7 @@ BVH_DET_EPSILON = 1e-30
 # Ray origins (shaders/include/ray_offset.glsl, docs/ray_offset.md): each coordinate moves
 # RAY_OFFSET_ULPS x n_i of its own float steps towards the normal's side, and at least
 # RAY_OFFSET_FLOOR x the scene's extent x n_i (rounded to a power of two) near 0. Both
-# powers of two.
+# powers of two, which keeps the shader's products exact (its mirror is bit for bit).
 RAY_OFFSET_ULPS = 256
 RAY_OFFSET_FLOOR = 2.0 ** -21
 # Largest |component| written to T storage, and the relative rounding of stored values, per

@@ -1,18 +1,22 @@
-"""Sun light under Sponza's cornice, tlight against Embree from the same G-buffer points
-(docs/ray_offset.md).
+"""The ray-offset measurements of docs/ray_offset.md: Sponza's cornice leak against Embree,
+the mean change, self-intersections, and the lighting pass's time.
 
-`leak`: a close view of the wall under the first-floor cornice (z = -2.5185, facing +z,
-lit 84.5 degrees from its normal), sun only (no sky, no bounce), accumulated to
-convergence; Embree traces the same sun cone (the shader's sample_cone, --cone samples
-per pixel, stratified) from each pixel's G-buffer position moved along its geometric
-normal by each of --offsets, which shows how far the answer depends on the offset, and
-scores tlight's irradiance against the smallest. `mean`: Sponza's own view at its
-defaults, converged; the mean irradiance and the pixels that differ from another
-checkout's (--base, its JSON written by the same command there). `timing`: the lighting
-pass's GL time, this checkout against --base, in interleaved rounds of subprocesses.
+`leak-render`: a close view of the wall under the first-floor cornice (z = -2.5185, facing
++z, lit 84.5 degrees from its normal), sun only (no sky, no bounce), accumulated, with the
+renderer of the checkout on PYTHONPATH (run it in each). `leak-score`: Embree traces the sun
+cone (--cone directions, cone_directions) from the first render's G-buffer points moved
+along their geometric normals by each of --offsets, which shows how much the answer depends
+on the offset, and scores each render against the smallest. `mean`: Sponza's own view at
+its defaults, converged: the mean irradiance, its change against --base's file, and how far
+the G-buffer's points lie off their planes. `acne`: self-hits of grazing rays from points
+on Sponza's triangles per offset in ulps; `gbuffer`: the same from the G-buffer's points.
+`timing`: the lighting pass's GL time, this checkout against --base, in interleaved rounds.
 
-    PYTHONPATH=. .venv/bin/python scripts/ray_offset.py leak [--frames 256] [--size 128]
-    PYTHONPATH=. .venv/bin/python scripts/ray_offset.py mean --out out/ray_offset/after.npz
+    PYTHONPATH=/tmp/base .venv/bin/python scripts/ray_offset.py leak-render --out before.npz
+    PYTHONPATH=. .venv/bin/python scripts/ray_offset.py leak-render --out after.npz
+    PYTHONPATH=. .venv/bin/python scripts/ray_offset.py leak-score before.npz after.npz
+    PYTHONPATH=. .venv/bin/python scripts/ray_offset.py mean --out after.npz [--base b.npz]
+    PYTHONPATH=. .venv/bin/python scripts/ray_offset.py acne | gbuffer
     PYTHONPATH=. .venv/bin/python scripts/ray_offset.py timing --base /tmp/base [--rounds 5]
 """
 
@@ -214,6 +218,53 @@ def acne(args: argparse.Namespace) -> None:
         print(f"| {ulps} | {count} | {count / rays:.2e} |")
 
 
+def gbuffer(args: argparse.Namespace) -> None:
+    """Grazing rays from the G-buffer's points of Sponza's own view (16 a pixel, cosine to
+    the normal 1e-4 .. 0.1, 1 cm long) through bvh.glsl, per number of ulps: the hits on
+    the pixel's own surface (a triangle parallel to its normal whose plane passes within
+    0.1 mm of the point), which only the points' own rounding can cause."""
+    from app.bvh import build_bvh
+    from app.gl.context import create_context
+    from app.gl.shaders import ProgramCache
+    from app.ray_offset import offset_ray_origin, ray_offset_floor
+    from app.scene import load_scene
+    from tests.test_bvh import _trace_gpu
+
+    ctx = create_context()
+    renderer = _renderer(ctx, load_scene(SPONZA), args.size, encoding="rgb")
+    renderer.run(1, time=0.0)
+    position = renderer.read("position")
+    covered = position[..., 3] > 0.0
+    points = position[covered, :3]
+    normals = renderer.read("normal_geometric")[covered].astype(np.float64)
+    triangles, _ = renderer.gpu_scene.world_triangles(0.0)
+    floor = ray_offset_floor(renderer.gpu_scene.extent)
+    renderer.release()
+    print("G-buffer positions off their triangle's plane, in ulps of max |coordinate|: "
+          + ", ".join(f"{q}%: {np.percentile(v, q):.1f}" for v in [
+              _off_plane_ulps(triangles, points, normals)] for q in (50, 99, 99.9)))
+    rng = np.random.default_rng(2)
+    k = 16
+    points, normals = np.repeat(points, k, 0), np.repeat(normals, k, 0)
+    tangent = np.cross(normals, rng.normal(size=normals.shape))
+    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+    cos = rng.uniform(1e-4, 0.1, (len(normals), 1))
+    dirs = (cos * normals + np.sqrt(1 - cos**2) * tangent).astype(np.float32)
+    bvh, programs = build_bvh(triangles), ProgramCache(ctx)
+    print(f"\n{len(points)} rays\n\n| ulps | own-surface hits | pixels |\n|---|---|---|")
+    for ulps in args.ulps:
+        origins = offset_ray_origin(points, normals, floor, ulps) if ulps else points
+        hit = _trace_gpu(ctx, programs, bvh, np.zeros(len(triangles), np.int32), origins,
+                         dirs, np.full(len(dirs), 1e-2, np.float32))["triangle"]
+        tri = triangles[np.maximum(hit, 0)].astype(np.float64)
+        plane = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        plane /= np.linalg.norm(plane, axis=1, keepdims=True)
+        own = ((hit >= 0) & (np.abs(np.einsum("ij,ij->i", points - tri[:, 0], plane)) < 1e-4)
+               & (np.abs(np.einsum("ij,ij->i", plane, normals)) > 0.999))
+        print(f"| {ulps} | {own.sum()} | {len(np.unique(np.flatnonzero(own) // k))} |")
+    programs.release()
+
+
 def _lighting_ms(root: str, size: int, frames: int) -> float:
     """One subprocess on checkout `root`: the lighting pass's median GL time."""
     code = ("import sys, dataclasses; from app.gl.context import create_context;"
@@ -231,9 +282,10 @@ def _lighting_ms(root: str, size: int, frames: int) -> float:
 def timing(args: argparse.Namespace) -> None:
     here = str(Path(__file__).resolve().parents[1])
     times: dict[str, list[float]] = {"base": [], "this": []}
-    for _ in range(args.rounds):
-        times["base"].append(_lighting_ms(args.base, args.size, args.frames))
-        times["this"].append(_lighting_ms(here, args.size, args.frames))
+    for index in range(args.rounds):  # ABBA: which runs first alternates
+        for name in ("base", "this")[::1 if index % 2 == 0 else -1]:
+            times[name].append(_lighting_ms(args.base if name == "base" else here,
+                                            args.size, args.frames))
     ratios = [t / b for t, b in zip(times["this"], times["base"], strict=True)]
     print(json.dumps({k: [round(x, 2) for x in v] for k, v in times.items()}))
     base, this = statistics.median(times["base"]), statistics.median(times["this"])
@@ -262,14 +314,17 @@ def main() -> None:
     p = sub.add_parser("acne")
     p.add_argument("--ulps", type=int, nargs="+", default=[0, 1, 4, 8, 16, 64, 256])
     p.add_argument("--batches", type=int, default=10)
+    p = sub.add_parser("gbuffer")
+    p.add_argument("--size", type=int, default=256)
+    p.add_argument("--ulps", type=int, nargs="+", default=[0, 16, 64, 128, 256, 512])
     p = sub.add_parser("timing")
     p.add_argument("--base", required=True)
-    p.add_argument("--rounds", type=int, default=5)
+    p.add_argument("--rounds", type=int, default=6)
     p.add_argument("--size", type=int, default=256)
     p.add_argument("--frames", type=int, default=8)
     args = parser.parse_args()
     {"leak-render": leak_render, "leak-score": leak_score, "mean": mean, "acne": acne,
-     "timing": timing}[args.command](args)
+     "gbuffer": gbuffer, "timing": timing}[args.command](args)
 
 
 if __name__ == "__main__":

@@ -8,7 +8,7 @@
 // it was computed from: where RAY_OFFSET_ULPS of its steps are less than `floor_offset`
 // (the lighting pass's, from the scene's extent, a power of two), it moves by
 // floor_offset * n_i instead; both are powers of two, so the threshold and the product
-// are exact. app/shared.py has the constants; tests/reference.py offset_ray_origin mirrors
+// are exact. app/shared.py has the constants; app/ray_offset.py offset_ray_origin mirrors
 // this bit for bit.
 
 vec3 offset_ray_origin(vec3 p, vec3 n, float floor_offset) {
