@@ -718,8 +718,10 @@ def test_variance_pass_scales_with_lambda_squared_and_is_never_negative(
                "moments": np.zeros((*Y.shape, 2)), "history_length": np.ones((*Y.shape, 1))}
     results = {}
     for lam in (1.0, 37.0):
+        # (the short-history boost, another factor, off: at n = 1 it would lift the
+        # near-zero D of |v| = Y into the compared set, where fp16 rounding dominates)
         pass_ = VariancePass(ctx, ProgramCache(ctx), dataclasses.replace(
-            RenderSettings(), variance="t", precision=precision))
+            RenderSettings(), variance="t", precision=precision, variance_history_boost=0.0))
         pool = harness.allocate(ctx, size, pass_)
         v_I = np.concatenate([v, Y[..., None]], -1) * lam
         images = {"T_temporal.v_I": v_I, **gbuffer}
