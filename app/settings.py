@@ -141,7 +141,7 @@ class RenderSettings:
     temporal: str = _setting("asvgf", "temporal blend floor: svgf, the constant alpha; asvgf, "
                              "a per-pixel alpha from temporal gradients (A-SVGF, HPG 2018): "
                              "1/64 where nothing changes, up to 1 where the light changed "
-                             "(a moving pixel keeps alpha_motion)",
+                             "(a moving pixel: at least alpha_motion)",
                              choices=TEMPORAL_FILTERS)
     alpha_moments: float = _setting(0.2, "temporal blend floor for the luminance moments",
                                     bounds=Bounds(0.0, 1.0, low_open=True))
