@@ -75,6 +75,25 @@ def run_hard_cases(ctx: moderngl.Context, programs: ProgramCache, *, a_v_I, a_Co
                           stored_v[0], stored_c[0], stored_v[1], stored_c[1])
 
 
+def run_items(ctx: moderngl.Context, programs: ProgramCache, shader: str, items: np.ndarray,
+              outputs: int) -> np.ndarray:
+    """Runs `shader` (no defines) over n items: `items` (n, k, 4) float32 at storage buffer 0,
+    `outputs` vec4 per item at buffer 1, returned as (n, outputs, 4) float32."""
+    n = len(items)
+    program = programs.compute(shader, {})
+    source, result = ctx.buffer(items.tobytes()), ctx.buffer(reserve=n * outputs * 16)
+    try:
+        source.bind_to_storage_buffer(0)
+        result.bind_to_storage_buffer(1)
+        program["count"] = n
+        program.run((n + 63) // 64)
+        ctx.memory_barrier()
+        return np.frombuffer(result.read(), np.float32).reshape(n, outputs, 4).copy()
+    finally:
+        for obj in (source, result):
+            obj.release()
+
+
 @dataclass
 class Packing:
     encoded: np.ndarray  # octahedral_encode: (n, 2)
@@ -93,18 +112,7 @@ def run_packing(ctx: moderngl.Context, programs: ProgramCache, normals: np.ndarr
     n = len(normals)
     items = np.zeros((n, 2, 4), np.float32)
     items[:, 0, :3], items[:, 0, 3], items[:, 1, :3] = normals, mesh, values
-    program = programs.compute("tests/packing.comp", {})
-    source, result = ctx.buffer(items.tobytes()), ctx.buffer(reserve=n * 80)
-    try:
-        source.bind_to_storage_buffer(0)
-        result.bind_to_storage_buffer(1)
-        program["count"] = n
-        program.run((n + 63) // 64)
-        ctx.memory_barrier()
-        out = np.frombuffer(result.read(), np.float32).reshape(n, 5, 4)
-    finally:
-        for obj in (source, result):
-            obj.release()
+    out = run_items(ctx, programs, "tests/packing.comp", items, 5)
     return Packing(out[:, 0, :2].copy(), out[:, 0, 2:].copy(), out[:, 1, :3].copy(),
                    out[:, 1, 3].astype(np.int64), out[:, 2, :2].copy(), out[:, 3, :3].copy(),
                    out[:, 4, :3].copy())
@@ -117,15 +125,4 @@ def run_ray_offset(ctx: moderngl.Context, programs: ProgramCache, points: np.nda
     n = len(points)
     items = np.zeros((n, 2, 4), np.float32)
     items[:, 0, :3], items[:, 0, 3], items[:, 1, :3] = points, floor_offset, normals
-    program = programs.compute("tests/ray_offset.comp", {})
-    source, result = ctx.buffer(items.tobytes()), ctx.buffer(reserve=n * 16)
-    try:
-        source.bind_to_storage_buffer(0)
-        result.bind_to_storage_buffer(1)
-        program["count"] = n
-        program.run((n + 63) // 64)
-        ctx.memory_barrier()
-        return np.frombuffer(result.read(), np.float32).reshape(n, 4)[:, :3].copy()
-    finally:
-        for obj in (source, result):
-            obj.release()
+    return run_items(ctx, programs, "tests/ray_offset.comp", items, 1)[:, 0, :3]
