@@ -195,6 +195,22 @@ def test_document_variance_pass_matches_numpy(ctx) -> None:
     pool.release()
 
 
+def _moment_variance(ctx, s: RenderSettings, moments: np.ndarray, gbuffer: dict,
+                     history: float) -> np.ndarray:
+    """The variance pass's output (H, W) from these moments on a history of `history`
+    frames everywhere, nothing moving."""
+    variance = VariancePass(ctx, ProgramCache(ctx), s)
+    pool = harness.allocate(ctx, SIZE, variance)
+    try:
+        inputs = {"moments": moments, "history_length": np.full((*SIZE[::-1], 1), history),
+                  "motion": np.zeros((*SIZE[::-1], 2)), **gbuffer,
+                  "edges": reference.pack_edges(gbuffer)}
+        harness.run(pool, variance, {k: inputs[k] for k in variance.inputs})
+        return harness.read(pool, "variance")[..., 0]
+    finally:
+        pool.release()
+
+
 @pytest.mark.parametrize(("scale", "history", "factor", "temporal"),
                          [("sample", 8.0, 1.0, "svgf"),
                           ("mean", 4.0, 1 / 4, "svgf"),           # n < 1/alpha: the mean of n
@@ -242,17 +258,10 @@ def test_short_history_boosts_the_variance(ctx, boost: float, history: float) ->
     moments = np.stack([m1, m1 ** 2 + rng.uniform(0.0, 0.3, m1.shape)], -1)
     s = dataclasses.replace(RenderSettings(), precision="fp32", variance="moments",
                             variance_scale="sample", variance_history_boost=boost)
-    variance = VariancePass(ctx, ProgramCache(ctx), s)
-    pool = harness.allocate(ctx, SIZE, variance)
-    inputs = {"moments": moments, "history_length": np.full((*SIZE[::-1], 1), history),
-              "motion": np.zeros((*SIZE[::-1], 2)), **gbuffer,
-              "edges": reference.pack_edges(gbuffer)}
-    harness.run(pool, variance, {k: inputs[k] for k in variance.inputs})
+    result = _moment_variance(ctx, s, moments, gbuffer, history)
     expected = np.where(gbuffer["position"][..., 3] > 0,
                         (moments[..., 1] - m1 ** 2) * max(1.0, boost / history), 0)
-    np.testing.assert_allclose(harness.read(pool, "variance")[..., 0], expected, rtol=1e-4,
-                               atol=1e-6)
-    pool.release()
+    np.testing.assert_allclose(result, expected, rtol=1e-4, atol=1e-6)
 
 
 @pytest.mark.parametrize("variance_source", ["moments", "t"])
@@ -326,19 +335,12 @@ def test_short_history_uses_the_spatial_estimate_over_its_window(ctx, radius: in
     history = 2.0
     s = dataclasses.replace(NO_BOOST, precision="fp32", variance="moments",
                             variance_scale="sample", variance_fallback_radius=radius)
-    variance = VariancePass(ctx, ProgramCache(ctx), s)
-    pool = harness.allocate(ctx, SIZE, variance)
-    inputs = {"moments": moments, "history_length": np.full((*SIZE[::-1], 1), history),
-              "motion": np.zeros((*SIZE[::-1], 2)), **gbuffer,
-              "edges": reference.pack_edges(gbuffer)}
-    harness.run(pool, variance, {k: inputs[k] for k in variance.inputs})
+    result = _moment_variance(ctx, s, moments, gbuffer, history)
     expected = reference.spatial_moment_variance(moments, gbuffer, s.sigma_z, s.sigma_n,
                                                  radius) * (4.0 / history)
     expected = np.where(gbuffer["position"][..., 3] > 0, expected, 0)
     # llvmpipe's pow() and exp() are approximate (test_atrous_step_matches_numpy)
-    np.testing.assert_allclose(harness.read(pool, "variance")[..., 0], expected, rtol=2e-3,
-                               atol=1e-5)
-    pool.release()
+    np.testing.assert_allclose(result, expected, rtol=2e-3, atol=1e-5)
 
 
 def test_fp16_variance_keeps_its_range_and_precision(ctx) -> None:
