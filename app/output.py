@@ -95,6 +95,11 @@ def exr_channels(layers: Layers) -> dict[str, np.ndarray]:
 
 
 def _write_exr_file(path: Path, layers: Layers, render_id: str | None) -> None:
+    # ZIP compresses each 16-line block on its own, so OpenEXR's thread pool (none by
+    # default) splits them over the cores: the same bytes, 27 channels at 256x256 in about
+    # half the time on 2 cores (docs/bench/peers.md, first_pixel_s).
+    if OpenEXR.global_thread_count() == 0:
+        OpenEXR.set_global_thread_count(os.cpu_count() or 1)
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
     if render_id is not None:
         header[RENDER_ID_EXR] = render_id

@@ -239,3 +239,15 @@ def test_denoiser_criteria_reads_the_ratios_off_the_rows() -> None:
     cells = [c.strip() for c in table[2].strip("|").split("|")]
     assert cells == ["scene", "t", "0.40 met", "1.33 **not met**", "2.00 **not met**",
                      "1.50 **not met**"]
+
+
+def test_first_pixel_keeps_its_bytecode_cache_in_the_work_folder(tmp_path, monkeypatch) -> None:
+    """The child's bytecode cache is warm after one run, as an installed program's is, even
+    where the environment forbids writing it; and it is written to the run's folder only."""
+    from app.bench.peers import _first_pixel
+
+    monkeypatch.setenv("PYTHONDONTWRITEBYTECODE", "1")
+    assert _first_pixel(tmp_path) > 0
+    assert (tmp_path / "first_pixel.exr").is_file()
+    cached = {p.name.split(".")[0] for p in (tmp_path / "pycache").rglob("*.pyc")}
+    assert {"cli", "renderer", "output"} <= cached

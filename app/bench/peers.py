@@ -22,7 +22,11 @@ round's value is kept with the 1-minute load average read right after it.
   (the scene's own size) from spawning the process to its exit: import, scene load, GL
   context, shader compilation, one frame, its readback and the EXR + PNG written. An untimed
   identical run before the first round warms Mesa's shader disk cache, tlight's mesh cache
-  (app/mesh_cache.py) and the file cache.
+  (app/mesh_cache.py), Python's bytecode cache and the file cache. The bytecode cache is
+  warm as in any installed Python program: the child runs without PYTHONDONTWRITEBYTECODE
+  (which this sandbox's environment sets, so that every run would recompile tlight's
+  modules) and keeps its cache in the run's work folder (PYTHONPYCACHEPREFIX), never in the
+  checkout.
 """
 
 from __future__ import annotations
@@ -163,8 +167,9 @@ def _first_pixel(work: Path) -> float:
     command = [sys.executable, "-m", "app.cli", "render", str(shipped_scene("cornell")),
                "--frames", "1", "--quiet", "-o", str(work / "first_pixel.exr")]
     root = str(Path(__file__).resolve().parents[2])  # this checkout's `app`, not another's
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
-        [root, *filter(None, [os.environ.get("PYTHONPATH")])])}
+    env = {key: value for key, value in os.environ.items() if key != "PYTHONDONTWRITEBYTECODE"}
+    env |= {"PYTHONPATH": os.pathsep.join([root, *filter(None, [os.environ.get("PYTHONPATH")])]),
+            "PYTHONPYCACHEPREFIX": str(work / "pycache")}
     start = time.perf_counter()
     done = subprocess.run(command, env=env, capture_output=True, text=True)
     seconds = time.perf_counter() - start
@@ -197,7 +202,7 @@ def run_peers(ctx, out: Path, quick: bool, command: str, readme: Path | None = N
     if oidn_images is not None:
         _oidn(oidn_images, 1)  # device and filter creation
     work = Path(tempfile.mkdtemp(prefix="tlight_peers_"))
-    _first_pixel(work)  # warms the shader disk cache
+    _first_pixel(work)  # warms the shader disk cache and the bytecode cache
 
     # The shadow rays start at tlight's closest hits: one set for both tracers, every round.
     _, closest = tracer.run(pack_rays(origins, dirs, np.full(n, np.inf)), closest=True,
