@@ -56,7 +56,8 @@ def unpack_edges(edges: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     bits = (word & np.uint32(0x7FFFFF)) | (word >> np.uint32(31)) << np.uint32(23)
     q = np.stack([bits & np.uint32(0xFFF), bits >> np.uint32(12)], -1).astype(np.float32)
     normal = octahedral_decode(q / EDGE_NORMAL_LEVELS * np.float32(2.0) - np.float32(1.0))
-    return edges[..., 0], normal, ((word >> np.uint32(23)) & np.uint32(0xFF)).astype(np.int64) - 1
+    field = ((word >> np.uint32(23)) & np.uint32(0xFF)).astype(np.int64)
+    return edges[..., 0], normal, np.maximum(field, 1) - 1  # a cleared texel: class 0
 
 
 NORMAL_HALF_LEVELS = np.float32(32767.0)  # the G-buffer's rg16 normal targets: level 32767

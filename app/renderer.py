@@ -40,7 +40,7 @@ from app.settings import RenderSettings
 # Textures that layers() reads whatever the frame (besides the T signal it holds), and
 # the signals of the denoiser's stage layers (stage_layers).
 BASE_LAYER_TEXTURES = ("beauty", "irradiance", "albedo", "normal_shading", "normal_geometric",
-                       "position", "linear_depth", "motion")
+                       "position", "edges", "motion")
 STAGE_SIGNALS = ("T_noisy", "T_temporal")
 
 
@@ -298,7 +298,7 @@ class Renderer:
             "normal": (read("normal_shading") * surface, ("X", "Y", "Z")),
             "normal_geometric": (read("normal_geometric") * surface, ("X", "Y", "Z")),
             "position": (position[..., :3], ("X", "Y", "Z")),
-            "depth": (read("linear_depth")[..., :1], ("Z",)),
+            "depth": (read("edges")[..., :1], ("Z",)),  # include/edges.glsl: x is the depth
             # GL keeps y up; the layer is in the EXR's row order (y down), so that this
             # frame's pixel (x, y) saw last frame at (x + 0.5 + X, y + 0.5 + Y)
             "motion": (read("motion") * np.array([1.0, -1.0], np.float32), None),

@@ -70,7 +70,8 @@ class Frame:
         if r.t_source is not None:
             self.stage["final"] = r.project_signal(r.t_source)
         g = {name: r.read(name) for name in ("position", "normal_geometric", "normal_shading",
-                                              "linear_depth", "motion")}
+                                              "edges", "depth_derivative",
+                                              "motion")}
         self.gbuffer = g
         self.covered = g["position"][..., 3] > 0
         self.raw = {}
@@ -196,7 +197,7 @@ def atrous_step(sig: tmath.T, variance: np.ndarray, g: dict, step: int, s,
     that comes from taps in lit_taps."""
     ng = g["normal_geometric"][..., :3]
     mesh = g["position"][..., 3]
-    depth, ddepth = g["linear_depth"][..., 0], g["linear_depth"][..., 1]
+    depth, ddepth = g["edges"][..., 0], g["depth_derivative"][..., 0]
     lp = signal_luma(sig, ng, s.encoding, s.projection, s.chroma)
     phi_l = s.sigma_l * np.sqrt(np.maximum(blur3(variance), 0.0) + 1e-10)
     phi_z = np.maximum(ddepth, 1e-8) * s.sigma_z * step

@@ -52,7 +52,7 @@ def capture(ctx, name: str, size: int) -> tuple[dict[str, np.ndarray], RenderSet
         renderer.reset_history()
         for index in range(DEFAULTS["frames"]):
             renderer.render(index / scene.settings.fps)
-        names = ("T_temporal.v_I", "T_temporal.CoCg", "variance", "edges", "linear_depth",
+        names = ("T_temporal.v_I", "T_temporal.CoCg", "variance", "edges", "depth_derivative",
                  "position", "normal_shading", "albedo", "beauty", "history_length")
         data = {k: renderer.read(k).astype(np.float64) for k in names}
         data["irradiance_gpu"] = renderer.irradiance().astype(np.float64)
@@ -89,7 +89,7 @@ def chain(data: dict[str, np.ndarray], s: RenderSettings, weight: Weight) -> lis
     ng = ng.astype(np.float64)
     surface = data["position"][..., 3] > 0
     depth = np.where(surface, depth, -1.0)
-    phi_z = np.maximum(data["linear_depth"][..., 1], 1e-8) * s.sigma_z
+    phi_z = np.maximum(data["depth_derivative"][..., 0], 1e-8) * s.sigma_z
     v, c = data["T_temporal.v_I"], data["T_temporal.CoCg"]
     var = data["variance"][..., 0]
 

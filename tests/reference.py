@@ -7,6 +7,8 @@ signal_irradiance on the geometric normal (app.tmath mirrors it).
 
 from __future__ import annotations
 
+from collections.abc import Collection
+
 import numpy as np
 
 from app import packing, tmath
@@ -112,7 +114,8 @@ def temporal_accumulate(cur: dict[str, np.ndarray], prev: dict[str, np.ndarray],
                         catmull_rom: bool = False,
                         alpha_motion: float = default("alpha_motion")
                         ) -> dict[str, np.ndarray]:
-    """cur: T_noisy v_I/CoCg, linear_depth, normal_geometric, position, motion;
+    """cur: T_noisy v_I/CoCg, linear_depth (gbuffer_textures), normal_geometric, position,
+    motion;
     prev: T_history v_I/CoCg, moments, history_length and the previous G-buffer.
     history_clamp: the history's linear luma clamped to the current 3x3's mean +- k sigma;
     firefly_clamp: the sample's luma to c x max(history luma, 8-neighbour mean);
@@ -132,7 +135,7 @@ def temporal_accumulate(cur: dict[str, np.ndarray], prev: dict[str, np.ndarray],
             mesh = cur["position"][y, x, 3]
             if reset or mesh <= 0:
                 continue
-            depth, derivative = cur["linear_depth"][y, x, :2]
+            depth, derivative = cur["linear_depth"][y, x, 0], stored_derivative(cur)[y, x]
             args = (depth, derivative, ng[y, x], mesh, prev)
             previous = np.array([x + 0.5, y + 0.5]) + cur["motion"][y, x, :2]
             base = previous - 0.5
@@ -202,7 +205,8 @@ def spatial_moment_variance(moments: np.ndarray, gbuffer: dict[str, np.ndarray],
     h, w = moments.shape[:2]
     ng = edge_normals(gbuffer)
     mesh = packing.edge_mesh(gbuffer["position"][..., 3])
-    depth = gbuffer["linear_depth"]
+    depth = gbuffer["linear_depth"][..., 0]
+    derivative = stored_derivative(gbuffer)
     out = np.zeros((h, w))
     for y in range(h):
         for x in range(w):
@@ -213,8 +217,8 @@ def spatial_moment_variance(moments: np.ndarray, gbuffer: dict[str, np.ndarray],
                     qx, qy = x + dx, y + dy
                     if not (0 <= qx < w and 0 <= qy < h) or mesh[qy, qx] != mesh[y, x]:
                         continue
-                    phi_z = max(depth[y, x, 1], 1e-8) * sigma_z * np.hypot(dx, dy)
-                    wz = abs(depth[y, x, 0] - depth[qy, qx, 0]) / phi_z if phi_z > 0 else 0.0
+                    phi_z = max(derivative[y, x], 1e-8) * sigma_z * np.hypot(dx, dy)
+                    wz = abs(depth[y, x] - depth[qy, qx]) / phi_z if phi_z > 0 else 0.0
                     wl = abs(centre - moments[qy, qx, 0]) / (10.0 * (centre + 1e-4))
                     wn = min(max(float(np.dot(ng[y, x], ng[qy, qx])), 0.0), 1.0) ** sigma_n
                     k = np.exp(-max(wl, 0.0) - max(wz, 0.0)) * wn
@@ -230,8 +234,28 @@ B3 = np.array([1 / 16, 1 / 4, 3 / 8, 1 / 4, 1 / 16])
 ATROUS_KERNELS = {"5x5": B3, "3x3": np.array([1 / 4, 1 / 2, 1 / 4])}
 
 
+def gbuffer_textures(gbuffer: dict[str, np.ndarray],
+                     wanted: Collection[str] | None = None) -> dict[str, np.ndarray]:
+    """The G-buffer's textures of a numpy G-buffer whose linear_depth (H, W, 2) is the view
+    depth and its derivative: the packed edges (the depth in x) and the derivative (r16f),
+    beside the normal and position it has; only those a pass reads where `wanted` (its
+    inputs) is given."""
+    textures = {**{k: gbuffer[k] for k in ("normal_geometric", "position") if k in gbuffer},
+                "edges": pack_edges(gbuffer),
+                "depth_derivative": gbuffer["linear_depth"][..., 1:2]}
+    return textures if wanted is None else {k: v for k, v in textures.items() if k in wanted}
+
+
+def stored_derivative(gbuffer: dict[str, np.ndarray]) -> np.ndarray:
+    """The depth derivative (H, W) as its r16f texture holds it."""
+    return gbuffer["linear_depth"][..., 1].astype(np.float16).astype(np.float64)
+
+
 def pack_edges(gbuffer: dict[str, np.ndarray]) -> np.ndarray:
-    """include/edges.glsl's pack_edge per pixel, (H, W, 2) float32 (app/packing.py)."""
+    """include/edges.glsl's pack_edge per pixel, (H, W, 2) float32 (app/packing.py); a
+    G-buffer read back from a render has its own (packed from the unrounded normal)."""
+    if "edges" in gbuffer:
+        return np.asarray(gbuffer["edges"], np.float32)
     return packing.pack_edges(gbuffer["linear_depth"][..., 0], gbuffer["normal_geometric"][..., :3],
                               gbuffer["position"][..., 3])
 
@@ -255,7 +279,8 @@ def atrous_step(v_I: np.ndarray, CoCg: np.ndarray, variance: np.ndarray,
     h, w = v_I.shape[:2]
     ng = edge_normals(gbuffer)  # the taps' normals and lumas come from the packed edges
     mesh = gbuffer["position"][..., 3]
-    depth = gbuffer["linear_depth"]
+    depth = gbuffer["linear_depth"][..., 0]
+    derivative = stored_derivative(gbuffer)
     luma = signal_luma(v_I, CoCg, ng, encoding, projection)
     out_v, out_c, out_var = v_I.copy(), CoCg.copy(), variance.copy()
     gauss = np.array([1 / 8, 1 / 4, 1 / 8])
@@ -277,7 +302,7 @@ def atrous_step(v_I: np.ndarray, CoCg: np.ndarray, variance: np.ndarray,
                 relative = own / (centre * centre * LUMA_STOP_RELATIVE ** 2)
                 guide = min(guide, luma_stop_own * own * (1 + relative))
             phi_l = sigma_l * np.sqrt(max(guide, 0.0) + 1e-10)
-            phi_z = max(depth[y, x, 1], 1e-8) * sigma_z * step
+            phi_z = max(derivative[y, x], 1e-8) * sigma_z * step
             sv, sc, sw, svar = np.zeros(4), np.zeros(2), 0.0, 0.0
             for dy in range(-radius, radius + 1):
                 for dx in range(-radius, radius + 1):
@@ -288,7 +313,7 @@ def atrous_step(v_I: np.ndarray, CoCg: np.ndarray, variance: np.ndarray,
                     if dx or dy:
                         wn = max(float(np.dot(ng[y, x], ng[qy, qx])), 0.0) ** sigma_n
                         pz = phi_z * np.hypot(dx, dy)
-                        wz = abs(depth[y, x, 0] - depth[qy, qx, 0]) / pz if pz > 0 else 0.0
+                        wz = abs(depth[y, x] - depth[qy, qx]) / pz if pz > 0 else 0.0
                         wl = abs(luma[y, x] - luma[qy, qx]) / phi_l
                         k *= np.exp(-max(wl, 0.0) - max(wz, 0.0)) * wn
                     sv += k * v_I[qy, qx]

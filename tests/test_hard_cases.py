@@ -703,6 +703,7 @@ def test_variance_pass_scales_with_lambda_squared_and_is_never_negative(
     from app.gl.shaders import ProgramCache
     from app.passes.variance import VariancePass
     from app.settings import RenderSettings
+    from tests import reference
     from tests.passes import harness
 
     size = (16, 8)
@@ -713,8 +714,10 @@ def test_variance_pass_scales_with_lambda_squared_and_is_never_negative(
     v[:, :8] *= rng.uniform(0, 1, (size[1], 8, 1))
     position = np.zeros((*Y.shape, 4))
     position[..., 3] = 1.0
-    gbuffer = {"linear_depth": np.ones((*Y.shape, 2)),
-               "normal_geometric": np.zeros((*Y.shape, 3)) + [0, 0, 1], "position": position,
+    gbuffer = {**reference.gbuffer_textures({
+                   "linear_depth": np.ones((*Y.shape, 2)),
+                   "normal_geometric": np.zeros((*Y.shape, 3)) + [0, 0, 1],
+                   "position": position}),
                "moments": np.zeros((*Y.shape, 2)), "history_length": np.ones((*Y.shape, 1))}
     results = {}
     for lam in (1.0, 37.0):
@@ -764,8 +767,8 @@ def test_any_size_renders_with_correct_edges(ctx, monkeypatch,
         last = renderer.passes[-2]  # atrous[4]
         pool = renderer.pool
         inputs = {k: harness.read(pool, k) for k in (f"{last.source}.v_I",
-                  f"{last.source}.CoCg", last.variance_source, "linear_depth",
-                  "normal_geometric", "position")}
+                  f"{last.source}.CoCg", last.variance_source, "edges",
+                  "depth_derivative", "normal_geometric", "position")}
         output = harness.read(pool, f"{last.target}.v_I")
         step = last._uniforms["u_step"]  # min(16, atrous_max_spacing)
     finally:
@@ -773,7 +776,10 @@ def test_any_size_renders_with_correct_edges(ctx, monkeypatch,
     border = np.zeros(size[::-1], bool)
     border[[0, -1], :] = True
     border[:, [0, -1]] = True
-    gbuffer = {k: inputs[k] for k in ("linear_depth", "normal_geometric", "position")}
+    # (the numpy G-buffer: the packed edges as rendered, their depth beside the derivative)
+    gbuffer = {"linear_depth": np.concatenate([inputs["edges"][..., :1],
+                                               inputs["depth_derivative"]], -1),
+               **{k: inputs[k] for k in ("edges", "normal_geometric", "position")}}
     expected, _, _ = reference.atrous_step(
         inputs[f"{last.source}.v_I"], inputs[f"{last.source}.CoCg"][..., :2],
         inputs[last.variance_source][..., 0], gbuffer, step, 1.0, 128.0, 4.0, only=border)

@@ -57,6 +57,8 @@ def test_edge_word_is_a_normal_finite_float_and_keeps_the_mesh_class() -> None:
     expected = np.where(mesh > 0, 1 + (mesh.astype(np.int64) - 1) % 253, 0)
     np.testing.assert_array_equal(classes, expected)
     assert set(classes[mesh == 254.0]) == {1}  # 253 apart: one class
+    # a texel the G-buffer cleared (no surface) reads as class 0, as the shader's unpack_edge
+    assert packing.unpack_edges(np.zeros((1, 2), np.float32))[2][0] == 0
 
 
 def test_shader_packs_edges_as_numpy_does(ctx, programs) -> None:

@@ -74,7 +74,7 @@ def subdivided(source: Path, splits: int, out: Path) -> Path:
 
 
 # The passes whose textures are the denoiser's own (moments, variance, history length,
-# edges, gradients), counted with the signal's.
+# the edges' history, gradients), counted with the signal's.
 DENOISER_PASSES = ("gradient", "temporal", "variance", "atrous")
 
 

@@ -46,9 +46,9 @@ class AtrousStep(Pass):
         self.name = f"atrous[{iteration}]"
         self.source, self.target = source, target
         self.variance_source, self.variance_target = variance_source, variance_target
-        # The taps' depth, normal and mesh in one texel (the temporal pass's `edges`); the
+        # The taps' depth, normal and mesh in one texel (the G-buffer's `edges`); the
         # depth derivative and the history length (luma_stop_own's) only at the centre.
-        gbuffer = {"linear_depth": "rg32f", "edges": "rg32f"}
+        gbuffer = {"depth_derivative": "r16f", "edges": "rg32f"}
         self.inputs = {**signal_inputs(source, enc, prec), variance_source: SCALAR_FORMAT[prec],
                        "history_length": SCALAR_FORMAT[prec], **gbuffer}
         self.samplers = {**signal_uniforms("in", source, enc), "in_variance": variance_source,

@@ -1,4 +1,5 @@
-"""G-buffer raster pass: every mesh and light drawn once into seven targets."""
+"""G-buffer raster pass: every mesh and light drawn once into eight targets (GL's least
+GL_MAX_DRAW_BUFFERS)."""
 
 from __future__ import annotations
 
@@ -35,13 +36,21 @@ class GBufferPass(Pass):
                              "resolve: 6 and 5 mantissa bits, rounded to the nearest by the "
                              "shader (llvmpipe truncated: 0.5-1.1% dark on average), within "
                              "0.8% (red, green) and 1.6% (blue)"),
-        "linear_depth": Resource("rg32f", "view depth and its screen derivative, for SVGF's "
-                                 "depth test: fp32 keeps far depth differences"),
+        "edges": Resource("rg32f", "what the edge stops and the reprojection read of a tap, "
+                          "in one fetch (include/edges.glsl): the fp32 view depth (the "
+                          "depth stop divides far depth differences by a small derivative; "
+                          "the EXR's depth layer) and one word of the geometric normal "
+                          "(octahedral, 12 bits a coordinate: within 0.06 degrees) and a "
+                          "mesh class (id mod 253)"),
+        "depth_derivative": Resource("r16f", "the view depth's screen derivative, the depth "
+                                     "stop's scale (temporal, variance, a-trous centres): "
+                                     "a relative 2^-11, rounded by the shader, is far finer "
+                                     "than the stop's sigma_z needs"),
         "motion": Resource("rg16f", "pixel offsets, |x| < 65504"),
         "depth": Resource("depth", "z-buffer"),
     }
     _COLOR_TARGETS = ("position", "normal_geometric", "normal_shading", "albedo", "emission",
-                      "linear_depth", "motion")
+                      "edges", "depth_derivative", "motion")
 
     def __init__(self, ctx: moderngl.Context, programs: ProgramCache, scene: GpuScene,
                  motion_vectors: bool) -> None:

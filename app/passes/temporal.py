@@ -27,8 +27,9 @@ from app.settings import RenderSettings
 from app.shared import SSBO_BINDINGS
 
 # The G-buffer targets this frame's pixel is read from; last frame's depth, normal and mesh
-# come packed, as the edges this pass wrote then (previous_edges).
-_GBUFFER = {"linear_depth": "rg32f", "normal_geometric": "rg16", "position": "rgba32f"}
+# are the G-buffer's edges then, swapped into this pass's history (previous_edges).
+_GBUFFER = {"edges": "rg32f", "depth_derivative": "r16f", "normal_geometric": "rg16",
+            "position": "rgba32f"}
 
 
 # The moments in the signal's precision (include/moments.glsl), and the names that hold
@@ -60,16 +61,13 @@ class TemporalPass(Pass):
             "history_length": Resource(SCALAR_FORMAT[prec], "frames of history per pixel, "
                                        "at most 64: fp16 has them exactly (1/32 steps of a "
                                        "blended length near 64)"),
-            "edges": Resource("rg32f", "what edge stops and reprojection read of a tap, in "
-                              "one fetch instead of three (include/edges.glsl): fp32 depth "
-                              "and one word of the geometric normal (octahedral, 12 bits a "
-                              "coordinate: within 0.06 degrees) and a mesh class (id mod 253)"),
         }
         self.history = {
             **signal_outputs("T_history", enc, prec, "last frame's filtered signal"),
             "moments_history": Resource(MOMENTS_FORMAT[prec], "as moments"),
             "history_length_history": Resource(SCALAR_FORMAT[prec], "as history_length"),
-            "previous_edges": Resource("rg32f", "last frame's edges, for reprojection"),
+            "previous_edges": Resource("rg32f", "last frame's G-buffer edges, for "
+                                       "reprojection"),
         }
         self.samplers = {**signal_uniforms("current", source, enc),
                          **signal_uniforms("history", "T_history", enc),
@@ -78,9 +76,9 @@ class TemporalPass(Pass):
                          **{f"gb_{name}": name for name in (*_GBUFFER, "motion")},
                          "previous_edges": "previous_edges"}
         self.images = {**signal_uniforms("out", target, enc), "out_moments": "moments",
-                       "out_history_length": "history_length", "out_edges": "edges"}
+                       "out_history_length": "history_length"}
         self.feedback = feedback
-        # What begin_frame swaps into history: read next frame.
+        # What begin_frame swaps into history: read next frame (the edges are the G-buffer's).
         self.carried = frozenset({*signal_inputs(feedback, enc, prec), "moments",
                                   "history_length", "edges"})
         self.ctx = ctx

@@ -17,13 +17,14 @@ class VariancePass(Pass):
     name = "variance"
     # The document's estimate reads only T (its v_I) and the mesh id; the moments' estimate
     # reads the moments, the history length and, for its spatial fallback with edge-stopping
-    # weights, the temporal pass's packed edges and the depth derivative.
+    # weights, the G-buffer's packed edges and the depth derivative.
     # Scaled to the blended mean's variance, either estimate reads the blend's alpha floor;
     # both read the history length (variance_history_boost).
     compiled_out = {
         "temporal_v_I": "VARIANCE_SOURCE == VARIANCE_SOURCE_MOMENTS",
         **dict.fromkeys(("u_sigma_n", "u_sigma_z", "u_fallback_radius", "moments_in",
-                         "gb_linear_depth", "gb_edges"), "VARIANCE_SOURCE == VARIANCE_SOURCE_T"),
+                         "gb_depth_derivative", "gb_edges"),
+                      "VARIANCE_SOURCE == VARIANCE_SOURCE_T"),
         **dict.fromkeys(("u_alpha", "u_alpha_motion"), "VARIANCE_SCALE == VARIANCE_SCALE_SAMPLE")}
 
     def __init__(self, ctx: moderngl.Context, programs: ProgramCache,
@@ -40,8 +41,8 @@ class VariancePass(Pass):
             **signal_defines(enc, prec, chroma=settings.chroma, projection=settings.projection),
             **enum_define("VARIANCE_SOURCE", settings.variance),
             **enum_define("VARIANCE_SCALE", settings.variance_scale)})
-        # The spatial estimate's taps read the temporal pass's packed edges.
-        gbuffer = {"linear_depth": "rg32f", "edges": "rg32f", "position": "rgba32f"}
+        # The spatial estimate's taps read the G-buffer's packed edges.
+        gbuffer = {"depth_derivative": "r16f", "edges": "rg32f", "position": "rgba32f"}
         self.declare_reads(
             {"temporal_v_I": f"{source}.v_I", "moments_in": "moments",
              "history_length_in": "history_length", "gb_motion": "motion",

@@ -5,7 +5,7 @@
 // edge_stopping_weight with the 3x3-blurred variance at the centre, bounded by its own
 // (own_variance_bound). All signal channels (v_I and CoCg) share the weights: non-negative
 // weights keep |v| <= Y. The taps' depth, normal and mesh come packed in one texel
-// (include/edges.glsl, the temporal pass's).
+// (include/edges.glsl, the G-buffer's).
 // ATROUS_TILE > 0 (the step's spacing, small): the workgroup first stages its pixels and a
 // halo of RADIUS spacings in shared memory, each texel with its luma (the projection), so a
 // pixel's taps and 9 variances read that instead of textures, and each luma is computed
@@ -22,7 +22,7 @@ uniform sampler2D in_v_I;
 uniform sampler2D in_CoCg;
 uniform sampler2D in_variance;
 uniform sampler2D in_history_length;  // the temporal pass's (frames of moments)
-uniform sampler2D gb_linear_depth;  // the centre's depth derivative (.y)
+uniform sampler2D gb_depth_derivative;  // the centre's
 uniform sampler2D gb_edges;
 layout(T_VI_FORMAT) writeonly uniform image2D out_v_I;
 #if SIGNAL_HAS_COCG
@@ -171,7 +171,7 @@ Filter start_filter(ivec2 pixel, ivec2 size) {
     Filter f;
     bool valid = inside(pixel, size);  // one outside the image passes through, unstored
     f.p = valid ? tap_at(pixel) : Tap(init_T(), -1.0, vec3(0.0), 0.0, 0.0);
-    float depth_derivative = valid ? texelFetch(gb_linear_depth, pixel, 0).y : 0.0;
+    float depth_derivative = valid ? texelFetch(gb_depth_derivative, pixel, 0).x : 0.0;
     float variance = valid ? min(blurred_variance(pixel, size),
                                  own_variance_bound(f.p, texelFetch(in_history_length, pixel, 0).x))
                            : 0.0;

@@ -8,6 +8,7 @@
 #include "include/color.glsl"
 #include "include/octahedral.glsl"
 #include "include/float_rounding.glsl"
+#include "include/edges.glsl"
 
 in vec3 v_world;
 in vec3 v_object;
@@ -48,8 +49,9 @@ layout(location = 1) out vec2 out_normal_geometric;  // octahedral (normal_texel
 layout(location = 2) out vec2 out_normal_shading;
 layout(location = 3) out vec4 out_albedo;
 layout(location = 4) out vec3 out_emission;       // r11f_g11f_b10f
-layout(location = 5) out vec2 out_linear_depth;    // view depth, its screen-space derivative
-layout(location = 6) out vec2 out_motion;          // pixels from here to the previous frame
+layout(location = 5) out vec2 out_edges;          // include/edges.glsl: view depth, normal, mesh
+layout(location = 6) out float out_depth_derivative;  // of the view depth, in screen space
+layout(location = 7) out vec2 out_motion;          // pixels from here to the previous frame
 
 // Egg-crate height field h = cos(kx) + cos(ky) + cos(kz) in object space, so bumps stick to
 // moving objects; its gradient tilts the normal.
@@ -113,7 +115,12 @@ void main() {
     // Rounded to the target's nearest (include/float_rounding.glsl), within its range.
     vec3 stored = min(emits ? max(emission, 0.0) : vec3(0.0), vec3(65024.0, 65024.0, 64512.0));
     out_emission = nearest_float(stored, ivec3(6, 6, 5), ivec3(-20, -20, -19));
-    out_linear_depth = vec2(v_view_depth, max(abs(dFdx(v_view_depth)), abs(dFdy(v_view_depth))));
+    out_edges = pack_edge(v_view_depth, ng, u_mesh_id + 1.0);
+    // r16f: rounded to the nearest half as the emission (a truncating driver would store
+    // the value below), within its range.
+    float derivative = max(abs(dFdx(v_view_depth)), abs(dFdy(v_view_depth)));
+    out_depth_derivative = nearest_float(vec3(min(derivative, 65504.0)), ivec3(10),
+                                         ivec3(-24)).x;
 #if MOTION_VECTORS
     vec2 ndc = v_clip.xy / v_clip.w;
     vec2 previous_ndc = v_previous_clip.xy / v_previous_clip.w;

@@ -39,7 +39,8 @@ uniform sampler2D history_v_I;
 uniform sampler2D history_CoCg;
 uniform sampler2D history_moments;
 uniform sampler2D history_length_in;
-uniform sampler2D gb_linear_depth;
+uniform sampler2D gb_edges;  // this frame's depth (.x; include/edges.glsl)
+uniform sampler2D gb_depth_derivative;
 uniform sampler2D gb_normal_geometric;
 uniform sampler2D gb_position;
 uniform sampler2D gb_motion;
@@ -51,9 +52,6 @@ layout(T_COCG_FORMAT) writeonly uniform image2D out_CoCg;
 #endif
 layout(T_COCG_FORMAT) writeonly uniform image2D out_moments;  // include/moments.glsl
 layout(SCALAR_FORMAT) writeonly uniform image2D out_history_length;
-// The a-trous steps' (and next frame's reprojection's) edge-stop inputs, packed here
-// where they are read anyway.
-layout(rg32f) writeonly uniform image2D out_edges;
 
 uniform float u_alpha;
 uniform float u_alpha_moments;
@@ -145,8 +143,8 @@ void temporal(ivec2 pixel, ivec2 size) {
                 neighbours += 1.0;
             }
 #endif
-    vec2 depth = texelFetch(gb_linear_depth, pixel, 0).xy;
-    imageStore(out_edges, pixel, vec4(pack_edge(depth.x, ng, mesh), 0.0, 0.0));
+    vec2 depth = vec2(texelFetch(gb_edges, pixel, 0).x,
+                      texelFetch(gb_depth_derivative, pixel, 0).x);
     T history = init_T();
     vec2 moments = vec2(0.0);
     float length_sum = 0.0, weight_sum = 0.0, largest = 0.0;

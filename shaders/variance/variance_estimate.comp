@@ -24,7 +24,7 @@ uniform sampler2D temporal_v_I;
 uniform sampler2D temporal_CoCg;
 uniform sampler2D moments_in;
 uniform sampler2D history_length_in;
-uniform sampler2D gb_linear_depth;  // the centre's depth derivative (.y)
+uniform sampler2D gb_depth_derivative;  // the centre's
 uniform sampler2D gb_edges;         // the taps' depth, normal and mesh (include/edges.glsl)
 uniform sampler2D gb_position;
 uniform sampler2D gb_motion;
@@ -56,7 +56,7 @@ float document_variance(T mean) {
 }
 
 float spatial_moment_variance(ivec2 pixel, ivec2 size) {
-    float depth_derivative = texelFetch(gb_linear_depth, pixel, 0).y;
+    float depth_derivative = texelFetch(gb_depth_derivative, pixel, 0).x;
     Edge p = fetch_edge(gb_edges, pixel);
     vec2 centre = fetch_moments(moments_in, pixel);
     vec2 sum = vec2(0.0);

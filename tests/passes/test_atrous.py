@@ -63,15 +63,14 @@ def test_atrous_step_matches_numpy(ctx, encoding: str, projection: str, step: in
     iteration = step.bit_length()  # min(2^iteration, step) = step
     atrous = AtrousStep(ctx, ProgramCache(ctx), s, iteration, "in", "out", "var_in", "var_out")
     pool = harness.allocate(ctx, SIZE, atrous)
-    # The taps' depth, normal and mesh come packed (the temporal pass's edges); the centre's
-    # depth derivative from the G-buffer.
+    # The taps' depth, normal and mesh come packed (the G-buffer's edges); the centre's
+    # depth derivative from its own target.
     # The history length (luma_stop_own's) only at the centre: short and long ones here.
-    assert set(atrous.inputs) == {"in.v_I", "in.CoCg", "var_in", "linear_depth", "edges",
+    assert set(atrous.inputs) == {"in.v_I", "in.CoCg", "var_in", "depth_derivative", "edges",
                                   "history_length"}
     history = rng.integers(1, 17, SIZE[::-1]).astype(np.float64)
     harness.run(pool, atrous, {"in.v_I": v_I, "in.CoCg": CoCg, "var_in": variance[..., None],
-                               "linear_depth": gbuffer["linear_depth"],
-                               "edges": reference.pack_edges(gbuffer),
+                               **reference.gbuffer_textures(gbuffer, atrous.inputs),
                                "history_length": history[..., None]})
     ref_v, ref_c, ref_var = reference.atrous_step(v_I, CoCg, variance, gbuffer, step, 1.0,
                                                   sigma_n, 4.0, encoding, projection,
@@ -98,8 +97,7 @@ def _run_atrous(ctx, s: RenderSettings, step: int, gbuffer: dict[str, np.ndarray
                         "var_out")
     pool = harness.allocate(ctx, SIZE, atrous)
     harness.run(pool, atrous, {"in.v_I": v_I, "in.CoCg": CoCg, "var_in": variance[..., None],
-                               "linear_depth": gbuffer["linear_depth"],
-                               "edges": reference.pack_edges(gbuffer),
+                               **reference.gbuffer_textures(gbuffer, atrous.inputs),
                                "history_length": history[..., None]})
     out = harness.read(pool, "out.v_I")
     pool.release()
@@ -203,8 +201,7 @@ def _moment_variance(ctx, s: RenderSettings, moments: np.ndarray, gbuffer: dict,
     pool = harness.allocate(ctx, SIZE, variance)
     try:
         inputs = {"moments": moments, "history_length": np.full((*SIZE[::-1], 1), history),
-                  "motion": np.zeros((*SIZE[::-1], 2)), **gbuffer,
-                  "edges": reference.pack_edges(gbuffer)}
+                  "motion": np.zeros((*SIZE[::-1], 2)), **reference.gbuffer_textures(gbuffer)}
         harness.run(pool, variance, {k: inputs[k] for k in variance.inputs})
         return harness.read(pool, "variance")[..., 0]
     finally:
@@ -236,9 +233,7 @@ def test_moment_variance_uses_temporal_moments_once_history_is_long(
     assert "T_temporal.v_I" not in variance.inputs  # the moments stand for the signal
     harness.run(pool, variance, {"moments": moments,
                                  "history_length": np.full((*SIZE[::-1], 1), history),
-                                 "position": gbuffer["position"],
-                                 "linear_depth": gbuffer["linear_depth"],
-                                 "edges": reference.pack_edges(gbuffer)})
+                                 **reference.gbuffer_textures(gbuffer, variance.inputs)})
     expected = np.where(gbuffer["position"][..., 3] > 0,
                         (moments[..., 1] - m1 ** 2) * factor, 0)
     np.testing.assert_allclose(harness.read(pool, "variance")[..., 0], expected, rtol=1e-4,
@@ -276,8 +271,8 @@ def test_variance_is_scaled_where_the_pixel_moved(ctx, variance_source: str) -> 
     motion = np.zeros((*SIZE[::-1], 2))
     motion[:, : SIZE[0] // 2] = [0.25, -0.125]  # exact in rg16f
     inputs = {"T_temporal.v_I": v_I, "moments": moments,
-              "history_length": np.full((*SIZE[::-1], 1), 8.0), **gbuffer,
-              "edges": reference.pack_edges(gbuffer)}
+              "history_length": np.full((*SIZE[::-1], 1), 8.0),
+              **reference.gbuffer_textures(gbuffer)}
     out = []
     for scale, frame_motion in ((1.0, motion), (0.3, motion), (0.3, 0.0 * motion)):
         s = dataclasses.replace(NO_BOOST, precision="fp32", variance=variance_source,
@@ -311,8 +306,8 @@ def test_moment_variance_of_the_mean_uses_alpha_motion_where_the_pixel_moved(ctx
     variance = VariancePass(ctx, ProgramCache(ctx), s)
     pool = harness.allocate(ctx, SIZE, variance)
     inputs = {"moments": moments, "motion": motion,
-              "history_length": np.full((*SIZE[::-1], 1), 8.0), **gbuffer,
-              "edges": reference.pack_edges(gbuffer)}
+              "history_length": np.full((*SIZE[::-1], 1), 8.0),
+              **reference.gbuffer_textures(gbuffer)}
     harness.run(pool, variance, {k: inputs[k] for k in variance.inputs})
     factor = np.where(np.abs(motion).sum(-1) > 0, 0.6 / (2 - 0.6), 0.2 / (2 - 0.2))
     expected = np.where(gbuffer["position"][..., 3] > 0,
@@ -359,9 +354,8 @@ def test_fp16_variance_keeps_its_range_and_precision(ctx) -> None:
     assert pool.formats["moments"] == "rg16f" and pool.formats["variance"] == "r16f"
     harness.run(pool, variance_pass, {
         "moments": np.stack([mean, mean ** 2 + variance], -1),
-        "history_length": np.full((h, w, 1), 8.0), "position": gbuffer["position"],
-        "linear_depth": gbuffer["linear_depth"], "motion": np.zeros((h, w, 2)),
-        "edges": reference.pack_edges(gbuffer)})
+        "history_length": np.full((h, w, 1), 8.0), "motion": np.zeros((h, w, 2)),
+        **reference.gbuffer_textures(gbuffer, variance_pass.inputs)})
     deviation = harness.read(pool, "variance")[..., 0]
     pool.release()
     surface = gbuffer["position"][..., 3] > 0

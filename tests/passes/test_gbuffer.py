@@ -87,3 +87,43 @@ def test_emission_target_holds_the_nearest_r11g11b10_value(ctx) -> None:
         expected = packing.nearest_float(emitted[mesh_id[pixel]], (6, 6, 5), (-20, -20, -19))
         step = np.ldexp(1.0, np.maximum(np.frexp(expected)[1] - np.array([7, 7, 6]), -20))
         np.testing.assert_array_equal(emission[pixel], np.floor(expected / step) * step)
+
+
+def test_edges_pack_the_depth_normal_and_mesh_and_the_derivative_is_rounded(ctx) -> None:
+    """The G-buffer's edges (include/edges.glsl) hold the depth layer's depth, the stored
+    geometric normal within the 12-bit encoding's 0.06 degrees and the mesh class (0 where
+    no surface); the depth derivative target holds half floats, between the depth's forward
+    and backward one-pixel differences inside a surface (dFdx/dFdy of the view depth, which
+    is not affine on the screen)."""
+    scene = load_scene(SCENE_DIR / "cornell.toml")
+    renderer = Renderer(ctx, scene, dataclasses.replace(scene.settings, width=SIZE[0],
+                                                        height=SIZE[1]))
+    try:
+        renderer.render(0.0)
+        edges, derivative = renderer.read("edges"), renderer.read("depth_derivative")[..., 0]
+        normal, position = renderer.read("normal_geometric"), renderer.read("position")
+    finally:
+        renderer.release()
+    depth, edge_normal, classes = packing.unpack_edges(edges)
+    np.testing.assert_array_equal(classes, packing.edge_mesh(position[..., 3]))
+    covered = position[..., 3] > 0
+    cosine = np.clip(np.sum(edge_normal * normal, axis=-1)[covered], -1.0, 1.0)
+    assert np.degrees(np.arccos(cosine)).max() < 0.07
+    np.testing.assert_array_equal(derivative, derivative.astype(np.float16))
+    # inside a surface (the 3x3 around on one mesh): the larger one-pixel difference
+    mesh = position[..., 3]
+    inside = covered[1:-1, 1:-1].copy()
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            inside &= mesh[1 + dy:mesh.shape[0] - 1 + dy, 1 + dx:mesh.shape[1] - 1 + dx] \
+                == mesh[1:-1, 1:-1]
+    # (dFdx/dFdy are differences within the 2x2 quad: the forward or the backward one, of
+    # the quad's first row or column where they are coarse, 2% off on the slanted walls)
+    c = depth[1:-1, 1:-1]
+    dx = np.abs(np.stack([depth[1:-1, 2:] - c, c - depth[1:-1, :-2]]))
+    dy = np.abs(np.stack([depth[2:, 1:-1] - c, c - depth[:-2, 1:-1]]))
+    low = np.maximum(dx.min(0), dy.min(0))[inside]
+    high = np.maximum(dx.max(0), dy.max(0))[inside]
+    assert inside.sum() > 200 and (low > 1e-3).mean() > 0.5  # slanted walls are seen
+    stored = derivative[1:-1, 1:-1][inside]
+    assert np.all(stored >= low * 0.95 - 1e-4) and np.all(stored <= high * 1.05 + 1e-4)

@@ -68,12 +68,11 @@ def _run(ctx, current: dict, previous: dict, reset: bool = False, **settings):
         "T_history.v_I": previous["v_I"], "T_history.CoCg": previous["CoCg"],
         "moments_history": previous["moments"],
         "history_length_history": previous["history_length"],
-        **{k: current[k] for k in ("linear_depth", "normal_geometric", "position", "motion")},
+        **reference.gbuffer_textures(current), "motion": current["motion"],
         "previous_edges": reference.pack_edges(previous)})
     out = {name: harness.read(pool, f"T_temporal.{name}") for name in ("v_I", "CoCg")}
     out["moments"] = harness.read(pool, "moments")[..., :2]
     out["history_length"] = harness.read(pool, "history_length")[..., 0]
-    out["edges"] = harness.read(pool, "edges")
     pool.release()
     return out
 
@@ -97,22 +96,6 @@ def test_temporal_blend_matches_numpy(ctx, reset: bool, history_clamp: float,
         assert np.abs(plain["v_I"] - ref["v_I"]).max() > 1e-2
     for key in ("v_I", "CoCg", "moments", "history_length"):
         np.testing.assert_allclose(gpu[key], ref[key], rtol=1e-5, atol=1e-5, err_msg=key)
-
-
-def test_edges_pack_what_the_atrous_taps_read(ctx) -> None:
-    """The temporal pass writes the a-trous steps' packed depth, normal and mesh id."""
-    current, previous = _scene_images(np.random.default_rng(4))
-    rng = np.random.default_rng(5)
-    normal = rng.normal(size=current["normal_geometric"].shape)
-    normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
-    # in their storage formats (rg16 octahedral, rg32f)
-    current["normal_geometric"] = packing.stored_normals(normal).astype(np.float64)
-    current["linear_depth"][..., 0] = rng.uniform(0.5, 5.0, SIZE[::-1]).astype(np.float32)
-    current["position"][0, :3, 3] = 0.0  # no surface
-    gpu = _run(ctx, current, previous)
-    # float64 readback of float32 texels: compare the bits
-    np.testing.assert_array_equal(gpu["edges"].astype(np.float32).view(np.uint32),
-                                  reference.pack_edges(current).view(np.uint32))
 
 
 def test_catmull_rom_history_matches_numpy(ctx) -> None:
@@ -171,7 +154,7 @@ def test_non_finite_input_never_enters_history(ctx, clamps: float) -> None:
 
 def _gbuffer_at(ctx, renderer, time: float) -> dict[str, np.ndarray]:
     renderer.render(time)
-    names = ("linear_depth", "normal_geometric", "position", "motion")
+    names = ("edges", "depth_derivative", "normal_geometric", "position", "motion")
     return {name: harness.read(renderer.pool, name) for name in names}
 
 
@@ -207,7 +190,7 @@ def test_reprojection_follows_a_known_camera_motion(ctx) -> None:
         "T_history.v_I": history, "T_history.CoCg": np.zeros((h, w, 2)),
         "moments_history": np.zeros((h, w, 2)),
         "history_length_history": np.full((h, w, 1), 63.0),
-        **current, "previous_edges": reference.pack_edges(previous)})
+        **current, "previous_edges": previous["edges"]})
     out = harness.read(pool, "T_temporal.v_I")
     length = harness.read(pool, "history_length")[..., 0]
     pool.release()
