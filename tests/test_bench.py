@@ -174,6 +174,10 @@ def test_peers_quick_measures_every_key_in_one_run(tmp_path, capsys) -> None:
     if report["embree_agreement"] is not None:
         assert min(report["embree_agreement"].values()) >= 0.99, report["embree_agreement"]
     assert "tlight bench --peers --quick" in table
+    # The memory line is the bench's memory table's t/fp16 row.
+    memory = report["memory_per_pixel"]
+    assert 0 < memory["signal_bytes"] < memory["denoiser_bytes"] < memory["all_bytes"]
+    assert f"{memory['all_bytes']:g} bytes, of them {memory['denoiser_bytes']:g}" in table
     # The README's peers section is the table (without its title), between the markers.
     text = readme.read_text()
     assert text.startswith("intro\n<!-- peers:begin -->") and text.endswith("rest\n")

@@ -54,7 +54,7 @@ from app.bench.rays import (
     shadow_rays,
 )
 from app.bench.report import update_readme
-from app.bench.scaling import DENOISER_PASSES
+from app.bench.scaling import DENOISER_PASSES, frame_memory
 from app.bvh import build_bvh
 from app.gl.context import describe
 from app.paths import shipped_scene
@@ -248,8 +248,12 @@ def run_peers(ctx, out: Path, quick: bool, command: str, readme: Path | None = N
                      if key not in skipped else None) for key in KEYS}
     agreement = ({kind: float((hits[kind] == hits[f"embree_{kind}"]).mean())
                   for kind in ("closest", "shadow")} if embree is not None else None)
+    # Issue 15's memory figures beside its times: the default t/fp16 frame (no stage layers).
+    memory = frame_memory(ctx, load_scene(shipped_scene("cornell")),
+                          {"encoding": "t", "precision": "fp16"})
     report = {
         "command": command, "device": describe(ctx), "cpu_count": os.cpu_count(),
+        "memory_per_pixel": memory,
         "image": f"{plan.side}x{plan.side}", "rounds": plan.rounds,
         "frames_per_round": plan.frames, "rays": n,
         "sponza_triangles": len(triangles), "bvh_build_s": bvh_build_s,
@@ -289,7 +293,7 @@ def peers_table(report: dict) -> list[str]:
         rounds = ", ".join(f"{r[key]['value']:.3g} ({r[key]['load']:.2f})"
                            for r in report["per_round"])
         lines.append(f"| {key} | {report[key]:.3g} | {unit} | {rounds} |")
-    agreement = report["embree_agreement"]
+    agreement, memory = report["embree_agreement"], report["memory_per_pixel"]
     lines += ["", f"- svgf_ms / oidn_ms = {_ratio(report, 'svgf_ms', 'oidn_ms')}",
               f"- closest_mrays / embree_closest_mrays = "
               f"{_ratio(report, 'closest_mrays', 'embree_closest_mrays')}",
@@ -299,5 +303,8 @@ def peers_table(report: dict) -> list[str]:
               f"blocked: {report['shadow_blocked_fraction']:.1%}",
               "- the same hits as Embree (same triangle or both miss; same blocked or not): "
               + (f"closest {agreement['closest']:.2%}, shadow {agreement['shadow']:.2%}"
-                 if agreement else "(Embree skipped)")]
+                 if agreement else "(Embree skipped)"),
+              f"- memory per pixel, the Cornell box's default t/fp16 frame (the bench's "
+              f"memory table, docs/memory.md): {memory['all_bytes']:g} bytes, of them "
+              f"{memory['denoiser_bytes']:g} the signal's and the denoiser's own"]
     return lines

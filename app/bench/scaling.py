@@ -89,10 +89,11 @@ def memory_per_pixel(ctx, scene: Scene) -> dict[str, dict[str, float]]:
             for encoding in AXES["encoding"] for precision in AXES["precision"]}
     rows |= {f"t/fp16/{temporal}": {"encoding": "t", "precision": "fp16", "temporal": temporal}
              for temporal in TEMPORAL_FILTERS}
-    return {key: _frame_memory(ctx, scene, changes) for key, changes in rows.items()}
+    return {key: frame_memory(ctx, scene, changes) for key, changes in rows.items()}
 
 
-def _frame_memory(ctx, scene: Scene, changes: dict[str, str]) -> dict[str, float]:
+def frame_memory(ctx, scene: Scene, changes: dict[str, str]) -> dict[str, float]:
+    """memory_per_pixel's row for the scene's settings with these changes."""
     sizes = {}
     for stage_layers in (False, True):
         renderer = Renderer(ctx, scene, dataclasses.replace(
