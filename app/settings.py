@@ -112,6 +112,12 @@ class RenderSettings:
                                   "3x3, the binomial (1/4, 1/2, 1/4)^2 (two steps of it "
                                   "at spacing 1 are one B3 step), 9 taps instead of 25",
                                   choices=ATROUS_KERNELS)
+    atrous_staging: str = _setting("textures", "where an a-trous step's invocation, which "
+                                   "filters two pixels a spacing apart, reads its taps: "
+                                   "textures, or a tile staged in shared memory (the same "
+                                   "image; which is faster depends on the CPU under "
+                                   "llvmpipe, docs/bench/atrous_kernel.md)",
+                                   choices=("textures", "shared"))
     variance: str = _setting("moments", "SVGF's luminance moments, or t: the document's "
                              "estimate from T", choices=VARIANCE_SOURCES, viewer_key="V")
     variance_scale: str = _setting("mean", "the a-trous luminance stop's variance: of the "

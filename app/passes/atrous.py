@@ -21,10 +21,10 @@ from app.passes.temporal import SCALAR_FORMAT
 from app.settings import RenderSettings
 from app.shared import enum_define
 
-# Steps whose taps reach at most this far (the kernel's radius x the spacing) stage them in
-# shared memory: the tile is the workgroup's 16x8 pixels (two per invocation) plus this on
-# each side, 48 bytes a texel (18 KiB at 4); wider ones would stage more texels than their
-# pixels read.
+# Steps whose taps reach at most this far (the kernel's radius x the spacing) filter two
+# pixels per invocation, and with atrous_staging = "shared" stage them in shared memory: the
+# tile is the workgroup's 16x8 pixels plus this on each side, 48 bytes a texel (18 KiB at
+# 4); wider ones would stage more texels than their pixels read.
 MAX_TILED_HALO = 4
 KERNEL_RADIUS = {"5x5": 2, "3x3": 1}
 
@@ -69,7 +69,9 @@ class AtrousStep(Pass):
                                                          projection=settings.projection),
                                         **enum_define("ATROUS_KERNEL", settings.atrous_kernel),
                                         "NORMAL_SQUARINGS": normal_squarings(settings.sigma_n),
-                                        "ATROUS_TILE": step if self._paired else 0})
+                                        "ATROUS_PAIR": step if self._paired else 0,
+                                        "ATROUS_TILE": int(self._paired and
+                                                           settings.atrous_staging == "shared")})
         self._uniforms = {"u_step": step,
                           "u_sigma_z": settings.sigma_z, "u_sigma_n": settings.sigma_n,
                           "u_sigma_l": settings.sigma_l,
@@ -78,7 +80,7 @@ class AtrousStep(Pass):
     def run(self, pool: TexturePool, frame: FrameState) -> None:
         set_uniforms(self.shader, self._uniforms, self.compiled_out)
         self.bind(pool)
-        if self._paired:  # a tiled step's invocation filters two pixels (the shader's PAIR)
+        if self._paired:  # an invocation filters two pixels (the shader's PAIR)
             self.shader.run(-(-pool.size[0] // (2 * WORKGROUP)), -(-pool.size[1] // WORKGROUP))
         else:
             self.shader.run(*groups(pool.size))

@@ -6,11 +6,13 @@
 // (own_variance_bound). All signal channels (v_I and CoCg) share the weights: non-negative
 // weights keep |v| <= Y. The taps' depth, normal and mesh come packed in one texel
 // (include/edges.glsl, the G-buffer's).
-// ATROUS_TILE > 0 (the step's spacing, small): the workgroup first stages its pixels and a
-// halo of RADIUS spacings in shared memory, each texel with its luma (the projection), so a
-// pixel's taps and 9 variances read that instead of textures, and each luma is computed
-// once instead of once per tap; each invocation filters two pixels a spacing apart, which
-// share most of their taps. 0: every tap reads the textures, one pixel per invocation.
+// ATROUS_PAIR > 0 (the step's spacing, small): each invocation filters two pixels that
+// spacing apart in x, which share all but two columns of their taps, so a pair reads 30
+// taps instead of 50 (5x5; 12 instead of 18 for 3x3). ATROUS_TILE (with ATROUS_PAIR): the
+// workgroup first stages its pixels and a halo of RADIUS spacings in shared memory, each
+// texel with its luma (the projection), so the taps and 9 variances read that instead of
+// textures and each luma is computed once instead of once per tap. Which is faster depends
+// on the CPU that runs llvmpipe (app/passes/atrous.py). 0: one pixel per invocation.
 layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 #include "include/t_storage.glsl"
 #include "include/signal_io.glsl"
@@ -30,7 +32,7 @@ layout(T_COCG_FORMAT) writeonly uniform image2D out_CoCg;
 #endif
 layout(SCALAR_FORMAT) writeonly uniform image2D out_variance;  // include/moments.glsl
 
-uniform int u_step;  // equal to ATROUS_TILE where that is > 0
+uniform int u_step;  // equal to ATROUS_PAIR where that is > 0
 uniform float u_sigma_z;
 uniform float u_sigma_n;
 uniform float u_sigma_l;
@@ -72,13 +74,25 @@ Tap read_tap(ivec2 q) {
     return tap;
 }
 
-#if ATROUS_TILE
-// Each invocation filters PAIR pixels a spacing apart in x: their taps overlap in all but
-// two columns, so a pair reads 30 taps from the tile instead of 50 (5x5; 12 instead of 18
-// for 3x3). The workgroup covers GROUP_W x WORKGROUP_SIZE pixels.
+#if ATROUS_PAIR
+// The workgroup covers GROUP_W x WORKGROUP_SIZE pixels.
 const int PAIR = 2;
 const int GROUP_W = PAIR * WORKGROUP_SIZE;
-const int HALO = RADIUS * ATROUS_TILE;
+
+// The first of the invocation's pixels: within each run of 2 spacings of columns, the
+// first spacing's (ATROUS_PAIR divides WORKGROUP_SIZE).
+ivec2 first_pixel() {
+    int x = int(gl_LocalInvocationID.x);
+    return ivec2(int(gl_WorkGroupID.x) * GROUP_W + x / ATROUS_PAIR * 2 * ATROUS_PAIR
+                 + x % ATROUS_PAIR, gl_GlobalInvocationID.y);
+}
+#else
+const int PAIR = 1;
+ivec2 first_pixel() { return ivec2(gl_GlobalInvocationID.xy); }
+#endif
+
+#if ATROUS_TILE
+const int HALO = RADIUS * ATROUS_PAIR;
 const int TILE_W = GROUP_W + 2 * HALO, TILE_H = WORKGROUP_SIZE + 2 * HALO;
 // Three vec4 per texel: llvmpipe loads shared memory at a per-lane address lane by lane, at
 // a cost per load that hardly depends on its width, so fewer, wider arrays read faster.
@@ -115,19 +129,9 @@ Tap tap_at(ivec2 q) {
 }
 
 float variance_at(ivec2 q) { return tile_CoCg_luma_variance[tile_index(q)].w; }
-
-// The first of the invocation's pixels: within each run of 2 spacings of columns, the
-// first spacing's (ATROUS_TILE divides WORKGROUP_SIZE).
-ivec2 first_pixel() {
-    int x = int(gl_LocalInvocationID.x);
-    return ivec2(int(gl_WorkGroupID.x) * GROUP_W + x / ATROUS_TILE * 2 * ATROUS_TILE
-                 + x % ATROUS_TILE, gl_GlobalInvocationID.y);
-}
 #else
-const int PAIR = 1;
 Tap tap_at(ivec2 q) { return read_tap(q); }
 float variance_at(ivec2 q) { return fetch_variance(in_variance, q); }
-ivec2 first_pixel() { return ivec2(gl_GlobalInvocationID.xy); }
 #endif
 
 // 3x3 Gaussian of the variance: a steadier guide than one noisy value (SVGF 4.3).
@@ -214,7 +218,7 @@ void main() {
 #endif
     ivec2 pixel = first_pixel();
     Filter a = start_filter(pixel, size);
-#if ATROUS_TILE
+#if ATROUS_PAIR
     ivec2 second = pixel + ivec2(u_step, 0);
     Filter b = start_filter(second, size);
 #endif
@@ -226,12 +230,12 @@ void main() {
             Tap tap = tap_at(q);
             if (tap.depth <= 0.0) continue;
             if (c <= RADIUS) add_tap(a, tap, c, dy);
-#if ATROUS_TILE
+#if ATROUS_PAIR
             if (c > -RADIUS) add_tap(b, tap, c - 1, dy);
 #endif
         }
     store_filter(a, pixel, size);
-#if ATROUS_TILE
+#if ATROUS_PAIR
     store_filter(b, second, size);
 #endif
 }

@@ -42,24 +42,29 @@ def _signal(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate([v, Y[..., None]], -1), rng.uniform(-0.3, 0.3, (h, w, 2))
 
 
-@pytest.mark.parametrize(("encoding", "projection", "step", "kernel", "sigma_n"),
-                         [("t", "document", 1, "5x5", 128.0), ("t", "hemisphere", 2, "5x5", 100.0),
-                          ("sh", "document", 4, "5x5", 128.0),
-                          ("t", "hemisphere_ring", 1, "3x3", 128.0),
-                          ("t", "document", 2, "3x3", 128.0), ("t", "document", 4, "3x3", 100.0),
-                          ("t", "document", 3, "3x3", 128.0), ("sh", "document", 8, "3x3", 128.0)])
+@pytest.mark.parametrize(("encoding", "projection", "step", "kernel", "sigma_n", "staging"),
+                         [("t", "document", 1, "5x5", 128.0, "textures"),
+                          ("t", "document", 1, "5x5", 128.0, "shared"),
+                          ("t", "hemisphere", 2, "5x5", 100.0, "shared"),
+                          ("sh", "document", 4, "5x5", 128.0, "textures"),
+                          ("t", "hemisphere_ring", 1, "3x3", 128.0, "shared"),
+                          ("t", "document", 2, "3x3", 128.0, "textures"),
+                          ("t", "document", 4, "3x3", 100.0, "shared"),
+                          ("t", "document", 3, "3x3", 128.0, "textures"),
+                          ("sh", "document", 8, "3x3", 128.0, "textures")])
 def test_atrous_step_matches_numpy(ctx, encoding: str, projection: str, step: int,
-                                   kernel: str, sigma_n: float) -> None:
-    """Both kernels, tiled (taps within 4 pixels and a spacing dividing the workgroup:
-    shared memory) and not; sigma_n a power of two (the normal weight by squarings) and not
-    (pow)."""
+                                   kernel: str, sigma_n: float, staging: str) -> None:
+    """Both kernels, two pixels per invocation (taps within 4 pixels and a spacing dividing
+    the workgroup), from textures or a tile in shared memory, and one pixel (from textures);
+    sigma_n a power of two (the normal weight by squarings) and not (pow)."""
     rng = np.random.default_rng(step)
     gbuffer = _gbuffer(rng)
     v_I, CoCg = _signal(rng)
     variance = rng.uniform(0.0, 0.5, SIZE[::-1])
     s = dataclasses.replace(RenderSettings(), precision="fp32", encoding=encoding,
                             projection=projection, sigma_z=1.0, sigma_n=sigma_n, sigma_l=4.0,
-                            atrous_max_spacing=step, atrous_kernel=kernel)
+                            atrous_max_spacing=step, atrous_kernel=kernel,
+                            atrous_staging=staging)
     iteration = step.bit_length()  # min(2^iteration, step) = step
     atrous = AtrousStep(ctx, ProgramCache(ctx), s, iteration, "in", "out", "var_in", "var_out")
     pool = harness.allocate(ctx, SIZE, atrous)

@@ -133,6 +133,7 @@ REACHES = {
     "luma_stop_own": (0.0, {("atrous", "u_luma_stop_own")}),
     "atrous_max_spacing": (16, {("atrous", "u_step")}),
     "atrous_kernel": ("3x3", {("atrous", "ATROUS_KERNEL")}),
+    "atrous_staging": ("shared", {("atrous", "ATROUS_TILE")}),
     "poison": (0.5, {("lighting", "POISON"), ("lighting", "u_poison")}),
     "temporal": ("svgf", {("temporal", "ADAPTIVE_ALPHA"), ("lighting", "GRADIENT_SAMPLES"),
                           ("variance", "u_alpha")}),
