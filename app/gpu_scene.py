@@ -11,11 +11,17 @@ import moderngl
 import numpy as np
 from PIL import Image
 
-from app.bvh import build_bvh
+from app.bvh import Bvh, build_bvh
 from app.gl.shaders import ProgramCache
 from app.images import rgba8_image
 from app.scene import Material, Mesh, QuadLight, Scene, SceneError, SphereLight, TextureImage
-from app.shared import BOUNCE_TEXTURE_MAX_SIZE, MATERIAL_KINDS, SSBO_BINDINGS, srgb_to_linear
+from app.shared import (
+    BOUNCE_TEXTURE_MAX_SIZE,
+    BVH_TEXTURE_WIDTH,
+    MATERIAL_KINDS,
+    SSBO_BINDINGS,
+    srgb_to_linear,
+)
 from app.tmath import LUMA
 
 if TYPE_CHECKING:
@@ -151,9 +157,8 @@ class GpuScene:
         self.lights = ctx.buffer(self._light_block(0.0))
         self._lights_time = 0.0
         self.extent = self._scene_extent()
-        self.bvh_nodes: moderngl.Buffer | None = None
-        self.bvh_triangles: moderngl.Buffer | None = None
-        self.bvh_uvs: moderngl.Buffer | None = None  # only where albedo_layer is not empty
+        # bvh_textures, and u_bvh_uvs where albedo_layer is not empty (_slot_uvs)
+        self.bvh: dict[str, moderngl.Texture] = {}
         self._bvh_time: float | None = None
         self.animated_geometry = (any(m.transform.animated for m in scene.meshes)
                                   or scene.lights_animated)
@@ -369,25 +374,43 @@ class GpuScene:
             return
         triangles, materials = self.world_triangles(time)
         self.triangle_count = len(triangles)
-        for buffer in (self.bvh_nodes, self.bvh_triangles, self.bvh_uvs):
-            if buffer is not None:
-                buffer.release()
+        for texture in self.bvh.values():
+            texture.release()
         if len(triangles) == 0:  # nothing to hit: a zero-area triangle is never hit
             triangles, materials = np.zeros((1, 3, 3), np.float32), np.zeros(1, np.int32)
         bvh = build_bvh(triangles)
-        self.bvh_nodes = self.ctx.buffer(bvh.node_buffer())
-        self.bvh_triangles = self.ctx.buffer(bvh.triangle_buffer(materials))
+        self.bvh = bvh_textures(self.ctx, bvh, materials)
         if self.albedo_layer:
-            self.bvh_uvs = self.ctx.buffer(_slot_uvs(self.triangle_uvs(),
-                                                     self.triangle_alpha_cutoffs(), bvh.order))
+            self.bvh["u_bvh_uvs"] = bvh_texture(self.ctx, _slot_uvs(
+                self.triangle_uvs(), self.triangle_alpha_cutoffs(), bvh.order))
         self._bvh_time = time
 
     def release(self) -> None:
         for mesh in self.meshes:
             for buffer in (mesh.positions, mesh.normals, mesh.uvs, mesh.indices):
                 buffer.release()
-        for obj in [*self._textures.values(), self.materials, self.lights, self.bvh_nodes,
-                    self.bvh_triangles, self.bvh_uvs, self._albedo_layers, self._environment,
+        for obj in [*self._textures.values(), self.materials, self.lights, *self.bvh.values(),
+                    self._albedo_layers, self._environment,
                     self._environment_cdf]:
             if obj is not None:
                 obj.release()
+
+
+def bvh_texture(ctx: moderngl.Context, data: bytes) -> moderngl.Texture:
+    """`data` (a multiple of 16 bytes) as an rgba32ui texture of BVH_TEXTURE_WIDTH texels a
+    row in its byte order, the last row padded with zeros (shaders/include/bvh.glsl)."""
+    words = np.frombuffer(data, np.uint32)
+    rows = max(1, -(-len(words) // (4 * BVH_TEXTURE_WIDTH)))
+    texels = np.zeros(rows * BVH_TEXTURE_WIDTH * 4, np.uint32)
+    texels[:len(words)] = words
+    texture = ctx.texture((BVH_TEXTURE_WIDTH, rows), 4, texels.tobytes(), dtype="u4")
+    texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
+    return texture
+
+
+def bvh_textures(ctx: moderngl.Context, bvh: Bvh,
+                 materials: np.ndarray | None = None) -> dict[str, moderngl.Texture]:
+    """The BVH's nodes and triangles (Bvh.node_buffer, triangle_buffer) as bvh.glsl's
+    sampler uniforms read them."""
+    return {"u_bvh_nodes": bvh_texture(ctx, bvh.node_buffer()),
+            "u_bvh_triangles": bvh_texture(ctx, bvh.triangle_buffer(materials))}

@@ -55,6 +55,9 @@ WORKGROUP_SIZE = 8
 BVH_MAX_DEPTH = 40
 # |det| at or below this is a ray parallel to (or a degenerate) triangle.
 BVH_DET_EPSILON = 1e-30
+# The BVH's nodes and triangles reach the shaders as rgba32ui textures this many texels wide
+# (a power of two; app/gpu_scene.py bvh_textures, shaders/include/bvh.glsl).
+BVH_TEXTURE_WIDTH = 4096
 # Ray origins (shaders/include/ray_offset.glsl, docs/ray_offset.md): each coordinate moves
 # RAY_OFFSET_ULPS x n_i of its own float steps towards the normal's side, and at least
 # RAY_OFFSET_FLOOR x the scene's extent x n_i (rounded to a power of two) near 0. Both
@@ -119,13 +122,12 @@ ACES_FIT = {"A": 2.51, "B": 0.03, "C": 2.43, "D": 0.59, "E": 0.14}
 # What a row of the lighting pass's material buffer is (app/gpu_scene.py _material_block):
 # data, not a permutation, so not in ENUMS; GLSL sees MATERIAL_KIND_<NAME> = index.
 MATERIAL_KINDS = ("surface", "light")
-# Storage buffer bindings of the lighting pass (shaders/include/bvh.glsl, lights.glsl,
+# Storage buffer bindings of the lighting pass (shaders/include/lights.glsl,
 # lighting.comp); app/passes/lighting.py binds the buffers by these.
-# TRIANGLE_UVS: per BVH slot, its three UVs, for bounce rays that read albedo textures.
 # ENVIRONMENT_CDF: the environment sky's sampling CDFs (shaders/include/environment_sampling.glsl).
 # TEMPORAL_FALLBACK: the temporal pass's list of pixels for its 3x3 search (temporal.py).
-SSBO_BINDINGS = {"BVH_NODES": 4, "BVH_TRIANGLES": 5, "MATERIALS": 6, "LIGHTS": 7,
-                 "RAY_COUNTER": 8, "TRIANGLE_UVS": 9, "TRUNCATED": 10, "ENVIRONMENT_CDF": 11,
+SSBO_BINDINGS = {"MATERIALS": 6, "LIGHTS": 7,
+                 "RAY_COUNTER": 8, "TRUNCATED": 10, "ENVIRONMENT_CDF": 11,
                  "TEMPORAL_FALLBACK": 12}
 # The albedo textures bounce rays read are resized to one size to make one texture array:
 # the largest width and height among them, each at most this.
@@ -155,6 +157,7 @@ def glsl_defines() -> dict[str, int | float | str]:
         **{f"MATERIAL_KIND_{name.upper()}": i for i, name in enumerate(MATERIAL_KINDS)},
         "WORKGROUP_SIZE": WORKGROUP_SIZE,
         "BVH_MAX_DEPTH": BVH_MAX_DEPTH, "BVH_DET_EPSILON": BVH_DET_EPSILON,
+        "BVH_TEXTURE_WIDTH": BVH_TEXTURE_WIDTH,
         "RAY_OFFSET_ULPS": RAY_OFFSET_ULPS,
         **{f"T_STORAGE_MAX_{p.upper()}": v for p, v in T_STORAGE_MAX.items()},
         **{f"T_STORAGE_ULP_{p.upper()}": v for p, v in T_STORAGE_ULP.items()},

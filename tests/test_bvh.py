@@ -11,8 +11,9 @@ import pytest
 from app import bvh as bvh_module
 from app.bvh import MAX_DEPTH, Bvh, build_bvh, bvh_stats, intersect_brute, node_depths
 from app.gl.shaders import ProgramCache, compose
+from app.gpu_scene import bvh_textures
+from app.passes.base import bind_samplers
 from app.paths import ASSET_DIR, SHADER_DIR
-from app.shared import SSBO_BINDINGS
 
 BUNNY_PATHS = [ASSET_DIR / "meshes/bunny/bunny_16k.ply",
                Path("/work/shared/assets/stanford_bunny/bunny_16k.ply")]
@@ -75,18 +76,18 @@ def _trace_gpu(ctx, programs: ProgramCache, bvh: Bvh, materials: np.ndarray,
     rays = np.zeros((n, 2, 4), np.float32)
     rays[:, 0, :3], rays[:, 0, 3], rays[:, 1, :3] = origins, t_max, dirs
     buffers = [ctx.buffer(rays.tobytes()), ctx.buffer(reserve=n * RESULT_DTYPE.itemsize),
-               ctx.buffer(bvh.order.tobytes()), ctx.buffer(bvh.node_buffer()),
-               ctx.buffer(bvh.triangle_buffer(materials))]
-    bindings = (0, 1, 2, SSBO_BINDINGS["BVH_NODES"], SSBO_BINDINGS["BVH_TRIANGLES"])
-    for binding, buffer in zip(bindings, buffers, strict=True):
+               ctx.buffer(bvh.order.tobytes())]
+    for binding, buffer in enumerate(buffers):
         buffer.bind_to_storage_buffer(binding)
+    textures = bvh_textures(ctx, bvh, materials)
     shader = programs.compute("tests/bvh_trace.comp", defines)
+    bind_samplers(shader, {name: t for name, t in textures.items() if name in shader})
     shader["count"] = n
     shader.run((n + 63) // 64)
     ctx.memory_barrier()
     results = np.frombuffer(buffers[1].read(), RESULT_DTYPE).copy()
-    for buffer in buffers:
-        buffer.release()
+    for obj in (*buffers, *textures.values()):
+        obj.release()
     return results
 
 

@@ -15,8 +15,9 @@ import numpy as np
 
 from app.bvh import Bvh
 from app.gl.shaders import ProgramCache
+from app.gpu_scene import bvh_textures
+from app.passes.base import bind_samplers
 from app.paths import ASSET_DIR
-from app.shared import SSBO_BINDINGS
 
 SPONZA_PATH = ASSET_DIR / "meshes/sponza/sponza.obj"
 COURTYARD = (np.array([-10.0, 0.0, -2.5]), np.array([10.0, 8.0, 2.5]))  # origins, in Sponza
@@ -124,8 +125,8 @@ class Tracer:
     def __init__(self, ctx: moderngl.Context, bvh: Bvh) -> None:
         self.ctx = ctx
         self.programs = ProgramCache(ctx)
-        self.buffers = [ctx.buffer(bvh.order.tobytes()), ctx.buffer(bvh.node_buffer()),
-                        ctx.buffer(bvh.triangle_buffer(np.zeros(len(bvh.order), np.int32)))]
+        self.order = ctx.buffer(bvh.order.tobytes())
+        self.textures = bvh_textures(ctx, bvh)
 
     def run(self, rays: bytes, closest: bool, dispatches: int = 3) -> tuple[dict, np.ndarray]:
         """Median timing of `dispatches` dispatches after a warm-up one (which also compiles),
@@ -133,16 +134,15 @@ class Tracer:
         `process_cpu_s`: on llvmpipe, the CPU seconds of all its threads, which other load
         on the machine barely changes, unlike the wall clock."""
         n = len(rays) // 32
-        # Bound on every run: a renderer on the same context binds its own scene's BVH there.
-        bindings = (2, SSBO_BINDINGS["BVH_NODES"], SSBO_BINDINGS["BVH_TRIANGLES"])
-        for binding, buffer in zip(bindings, self.buffers, strict=True):
-            buffer.bind_to_storage_buffer(binding)
+        self.order.bind_to_storage_buffer(2)
         ray_buffer, results = self.ctx.buffer(rays), self.ctx.buffer(reserve=n * RESULT_BYTES)
         ray_buffer.bind_to_storage_buffer(0)
         results.bind_to_storage_buffer(1)
         shader = self.programs.compute("tests/bvh_trace.comp",
                                        {"TRACE_CLOSEST": closest, "TRACE_ANY": not closest})
         shader["count"] = n
+        # Bound on every run: a renderer on the same context binds its own scene's BVH.
+        bind_samplers(shader, self.textures)
         shader.run((n + 63) // 64)
         self.ctx.finish()
         query_s, wall_s, cpu_s = [], [], []
@@ -163,6 +163,6 @@ class Tracer:
         return timing, out
 
     def release(self) -> None:
-        for buffer in self.buffers:
-            buffer.release()
+        for obj in (self.order, *self.textures.values()):
+            obj.release()
         self.programs.release()

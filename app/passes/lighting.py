@@ -144,15 +144,22 @@ class LightingPass(Pass):
                                   u_sun_irradiance=tuple(sun.irradiance),
                                   u_sun_cos_radius=math.cos(math.radians(sun.angular_radius_deg)))
         self._uniforms.update(scene.sky_uniforms())
-        # Not pool textures: the scene's albedo textures, for bounce hits; the environment.
-        self.scene_textures = ({"u_albedo_layers": scene.albedo_layers()}
+        self._scene_textures = ({"u_albedo_layers": scene.albedo_layers()}
                                 if defines.get("BOUNCE_TEXTURES") or defines.get("ALPHA_MASK")
                                 else {})
         if defines.get("HAS_ENVIRONMENT"):
-            self.scene_textures = {**self.scene_textures,
-                                   "u_environment": scene.environment_texture()}
+            self._scene_textures = {**self._scene_textures,
+                                    "u_environment": scene.environment_texture()}
         self.environment_cdf = (scene.environment_cdf(programs)
                                 if defines.get("ENVIRONMENT_NEE") else None)
+
+    @property
+    def scene_textures(self) -> dict[str, moderngl.Texture]:  # type: ignore[override]
+        """Not pool textures: the BVH (rebuilt where geometry moves, so read at each bind),
+        the scene's albedo textures for bounce hits, the environment."""
+        bvh = {name: texture for name, texture in self.scene.bvh.items()
+               if name != "u_bvh_uvs" or "u_albedo_layers" in self._scene_textures}
+        return {**bvh, **self._scene_textures}
 
     def _use_program(self, chunked: bool) -> None:
         """The program for one dispatch per frame, or for several that sum in fp32."""
@@ -204,11 +211,8 @@ class LightingPass(Pass):
         self.bind(pool)
         self.counter.write(np.zeros(1, np.uint32).tobytes())
         self.truncated.write(np.zeros(1, np.uint32).tobytes())
-        buffers = {"BVH_NODES": self.scene.bvh_nodes, "BVH_TRIANGLES": self.scene.bvh_triangles,
-                   "MATERIALS": self.scene.materials, "LIGHTS": self.scene.lights,
+        buffers = {"MATERIALS": self.scene.materials, "LIGHTS": self.scene.lights,
                    "RAY_COUNTER": self.counter, "TRUNCATED": self.truncated}
-        if "u_albedo_layers" in self.scene_textures:
-            buffers["TRIANGLE_UVS"] = self.scene.bvh_uvs
         if self.environment_cdf is not None:
             buffers["ENVIRONMENT_CDF"] = self.environment_cdf
         for name, buffer in buffers.items():

@@ -8,40 +8,35 @@
 // Triangles, 48 bytes = 3 vec4 per slot: [v0.xyz, material bits] [v1 - v0, 0] [v2 - v0, 0].
 // A slot is the BVH's triangle order; Bvh.order maps it to the original triangle.
 //
-// BVH_NODES_BINDING, BVH_TRIANGLES_BINDING, BVH_MAX_DEPTH and BVH_DET_EPSILON come from
-// app/shared.py (the builder in app/bvh.py reads the same values).
+// BVH_MAX_DEPTH, BVH_DET_EPSILON and BVH_TEXTURE_WIDTH come from app/shared.py (the builder
+// in app/bvh.py reads the same values).
 // No wide node is deeper than the binary tree's BVH_MAX_DEPTH; the stack holds the entered
 // siblings (at most 3) of each node on the current path, so never more than 3 per level.
 #define BVH_STACK_SIZE (3 * BVH_MAX_DEPTH)
 #define BVH_EMPTY (-1)
 #define BVH_COUNT_BITS 4
 
-// The buffers are read through dvec4 views (bit patterns only, no double arithmetic):
-// llvmpipe runs every SSBO load with a per-invocation index as a scalar loop over the SIMD
-// lanes, at a cost per load that hardly depends on its width, and loads dominate traversal.
-// Two dvec4 fetch a whole node with its four children's boxes, and a triangle takes two
-// loads instead of three.
-layout(std430, binding = BVH_NODES_BINDING) readonly buffer BvhNodes { dvec4 bvh_nodes[]; };
-layout(std430, binding = BVH_TRIANGLES_BINDING) readonly buffer BvhTriangles {
-    vec4 bvh_triangles[];
-};
-layout(std430, binding = BVH_TRIANGLES_BINDING) readonly buffer BvhTrianglePairs {
-    dvec4 bvh_triangle_pairs[];  // the same bytes, 32 at a time
-};
+// Both arrays are read as rgba32ui textures, BVH_TEXTURE_WIDTH texels a row, 16 bytes a
+// texel in the buffers' byte order (app/gpu_scene.py bvh_textures): node i is texels 4i to
+// 4i + 3 (never split across rows), slot s texels 3s to 3s + 2. llvmpipe runs an SSBO load
+// at a per-invocation index as a scalar loop over the SIMD lanes, at 10x the cost of a
+// texelFetch on the CPUs measured (docs/bench/bvh.md "Stop 22"), and loads dominate
+// traversal.
+uniform usampler2D u_bvh_nodes;
+uniform usampler2D u_bvh_triangles;
 
-vec2 bvh_floats(double bits) { return uintBitsToFloat(unpackDouble2x32(bits)); }
+uvec4 bvh_texel(usampler2D words, int i) {
+    return texelFetch(words, ivec2(i & (BVH_TEXTURE_WIDTH - 1), i / BVH_TEXTURE_WIDTH), 0);
+}
 
-// A slot's 48 bytes start 32-byte aligned for even slots and 16 bytes later for odd ones:
-// one dvec4 load covers the aligned 32 bytes, one vec4 load the other 16.
+vec3 bvh_triangle_vec3(int slot, int part) {
+    return uintBitsToFloat(bvh_texel(u_bvh_triangles, 3 * slot + part).xyz);
+}
+
 void bvh_triangle_edges(int slot, out vec3 v0, out vec3 e1, out vec3 e2) {
-    bool odd = (slot & 1) != 0;
-    dvec4 pair = bvh_triangle_pairs[(3 * slot + int(odd)) >> 1];
-    vec3 single = bvh_triangles[odd ? 3 * slot : 3 * slot + 2].xyz;
-    vec3 first = vec3(bvh_floats(pair.x), bvh_floats(pair.y).x);
-    vec3 second = vec3(bvh_floats(pair.z), bvh_floats(pair.w).x);
-    v0 = odd ? single : first;
-    e1 = odd ? first : second;
-    e2 = odd ? second : single;
+    v0 = bvh_triangle_vec3(slot, 0);
+    e1 = bvh_triangle_vec3(slot, 1);
+    e2 = bvh_triangle_vec3(slot, 2);
 }
 
 struct Hit { float t; int triangle; vec2 barycentric; };  // triangle = BVH slot
@@ -106,17 +101,16 @@ void bvh_slabs(float node_origin, float step, uint lo_bytes, uint hi_bytes, floa
 // clipped to [0, t_max], BVH_MISS for a box missed or no child.
 void bvh_children(int index, vec3 origin, vec3 inv_dir, float t_max, out vec4 enter,
                   out ivec4 links) {
-    dvec4 a = bvh_nodes[2 * index], b = bvh_nodes[2 * index + 1];
-    uvec2 ax = unpackDouble2x32(a.x), ay = unpackDouble2x32(a.y), az = unpackDouble2x32(a.z),
-          aw = unpackDouble2x32(a.w), bx = unpackDouble2x32(b.x);
-    links = ivec4(unpackDouble2x32(b.y), unpackDouble2x32(b.z));
-    vec3 node_origin = uintBitsToFloat(uvec3(ax, ay.x));
-    vec3 step = uintBitsToFloat(((uvec3(ay.y) >> uvec3(0, 8, 16)) & 0xFFu) << 23);
+    uvec4 a = bvh_texel(u_bvh_nodes, 4 * index), b = bvh_texel(u_bvh_nodes, 4 * index + 1),
+          c = bvh_texel(u_bvh_nodes, 4 * index + 2), d = bvh_texel(u_bvh_nodes, 4 * index + 3);
+    links = ivec4(c.zw, d.xy);
+    vec3 node_origin = uintBitsToFloat(a.xyz);
+    vec3 step = uintBitsToFloat(((uvec3(a.w) >> uvec3(0, 8, 16)) & 0xFFu) << 23);
     enter = vec4(0.0);
     vec4 exit = vec4(t_max);
-    bvh_slabs(node_origin.x, step.x, az.x, aw.y, origin.x, inv_dir.x, enter, exit);
-    bvh_slabs(node_origin.y, step.y, az.y, bx.x, origin.y, inv_dir.y, enter, exit);
-    bvh_slabs(node_origin.z, step.z, aw.x, bx.y, origin.z, inv_dir.z, enter, exit);
+    bvh_slabs(node_origin.x, step.x, b.x, b.w, origin.x, inv_dir.x, enter, exit);
+    bvh_slabs(node_origin.y, step.y, b.y, c.x, origin.y, inv_dir.y, enter, exit);
+    bvh_slabs(node_origin.z, step.z, b.z, c.y, origin.z, inv_dir.z, enter, exit);
     uvec4 hit = uvec4(lessThanEqual(enter, exit * BVH_EXIT_SCALE))
               & uvec4(notEqual(links, ivec4(BVH_EMPTY)));
     enter = mix(vec4(BVH_MISS), enter, bvec4(hit));
@@ -217,11 +211,11 @@ vec3 hit_position(Hit hit) {
     return v0 + e1 * hit.barycentric.x + e2 * hit.barycentric.y;
 }
 
-int triangle_material(int triangle) { return floatBitsToInt(bvh_triangles[3 * triangle].w); }
+int triangle_material(int triangle) { return int(bvh_texel(u_bvh_triangles, 3 * triangle).w); }
 
 // Unit geometric normal, cross(e1, e2) normalised; a zero-area triangle gives +y, not NaN.
 vec3 triangle_normal(int triangle) {
-    vec3 n = cross(bvh_triangles[3 * triangle + 1].xyz, bvh_triangles[3 * triangle + 2].xyz);
+    vec3 n = cross(bvh_triangle_vec3(triangle, 1), bvh_triangle_vec3(triangle, 2));
     // Divided by its largest component first, so that dot(n, n) of a tiny triangle (edges
     // around 1e-10 and less) does not underflow to 0.
     float largest = max(max(abs(n.x), abs(n.y)), abs(n.z));

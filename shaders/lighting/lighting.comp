@@ -79,12 +79,15 @@ bool is_light(Material material) { return int(material.albedo.w) == MATERIAL_KIN
 // Every albedo texture at one size (app/gpu_scene.py albedo_layers), and per BVH slot its
 // triangle's UVs and alpha cutoff: (uv0, uv1), (uv2, cutoff, 0).
 uniform sampler2DArray u_albedo_layers;
-layout(std430, binding = TRIANGLE_UVS_BINDING) readonly buffer TriangleUvs {
-    vec4 triangle_uvs[];
-};
+// Two texels per slot, a texture as the BVH's (include/bvh.glsl: why not a buffer).
+uniform usampler2D u_bvh_uvs;
+
+vec4 triangle_uvs(int slot, int part) {
+    return uintBitsToFloat(bvh_texel(u_bvh_uvs, 2 * slot + part));
+}
 
 vec2 triangle_uv(Hit hit) {
-    vec4 a = triangle_uvs[2 * hit.triangle], b = triangle_uvs[2 * hit.triangle + 1];
+    vec4 a = triangle_uvs(hit.triangle, 0), b = triangle_uvs(hit.triangle, 1);
     vec2 w = hit.barycentric;  // weights of v1 and v2 (Möller–Trumbore's u, v)
     return a.xy * (1.0 - w.x - w.y) + a.zw * w.x + b.xy * w.y;
 }
@@ -109,7 +112,7 @@ layout(std430, binding = MATERIALS_BINDING) readonly buffer Materials { Material
 #if ALPHA_MASK
 // A hit in a hole: the albedo texture's alpha below the triangle's cutoff (0: opaque).
 bool bvh_alpha_cut(int slot, vec2 barycentric) {
-    float cutoff = triangle_uvs[2 * slot + 1].z;
+    float cutoff = triangle_uvs(slot, 1).z;
     if (cutoff <= 0.0) return false;
     float layer = materials[triangle_material(slot)].emission.w;
     vec2 uv = triangle_uv(Hit(0.0, slot, barycentric));
