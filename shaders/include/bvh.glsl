@@ -20,7 +20,7 @@
 // texel in the buffers' byte order (app/gpu_scene.py bvh_textures): node i is texels 4i to
 // 4i + 3 (never split across rows), slot s texels 3s to 3s + 2. llvmpipe runs an SSBO load
 // at a per-invocation index as a scalar loop over the SIMD lanes, at 10x the cost of a
-// texelFetch on the CPUs measured (docs/bench/bvh.md "Stop 22"), and loads dominate
+// texelFetch on this machine (docs/bench/llvmpipe_loads.md), and loads dominate
 // traversal.
 uniform usampler2D u_bvh_nodes;
 uniform usampler2D u_bvh_triangles;
