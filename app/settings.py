@@ -113,10 +113,10 @@ class RenderSettings:
                                   "at spacing 1 are one B3 step), 9 taps instead of 25",
                                   choices=ATROUS_KERNELS)
     atrous_staging: str = _setting("textures", "where an a-trous step's invocation, which "
-                                   "filters two pixels a spacing apart, reads its taps: "
+                                   "filters 2x2 pixels a spacing apart, reads their taps: "
                                    "textures, or a tile staged in shared memory (the same "
                                    "image; which is faster depends on the CPU under "
-                                   "llvmpipe, docs/bench/atrous_kernel.md)",
+                                   "llvmpipe, docs/bench/llvmpipe_loads.md)",
                                    choices=("textures", "shared"))
     variance: str = _setting("moments", "SVGF's luminance moments, or t: the document's "
                              "estimate from T", choices=VARIANCE_SOURCES, viewer_key="V")

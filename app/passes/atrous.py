@@ -21,10 +21,10 @@ from app.passes.temporal import SCALAR_FORMAT
 from app.settings import RenderSettings
 from app.shared import enum_define
 
-# Steps whose taps reach at most this far (the kernel's radius x the spacing) filter two
+# Steps whose taps reach at most this far (the kernel's radius x the spacing) filter 2x2
 # pixels per invocation, and with atrous_staging = "shared" stage them in shared memory: the
-# tile is the workgroup's 16x8 pixels plus this on each side, 48 bytes a texel (18 KiB at
-# 4); wider ones would stage more texels than their pixels read.
+# tile is the workgroup's 16x16 pixels plus this on each side, 48 bytes a texel (27 KiB at
+# 4, within GL's 32 KiB minimum); wider ones would stage more texels than their pixels read.
 MAX_TILED_HALO = 4
 KERNEL_RADIUS = {"5x5": 2, "3x3": 1}
 
@@ -61,16 +61,16 @@ class AtrousStep(Pass):
                                                   "pass's")}
         self.ctx = ctx
         step = min(1 << iteration, settings.atrous_max_spacing)
-        # (and whose spacing divides the workgroup: the shader's pixel pairs tile it)
-        self._paired = (step * KERNEL_RADIUS[settings.atrous_kernel] <= MAX_TILED_HALO
+        # (and whose spacing divides the workgroup: the shader's 2x2 blocks tile it)
+        self._blocks = (step * KERNEL_RADIUS[settings.atrous_kernel] <= MAX_TILED_HALO
                         and WORKGROUP % step == 0)
         self.shader = programs.compute("atrous/atrous_step.comp",
                                        {**signal_defines(enc, prec, chroma=settings.chroma,
                                                          projection=settings.projection),
                                         **enum_define("ATROUS_KERNEL", settings.atrous_kernel),
                                         "NORMAL_SQUARINGS": normal_squarings(settings.sigma_n),
-                                        "ATROUS_PAIR": step if self._paired else 0,
-                                        "ATROUS_TILE": int(self._paired and
+                                        "ATROUS_BLOCK": step if self._blocks else 0,
+                                        "ATROUS_TILE": int(self._blocks and
                                                            settings.atrous_staging == "shared")})
         self._uniforms = {"u_step": step,
                           "u_sigma_z": settings.sigma_z, "u_sigma_n": settings.sigma_n,
@@ -80,8 +80,9 @@ class AtrousStep(Pass):
     def run(self, pool: TexturePool, frame: FrameState) -> None:
         set_uniforms(self.shader, self._uniforms, self.compiled_out)
         self.bind(pool)
-        if self._paired:  # an invocation filters two pixels (the shader's PAIR)
-            self.shader.run(-(-pool.size[0] // (2 * WORKGROUP)), -(-pool.size[1] // WORKGROUP))
+        if self._blocks:  # an invocation filters 2x2 pixels (the shader's BLOCK)
+            self.shader.run(-(-pool.size[0] // (2 * WORKGROUP)),
+                            -(-pool.size[1] // (2 * WORKGROUP)))
         else:
             self.shader.run(*groups(pool.size))
         self.ctx.memory_barrier()

@@ -6,13 +6,13 @@
 // (own_variance_bound). All signal channels (v_I and CoCg) share the weights: non-negative
 // weights keep |v| <= Y. The taps' depth, normal and mesh come packed in one texel
 // (include/edges.glsl, the G-buffer's).
-// ATROUS_PAIR > 0 (the step's spacing, small): each invocation filters two pixels that
-// spacing apart in x, which share all but two columns of their taps, so a pair reads 30
-// taps instead of 50 (5x5; 12 instead of 18 for 3x3). ATROUS_TILE (with ATROUS_PAIR): the
+// ATROUS_BLOCK > 0 (the step's spacing, small): each invocation filters a 2x2 block of
+// pixels that spacing apart, which share most of their taps, so a block reads 36 taps
+// instead of 100 (5x5; 16 instead of 36 for 3x3). ATROUS_TILE (with ATROUS_BLOCK): the
 // workgroup first stages its pixels and a halo of RADIUS spacings in shared memory, each
 // texel with its luma (the projection), so the taps and 9 variances read that instead of
 // textures and each luma is computed once instead of once per tap. Which is faster depends
-// on the CPU that runs llvmpipe (app/passes/atrous.py). 0: one pixel per invocation.
+// on the CPU under llvmpipe (docs/bench/llvmpipe_loads.md). 0: one pixel per invocation.
 layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 #include "include/t_storage.glsl"
 #include "include/signal_io.glsl"
@@ -32,7 +32,7 @@ layout(T_COCG_FORMAT) writeonly uniform image2D out_CoCg;
 #endif
 layout(SCALAR_FORMAT) writeonly uniform image2D out_variance;  // include/moments.glsl
 
-uniform int u_step;  // equal to ATROUS_PAIR where that is > 0
+uniform int u_step;  // equal to ATROUS_BLOCK where that is > 0
 uniform float u_sigma_z;
 uniform float u_sigma_n;
 uniform float u_sigma_l;
@@ -74,33 +74,32 @@ Tap read_tap(ivec2 q) {
     return tap;
 }
 
-#if ATROUS_PAIR
-// The workgroup covers GROUP_W x WORKGROUP_SIZE pixels.
-const int PAIR = 2;
-const int GROUP_W = PAIR * WORKGROUP_SIZE;
+#if ATROUS_BLOCK
+const int BLOCK = 2;  // pixels per invocation in x and in y
+const int GROUP = BLOCK * WORKGROUP_SIZE;  // the workgroup's pixels in x and in y
 
-// The first of the invocation's pixels: within each run of 2 spacings of columns, the
-// first spacing's (ATROUS_PAIR divides WORKGROUP_SIZE).
+// The first (top left) of the invocation's pixels: within each run of 2 spacings of columns
+// and of rows, the first spacing's (ATROUS_BLOCK divides WORKGROUP_SIZE).
 ivec2 first_pixel() {
-    int x = int(gl_LocalInvocationID.x);
-    return ivec2(int(gl_WorkGroupID.x) * GROUP_W + x / ATROUS_PAIR * 2 * ATROUS_PAIR
-                 + x % ATROUS_PAIR, gl_GlobalInvocationID.y);
+    ivec2 local = ivec2(gl_LocalInvocationID.xy);
+    return ivec2(gl_WorkGroupID.xy) * GROUP + local / ATROUS_BLOCK * BLOCK * ATROUS_BLOCK
+         + local % ATROUS_BLOCK;
 }
 #else
-const int PAIR = 1;
+const int BLOCK = 1;
 ivec2 first_pixel() { return ivec2(gl_GlobalInvocationID.xy); }
 #endif
 
 #if ATROUS_TILE
-const int HALO = RADIUS * ATROUS_PAIR;
-const int TILE_W = GROUP_W + 2 * HALO, TILE_H = WORKGROUP_SIZE + 2 * HALO;
+const int HALO = RADIUS * ATROUS_BLOCK;
+const int TILE_W = GROUP + 2 * HALO, TILE_H = GROUP + 2 * HALO;
 // Three vec4 per texel: llvmpipe loads shared memory at a per-lane address lane by lane, at
 // a cost per load that hardly depends on its width, so fewer, wider arrays read faster.
 shared vec4 tile_v_I[TILE_W * TILE_H];
 shared vec4 tile_CoCg_luma_variance[TILE_W * TILE_H];
 shared vec4 tile_edge[TILE_W * TILE_H];
 
-ivec2 tile_origin() { return ivec2(gl_WorkGroupID.xy) * ivec2(GROUP_W, WORKGROUP_SIZE) - HALO; }
+ivec2 tile_origin() { return ivec2(gl_WorkGroupID.xy) * GROUP - HALO; }
 
 // The workgroup's pixels and their halo (texels outside the image are never read).
 void stage_tile(ivec2 size) {
@@ -217,25 +216,31 @@ void main() {
     stage_tile(size);  // before any invocation leaves: all of them reach its barrier
 #endif
     ivec2 pixel = first_pixel();
+    ivec2 right = ivec2(u_step, 0), below = ivec2(0, u_step);
     Filter a = start_filter(pixel, size);
-#if ATROUS_PAIR
-    ivec2 second = pixel + ivec2(u_step, 0);
-    Filter b = start_filter(second, size);
+#if ATROUS_BLOCK
+    Filter b = start_filter(pixel + right, size), c = start_filter(pixel + below, size),
+           d = start_filter(pixel + right + below, size);
 #endif
-    // Column c of the taps is tap c of the first pixel and c - 1 of the second.
-    for (int dy = -RADIUS; dy <= RADIUS; ++dy)
-        for (int c = -RADIUS; c <= RADIUS + PAIR - 1; ++c) {
-            ivec2 q = pixel + ivec2(c, dy) * u_step;
+    // Tap (k, r) of the block is tap (k, r) of the first pixel, (k - 1, r) of the one to its
+    // right, and (k, r - 1), (k - 1, r - 1) of the two below them.
+    for (int r = -RADIUS; r <= RADIUS + BLOCK - 1; ++r)
+        for (int k = -RADIUS; k <= RADIUS + BLOCK - 1; ++k) {
+            ivec2 q = pixel + ivec2(k, r) * u_step;
             if (!inside(q, size)) continue;
             Tap tap = tap_at(q);
             if (tap.depth <= 0.0) continue;
-            if (c <= RADIUS) add_tap(a, tap, c, dy);
-#if ATROUS_PAIR
-            if (c > -RADIUS) add_tap(b, tap, c - 1, dy);
+            if (k <= RADIUS && r <= RADIUS) add_tap(a, tap, k, r);
+#if ATROUS_BLOCK
+            if (k > -RADIUS && r <= RADIUS) add_tap(b, tap, k - 1, r);
+            if (k <= RADIUS && r > -RADIUS) add_tap(c, tap, k, r - 1);
+            if (k > -RADIUS && r > -RADIUS) add_tap(d, tap, k - 1, r - 1);
 #endif
         }
     store_filter(a, pixel, size);
-#if ATROUS_PAIR
-    store_filter(b, second, size);
+#if ATROUS_BLOCK
+    store_filter(b, pixel + right, size);
+    store_filter(c, pixel + below, size);
+    store_filter(d, pixel + right + below, size);
 #endif
 }

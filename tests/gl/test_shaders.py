@@ -114,7 +114,7 @@ _UNKNOWN_ENUM_VALUES = {
                        "variance/variance_estimate.comp"),
     "ATROUS_KERNEL": (("atrous/atrous_step.comp",),
                       {**_SIGNAL, "ENCODING": 0, "ATROUS_KERNEL": len(ATROUS_KERNELS),
-                       "NORMAL_SQUARINGS": 7, "ATROUS_PAIR": 0, "ATROUS_TILE": 0},
+                       "NORMAL_SQUARINGS": 7, "ATROUS_BLOCK": 0, "ATROUS_TILE": 0},
                       "atrous/atrous_step.comp"),
     "NORMAL_MAP": (("gbuffer/gbuffer.vert", "gbuffer/gbuffer.frag"),
                    {"MOTION_VECTORS": 0, "ALBEDO_TEXTURE": 0, "NORMAL_MAP": len(NORMAL_MAP_KINDS)},

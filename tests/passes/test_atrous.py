@@ -54,7 +54,7 @@ def _signal(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
                           ("sh", "document", 8, "3x3", 128.0, "textures")])
 def test_atrous_step_matches_numpy(ctx, encoding: str, projection: str, step: int,
                                    kernel: str, sigma_n: float, staging: str) -> None:
-    """Both kernels, two pixels per invocation (taps within 4 pixels and a spacing dividing
+    """Both kernels, 2x2 pixels per invocation (taps within 4 pixels and a spacing dividing
     the workgroup), from textures or a tile in shared memory, and one pixel (from textures);
     sigma_n a power of two (the normal weight by squarings) and not (pow)."""
     rng = np.random.default_rng(step)
