@@ -86,7 +86,6 @@ ivec2 first_pixel() {
          + local % ATROUS_BLOCK;
 }
 #else
-const int BLOCK = 1;
 ivec2 first_pixel() { return ivec2(gl_GlobalInvocationID.xy); }
 #endif
 
@@ -210,6 +209,32 @@ void store_filter(Filter f, ivec2 pixel, ivec2 size) {
     imageStore(out_variance, pixel, variance_texel(variance));
 }
 
+#if ATROUS_BLOCK
+// Tap (k, r) of the block is tap (k, r) of the first pixel, (k - 1, r) of the one to its
+// right, and (k, r - 1), (k - 1, r - 1) of the two below them. Written out for every k and r
+// (BLOCK_ROW) rather than as two loops, which the compiler leaves rolled at this size, so
+// that the four conditions fold away (0.87x the CPU ms, docs/bench/atrous_kernel.md "Stop 22").
+#define BLOCK_TAP(k, r) { \
+    ivec2 q = pixel + ivec2(k, r) * u_step; \
+    if (inside(q, size)) { \
+        Tap tap = tap_at(q); \
+        if (tap.depth > 0.0) { \
+            if (k <= RADIUS && r <= RADIUS) add_tap(a, tap, k, r); \
+            if (k > -RADIUS && r <= RADIUS) add_tap(b, tap, k - 1, r); \
+            if (k <= RADIUS && r > -RADIUS) add_tap(c, tap, k, r - 1); \
+            if (k > -RADIUS && r > -RADIUS) add_tap(d, tap, k - 1, r - 1); \
+        } \
+    } }
+#if ATROUS_KERNEL == ATROUS_KERNEL_5X5
+#define BLOCK_ROW(r) BLOCK_TAP(-2, r) BLOCK_TAP(-1, r) BLOCK_TAP(0, r) BLOCK_TAP(1, r) \
+                     BLOCK_TAP(2, r) BLOCK_TAP(3, r)
+#define BLOCK_TAPS BLOCK_ROW(-2) BLOCK_ROW(-1) BLOCK_ROW(0) BLOCK_ROW(1) BLOCK_ROW(2) BLOCK_ROW(3)
+#else
+#define BLOCK_ROW(r) BLOCK_TAP(-1, r) BLOCK_TAP(0, r) BLOCK_TAP(1, r) BLOCK_TAP(2, r)
+#define BLOCK_TAPS BLOCK_ROW(-1) BLOCK_ROW(0) BLOCK_ROW(1) BLOCK_ROW(2)
+#endif
+#endif
+
 void main() {
     ivec2 size = imageSize(out_v_I);
 #if ATROUS_TILE
@@ -221,22 +246,16 @@ void main() {
 #if ATROUS_BLOCK
     Filter b = start_filter(pixel + right, size), c = start_filter(pixel + below, size),
            d = start_filter(pixel + right + below, size);
-#endif
-    // Tap (k, r) of the block is tap (k, r) of the first pixel, (k - 1, r) of the one to its
-    // right, and (k, r - 1), (k - 1, r - 1) of the two below them.
-    for (int r = -RADIUS; r <= RADIUS + BLOCK - 1; ++r)
-        for (int k = -RADIUS; k <= RADIUS + BLOCK - 1; ++k) {
+    BLOCK_TAPS
+#else
+    for (int r = -RADIUS; r <= RADIUS; ++r)
+        for (int k = -RADIUS; k <= RADIUS; ++k) {
             ivec2 q = pixel + ivec2(k, r) * u_step;
             if (!inside(q, size)) continue;
             Tap tap = tap_at(q);
-            if (tap.depth <= 0.0) continue;
-            if (k <= RADIUS && r <= RADIUS) add_tap(a, tap, k, r);
-#if ATROUS_BLOCK
-            if (k > -RADIUS && r <= RADIUS) add_tap(b, tap, k - 1, r);
-            if (k <= RADIUS && r > -RADIUS) add_tap(c, tap, k, r - 1);
-            if (k > -RADIUS && r > -RADIUS) add_tap(d, tap, k - 1, r - 1);
-#endif
+            if (tap.depth > 0.0) add_tap(a, tap, k, r);
         }
+#endif
     store_filter(a, pixel, size);
 #if ATROUS_BLOCK
     store_filter(b, pixel + right, size);
