@@ -5,11 +5,25 @@ from __future__ import annotations
 import numpy as np
 
 from app.gl.shaders import ProgramCache
-from app.gpu_scene import GpuScene
+from app.gpu_scene import GpuScene, bvh_texture
 from app.paths import SCENE_DIR
 from app.scene import load_scene
-from app.shared import SSBO_BINDINGS
+from app.shared import BVH_TEXTURE_WIDTH, SSBO_BINDINGS
 from tests.helpers import write_scene
+
+
+def test_bvh_texture_holds_the_bytes_in_order(ctx) -> None:
+    """16 bytes a texel, BVH_TEXTURE_WIDTH a row, the last row padded with zeros: bvh.glsl's
+    texel i is at (i % width, i / width). Two rows and a part, and less than one row."""
+    for texels in (2 * BVH_TEXTURE_WIDTH + 5, 3):
+        words = np.arange(4 * texels, dtype=np.uint32) * 2654435761
+        texture = bvh_texture(ctx, words.tobytes())
+        rows = -(-texels // BVH_TEXTURE_WIDTH)
+        assert texture.size == (BVH_TEXTURE_WIDTH, rows)
+        back = np.frombuffer(texture.read(), np.uint32)
+        assert np.array_equal(back[:len(words)], words)
+        assert not back[len(words):].any()
+        texture.release()
 
 
 def test_material_rows_follow_material_indices(ctx) -> None:
