@@ -194,7 +194,8 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
         "GUIDE_NEE": int(sampling == "guided" and settings.sampling_guide == "all"),
         # the gradient samples' luma is the temporal pass's (signal_luma): it projects
         **signal_defines(settings.encoding, settings.precision, chroma=settings.chroma,
-                         projection=settings.projection if gradients else None),
+                         projection=settings.projection if gradients else None,
+                         sh_irradiance=settings.sh_irradiance),
         "POISON": int(settings.poison > 0.0),
         # A-SVGF's re-shaded gradient samples: only where the temporal pass uses them
         "GRADIENT_SAMPLES": int(gradients),

@@ -22,7 +22,8 @@ from app.metrics import rel_mse
 from app.paths import SHADER_DIR
 from app.renderer import Renderer
 from app.scene import Scene
-from app.shared import PROJECTIONS
+from app.settings import RenderSettings
+from app.shared import PROJECTIONS, SH_IRRADIANCES
 
 # Lighting samples per pixel in one reference frame: per sample, 4 per dispatch is 7% faster
 # than 1 (llvmpipe, Cornell box 256x256) and the estimator is the same.
@@ -57,13 +58,16 @@ def cache_key(scene: Scene, size: tuple[int, int]) -> str:
 
 
 def irradiance_with_projection(layers: dict[str, np.ndarray], encoding: str,
-                               projection: str, chroma: str) -> np.ndarray:
+                               projection: str, chroma: str,
+                               sh_irradiance: str | None = None) -> np.ndarray:
     """The T signal of rendered layers (T.v_I, T.CoCg, normals), accumulated with `chroma`,
     evaluated as irradiance with another encoding's projection (not motion reprojection):
-    t and sh store the same signal, so one accumulation serves both."""
+    t and sh store the same signal, so one accumulation serves both. `projection` is t's,
+    `sh_irradiance` sh's (None: the setting's default)."""
     signal = tmath.T(layers["T.v_I"].astype(np.float64), layers["T.CoCg"].astype(np.float64))
     return tmath.signal_irradiance(signal, layers["normal"], layers["normal_geometric"],
-                                   encoding, projection, chroma)
+                                   encoding, projection, chroma,
+                                   sh_irradiance=sh_irradiance or RenderSettings.sh_irradiance)
 
 
 @dataclass
@@ -100,6 +104,8 @@ class Reference:
         layers, chroma = self.t_layers, self.chroma
         return {"rgb": self.irradiance,
                 "sh": irradiance_with_projection(layers, "sh", "document", chroma),
+                **{f"sh/{k}": irradiance_with_projection(layers, "sh", "document", chroma, k)
+                   for k in SH_IRRADIANCES if k != RenderSettings.sh_irradiance},
                 **{f"t/{p}": irradiance_with_projection(layers, "t", p, chroma)
                    for p in PROJECTIONS},
                 "t/document as written": irradiance_with_projection(

@@ -27,6 +27,7 @@ from app.shared import (
     PRECISIONS,
     PROJECTIONS,
     SAMPLINGS,
+    SH_IRRADIANCES,
     TEMPORAL_FILTERS,
     VARIANCE_SCALES,
     VARIANCE_SOURCES,
@@ -88,6 +89,11 @@ class RenderSettings:
                            "cosine-sampled samples dominate the colour), or irradiance, by "
                            "its cosine to Ng (then the colour on N = Ng is rgb's exactly)",
                            choices=CHROMAS)
+    sh_irradiance: str = _setting("nonlinear", "how --encoding sh turns its L1 coefficients "
+                                  "into irradiance: nonlinear, Geomerics' reconstruction "
+                                  "(Hazel 2010; exact for one direction, never negative), or "
+                                  "linear, the clamped-cosine convolution of Quake II RTX "
+                                  "(ALGORITHM.md section 4d)", choices=SH_IRRADIANCES)
     sampling: str = _setting("cosine", "the primary hit's hemisphere rays (sky, first "
                              "bounce): cosine or uniform around Ng, or guided: a vMF lobe "
                              "fitted to the last frames' hemisphere samples (a T of "

@@ -23,6 +23,9 @@ ENUMS: dict[str, tuple[str, ...]] = {
     # how T's CoCg weights each sample (ALGORITHM.md section 4c): as Y does (the document),
     # or by the sample's cosine to Ng (so the colour on N = Ng is the irradiance's own)
     "CHROMA": ("document", "irradiance"),
+    # sh's irradiance from its L1 coefficients (shaders/include/signal.glsl): Geomerics'
+    # non-linear reconstruction, or the linear clamped-cosine convolution (Quake II RTX's)
+    "SH_IRRADIANCE": ("nonlinear", "linear"),
     # the a-trous guide: the variance of the temporally blended mean, or of one sample
     "VARIANCE_SCALE": ("mean", "sample"),
     # an a-trous step's taps: SVGF's 5x5 B3 spline, or the 3x3 binomial (twice is the B3)
@@ -38,6 +41,7 @@ ENUMS: dict[str, tuple[str, ...]] = {
 ENCODINGS = ENUMS["ENCODING"]
 PROJECTIONS = ENUMS["PROJECTION"]
 CHROMAS = ENUMS["CHROMA"]
+SH_IRRADIANCES = ENUMS["SH_IRRADIANCE"]
 VARIANCE_SOURCES = ENUMS["VARIANCE_SOURCE"]
 VARIANCE_SCALES = ENUMS["VARIANCE_SCALE"]
 ATROUS_KERNELS = ENUMS["ATROUS_KERNEL"]

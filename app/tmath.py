@@ -12,7 +12,7 @@ from typing import NamedTuple
 import numpy as np
 
 from app import shared
-from app.shared import PROJECTIONS
+from app.shared import PROJECTIONS, SH_IRRADIANCES
 
 LUMA = np.array(shared.LUMA)  # the Y of YCoCg: irradiance_to_T's luma weights
 
@@ -149,9 +149,24 @@ def project_irradiance(L: T, N: np.ndarray, Ng: np.ndarray, projection: str) -> 
     raise ValueError(f"projection: expected one of {PROJECTIONS}, got {projection!r}")
 
 
-def project_SH_irradiance(L: T, N: np.ndarray) -> np.ndarray:
-    """SH L1 (clamped-cosine convolution) in T's units: E = (v.N)/2 + Y/4."""
-    luma = np.maximum(0.5 * _dot(L.v_I[..., :3], N) + 0.25 * L.v_I[..., 3], 0.0)
+def project_SH_irradiance(L: T, N: np.ndarray, sh_irradiance: str) -> np.ndarray:
+    """Mirror of project_SH_irradiance_<sh_irradiance> (shaders/include/signal.glsl), SH L1
+    in T's units: linear, the clamped-cosine convolution E = (v.N)/2 + Y/4; nonlinear,
+    Geomerics' reconstruction E = (Y/4) (a + (1 - a) (p + 1) q^p) (ALGORITHM.md section 4d)."""
+    v, Y = L.v_I[..., :3], L.v_I[..., 3]
+    if sh_irradiance == "linear":
+        luma = np.maximum(0.5 * _dot(v, N) + 0.25 * Y, 0.0)
+    elif sh_irradiance == "nonlinear":
+        length_v = np.linalg.norm(v, axis=-1)
+        band = (Y > 0.0) & (length_v > 0.0)
+        r = np.where(band, np.minimum(length_v / np.where(band, Y, 1.0), 1.0), 0.0)
+        q = np.clip(0.5 + 0.5 * _dot(v, N) / np.where(band, length_v, 1.0), 0.0, 1.0)
+        p, a = 1.0 + 2.0 * r, (1.0 - r) / (1.0 + r)
+        luma = np.where(band, 0.25 * Y * (a + (1.0 - a) * (p + 1.0) * q ** p),
+                        np.maximum(0.25 * Y, 0.0))
+    else:
+        raise ValueError(f"sh_irradiance: expected one of {SH_IRRADIANCES}, got "
+                         f"{sh_irradiance!r}")
     return np.maximum(T_chroma(L) * luma[..., None], 0.0)
 
 
@@ -175,12 +190,12 @@ def encode_chroma(CoCg: np.ndarray, direction: np.ndarray, Ng: np.ndarray,
 
 
 def signal_irradiance(L: T, N: np.ndarray, Ng: np.ndarray, encoding: str,
-                      projection: str, chroma: str) -> np.ndarray:
+                      projection: str, chroma: str, *, sh_irradiance: str) -> np.ndarray:
     """Mirror of signal_irradiance in shaders/include/signal.glsl."""
     if encoding == "rgb":
         return np.maximum(L.v_I[..., :3], 0.0)
     if encoding == "sh":
-        return project_SH_irradiance(with_document_chroma(L, Ng, chroma), N)
+        return project_SH_irradiance(with_document_chroma(L, Ng, chroma), N, sh_irradiance)
     return project_irradiance(with_document_chroma(L, Ng, chroma), N, Ng, projection)
 
 

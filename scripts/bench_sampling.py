@@ -92,7 +92,7 @@ def temporal_luma(renderer: Renderer) -> dict[str, np.ndarray]:
             if "T_temporal.CoCg" in renderer.pool else np.zeros(v_I.shape[:-1] + (2,)))
     ng = renderer.read("normal_geometric")[..., :3]
     irradiance = tmath.signal_irradiance(tmath.T(v_I, CoCg), ng, ng, s.encoding, s.projection,
-                                         s.chroma)
+                                         s.chroma, sh_irradiance=s.sh_irradiance)
     return {"temporal_luma": irradiance @ np.asarray(tmath.LUMA),
             "variance_physical": renderer.read("variance")[..., 0] / renderer.exposure ** 2}
 

@@ -47,6 +47,7 @@ from app.gl.context import create_context
 from app.metrics import rel_mse
 from app.renderer import Renderer
 from app.scene import load_scene
+from app.settings import RenderSettings
 
 CONFIGS = (("t", "document"), ("t", "hemisphere"), ("rgb", "document"))
 B3 = np.array([1 / 16, 1 / 4, 3 / 8, 1 / 4, 1 / 16])
@@ -185,9 +186,9 @@ def blur3(v: np.ndarray) -> np.ndarray:
     return s / ws
 
 
-def signal_luma(sig: tmath.T, ng: np.ndarray, encoding: str, projection: str,
-                chroma: str) -> np.ndarray:
-    return luma(tmath.signal_irradiance(sig, ng, ng, encoding, projection, chroma))
+def signal_luma(sig: tmath.T, ng: np.ndarray, s: RenderSettings) -> np.ndarray:
+    return luma(tmath.signal_irradiance(sig, ng, ng, s.encoding, s.projection, s.chroma,
+                                        sh_irradiance=s.sh_irradiance))
 
 
 def atrous_step(sig: tmath.T, variance: np.ndarray, g: dict, step: int, s,
@@ -198,7 +199,7 @@ def atrous_step(sig: tmath.T, variance: np.ndarray, g: dict, step: int, s,
     ng = g["normal_geometric"][..., :3]
     mesh = g["position"][..., 3]
     depth, ddepth = g["edges"][..., 0], g["depth_derivative"][..., 0]
-    lp = signal_luma(sig, ng, s.encoding, s.projection, s.chroma)
+    lp = signal_luma(sig, ng, s)
     phi_l = s.sigma_l * np.sqrt(np.maximum(blur3(variance), 0.0) + 1e-10)
     phi_z = np.maximum(ddepth, 1e-8) * s.sigma_z * step
     v_sum = np.zeros_like(sig.v_I, dtype=np.float64)
@@ -221,8 +222,7 @@ def atrous_step(sig: tmath.T, variance: np.ndarray, g: dict, step: int, s,
                 wn = np.clip(np.sum(ng * ngq, -1), 0, 1) ** s.sigma_n
                 pz = phi_z * np.hypot(dx, dy)
                 wz = np.where(pz > 0, np.abs(depth - dq) / np.where(pz > 0, pz, 1), 0.0)
-                lq = signal_luma(tmath.T(vq, cq), ngq, s.encoding, s.projection,
-                                  s.chroma)
+                lq = signal_luma(tmath.T(vq, cq), ngq, s)
                 wl = np.exp(-np.abs(lp - lq) / phi_l)
                 w = k * np.exp(-np.abs(lp - lq) / phi_l - np.maximum(wz, 0)) * wn
                 wl_sum += k * wl
@@ -259,7 +259,8 @@ def atrous_chain(frame: Frame, iterations: int, s, variance=None, lit_taps=None,
         sig, var, d = atrous_step(sig, var, g, step, s, lit_taps)
         irr = tmath.signal_irradiance(sig, g["normal_shading"][..., :3],
                                       g["normal_geometric"][..., :3], s.encoding,
-                                      s.projection, s.chroma) / frame.exposure
+                                      s.projection, s.chroma,
+                                      sh_irradiance=s.sh_irradiance) / frame.exposure
         out.append(irr.astype(np.float32))
         diags.append(d)
     return out, diags
@@ -513,8 +514,7 @@ def firefly(ctx, size: int, truth_frames: int, truth_spp: int) -> dict:
         hist_v = hist_c = None
         m1 = m2 = None
         for n, sample in enumerate(noisy, start=1):
-            lum = signal_luma(sample, ng, settings.encoding, settings.projection,
-                              settings.chroma)
+            lum = signal_luma(sample, ng, settings)
             if c is not None:
                 cap = c * box(lum, 2)
                 scale = np.where(lum > cap, cap / np.maximum(lum, 1e-12), 1.0)
@@ -543,7 +543,9 @@ def firefly(ctx, size: int, truth_frames: int, truth_spp: int) -> dict:
             temporal_irr = tmath.signal_irradiance(tmath.T(hist_v, hist_c),
                                                    fr.gbuffer["normal_shading"][..., :3], ng,
                                                    settings.encoding, settings.projection,
-                                                   settings.chroma) / fr.exposure
+                                                   settings.chroma,
+                                                   sh_irradiance=settings.sh_irradiance
+                                                   ) / fr.exposure
             out[f"{label}: temporal"] = score(temporal_irr, t_rgb, masks)
             out[f"{label}: step 4"] = score(atrous_chain(fake, 5, settings, variance=var)[0][4],
                                             t_rgb, masks)
@@ -696,8 +698,7 @@ def main() -> None:
         d["default (gpu)"] = sc(base.stage["final"])
         # (a) variance: clamped / replaced, numpy re-filtering of the same frame
         var = base.raw["variance"][..., 0]
-        lum = signal_luma(base.raw["T_temporal"], base.gbuffer["normal_geometric"][..., :3],
-                          s.encoding, s.projection, s.chroma)
+        lum = signal_luma(base.raw["T_temporal"], base.gbuffer["normal_geometric"][..., :3], s)
         for c in (0.25, 1.0):
             v2 = np.minimum(var, c * lum ** 2)
             d[f"(a) variance clamped to {c} x luma^2 (numpy)"] = sc(atrous_chain(

@@ -95,13 +95,14 @@ def chain(data: dict[str, np.ndarray], s: RenderSettings, weight: Weight) -> lis
 
     def irradiance() -> np.ndarray:
         e = tmath.signal_irradiance(tmath.T(v, c), data["normal_shading"], ng, s.encoding,
-                                    s.projection, s.chroma)
+                                    s.projection, s.chroma, sh_irradiance=s.sh_irradiance)
         return np.where(surface[..., None], e / data["exposure"], 0.0)
 
     out = [irradiance()]
     for _ in range(s.atrous_iterations):
-        luma = np.where(surface, tmath.signal_irradiance(tmath.T(v, c), ng, ng, s.encoding,
-                                                         s.projection, s.chroma) @ LUMA, 0.0)
+        luma = np.where(surface, tmath.signal_irradiance(
+            tmath.T(v, c), ng, ng, s.encoding, s.projection, s.chroma,
+            sh_irradiance=s.sh_irradiance) @ LUMA, 0.0)
         centre: Pair = {"lp": luma, "vp": var, "vp_blur": blurred(var), "sigma_l": s.sigma_l,
                         "history": data["history_length"][..., 0]}
         sv, sc = np.zeros_like(v), np.zeros_like(c)

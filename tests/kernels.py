@@ -9,8 +9,8 @@ import numpy as np
 
 from app.gl.shaders import ProgramCache
 
-PROJECTION_ORDER = ("document", "quarter", "hemisphere", "document_scale_free", "sh",
-                    "hemisphere_ring")
+PROJECTION_ORDER = ("document", "quarter", "hemisphere", "document_scale_free", "sh_linear",
+                    "hemisphere_ring", "sh_nonlinear")
 
 
 @dataclass

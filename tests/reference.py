@@ -23,12 +23,13 @@ from app.tmath import LUMA
 
 DEFAULT_PROJECTION = default("projection")  # the passes under test use the defaults
 DEFAULT_CHROMA = default("chroma")
+DEFAULT_SH_IRRADIANCE = default("sh_irradiance")
 
 
 def signal_luma(v_I: np.ndarray, CoCg: np.ndarray, ng: np.ndarray, encoding: str,
                 projection: str) -> np.ndarray:
     irradiance = tmath.signal_irradiance(tmath.T(v_I, CoCg), ng, ng, encoding, projection,
-                                         DEFAULT_CHROMA)
+                                         DEFAULT_CHROMA, sh_irradiance=DEFAULT_SH_IRRADIANCE)
     return irradiance @ LUMA
 
 

@@ -443,7 +443,8 @@ def test_history_rectification_keeps_v_within_Y(ctx, programs, projection: str,
     n = 4096
     items = _rectify_items(np.random.default_rng(12), n)
     defines = {**enum_define("ENCODING", "t"), **enum_define("PROJECTION", projection),
-               **enum_define("CHROMA", default("chroma"))}
+               **enum_define("CHROMA", default("chroma")),
+               **enum_define("SH_IRRADIANCE", default("sh_irradiance"))}
     fp32 = precision == "fp32"
     stored_v, stored_c, out = run_t_kernel(ctx, programs, "tests/rectify_cases.comp",
                                            items, rows=1, outputs=2, fp32=fp32,

@@ -9,6 +9,8 @@ from app import tmath
 from app.gl.shaders import ProgramCache
 from tests.kernels import run_t_kernel
 
+T_ONLY = {"sh_irradiance": "linear"}  # (the t encoding ignores it)
+
 N_ITEMS = 512
 
 
@@ -193,13 +195,13 @@ def test_irradiance_chroma_is_exact_on_the_geometric_normal() -> None:
     for projection in ("hemisphere_ring", "hemisphere"):
         L, rgb = _coloured_T("irradiance", Ng, rng)
         luma = tmath.project_irradiance(L, Ng, Ng, projection) @ tmath.LUMA
-        got = tmath.signal_irradiance(L, Ng, Ng, "t", projection, "irradiance")
+        got = tmath.signal_irradiance(L, Ng, Ng, "t", projection, "irradiance", **T_ONLY)
         np.testing.assert_allclose(got * (rgb @ tmath.LUMA) / luma, rgb, rtol=1e-9)
     L, rgb = _coloured_T("irradiance", Ng, rng)
     np.testing.assert_allclose(tmath.signal_irradiance(L, Ng, Ng, "t", "hemisphere_ring",
-                                                       "irradiance"), rgb, rtol=1e-9)
+                                                       "irradiance", **T_ONLY), rgb, rtol=1e-9)
     L, rgb = _coloured_T("document", Ng, rng)
-    document = tmath.signal_irradiance(L, Ng, Ng, "t", "hemisphere_ring", "document")
+    document = tmath.signal_irradiance(L, Ng, Ng, "t", "hemisphere_ring", "document", **T_ONLY)
     assert np.abs(document / rgb - 1).max() > 0.02
 
 
@@ -211,4 +213,4 @@ def test_irradiance_chroma_is_bounded_where_filtering_mixed_normals() -> None:
     converted = tmath.with_document_chroma(L, Ng, "irradiance")
     np.testing.assert_allclose(converted.CoCg, [4.0 * 1.2, -2.0 * 1.2])
     assert np.all(tmath.signal_irradiance(L, np.array([1.0, 0.0, 0.0]), Ng, "t",
-                                          "hemisphere_ring", "irradiance") >= 0)
+                                          "hemisphere_ring", "irradiance", **T_ONLY) >= 0)

@@ -66,7 +66,8 @@ class AtrousStep(Pass):
                         and WORKGROUP % step == 0)
         self.shader = programs.compute("atrous/atrous_step.comp",
                                        {**signal_defines(enc, prec, chroma=settings.chroma,
-                                                         projection=settings.projection),
+                                                         projection=settings.projection,
+                                                         sh_irradiance=settings.sh_irradiance),
                                         **enum_define("ATROUS_KERNEL", settings.atrous_kernel),
                                         "NORMAL_SQUARINGS": normal_squarings(settings.sigma_n),
                                         "ATROUS_BLOCK": step if self._blocks else 0,

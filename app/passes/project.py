@@ -39,7 +39,7 @@ class ProjectPass(Pass):
         self.images = {"out_irradiance": target}
         self.shader = programs.compute("project/project_signal.comp", signal_defines(
             settings.encoding, source_precision, chroma=settings.chroma,
-            projection=settings.projection))
+            projection=settings.projection, sh_irradiance=settings.sh_irradiance))
         normals = {"normal_geometric": "rg16", "normal_shading": "rg16"}
         self.declare_reads(
             {**signal_uniforms("in", source, settings.encoding),

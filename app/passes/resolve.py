@@ -52,7 +52,8 @@ class ResolvePass(Pass):
         environment = scene.scene.sky is not None and scene.scene.sky.environment is not None
         self.shader = programs.compute("resolve/resolve.comp", {
             **signal_defines(settings.encoding, source_precision, chroma=settings.chroma,
-                            projection=settings.projection),
+                            projection=settings.projection,
+                            sh_irradiance=settings.sh_irradiance),
             "STOCHASTIC": int(t_source is not None), "HAS_SKY": int(scene.scene.sky is not None),
             "HAS_ENVIRONMENT": int(environment),
             "RUNNING_MEAN": int(running_mean)})

@@ -48,15 +48,18 @@ def signal_uniforms(uniform: str, prefix: str, encoding: str) -> dict[str, str]:
 
 
 def signal_defines(encoding: str, precision: str, *, chroma: str | None = None,
-                   projection: str | None = None) -> dict[str, int]:
+                   projection: str | None = None,
+                   sh_irradiance: str | None = None) -> dict[str, int]:
     """Defines of a shader that stores the signal; `chroma` for ones that encode samples or
-    project the signal, `projection` for ones that project it (resolve, and SVGF's
-    luminance guide)."""
-    if projection is not None and chroma is None:
-        raise ValueError("signal_defines: projecting the signal needs its chroma weighting")
+    project the signal, `projection` and `sh_irradiance` (t's and sh's projection) for ones
+    that project it (resolve, and SVGF's luminance guide)."""
+    if projection is not None and (chroma is None or sh_irradiance is None):
+        raise ValueError("signal_defines: projecting the signal needs its chroma weighting "
+                         "and sh_irradiance")
     defines = {**enum_define("ENCODING", encoding), "T_PRECISION_FP32": int(precision == "fp32")}
     if chroma is not None:
         defines |= enum_define("CHROMA", chroma)
     if projection is not None:
         defines |= enum_define("PROJECTION", projection)
+        defines |= enum_define("SH_IRRADIANCE", sh_irradiance)
     return defines

@@ -88,7 +88,8 @@ class TemporalPass(Pass):
             self.inputs = {**self.inputs, ALPHA: ALPHA_FORMAT}
             self.samplers = {**self.samplers, "adaptive_alpha": ALPHA}
         defines = {**signal_defines(enc, prec, chroma=settings.chroma,
-                                    projection=settings.projection),
+                                    projection=settings.projection,
+                                    sh_irradiance=settings.sh_irradiance),
                    "ADAPTIVE_ALPHA": int(adaptive), "FALLBACK_GROUP": WORKGROUP ** 2,
                    "CATMULL_ROM": int(settings.history_resampling == "catmull_rom"),
                    "HISTORY_CLAMP": int(settings.history_clamp > 0.0),

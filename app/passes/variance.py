@@ -38,7 +38,8 @@ class VariancePass(Pass):
         self.images = {"out_variance": target}
         self.ctx = ctx
         self.shader = programs.compute("variance/variance_estimate.comp", {
-            **signal_defines(enc, prec, chroma=settings.chroma, projection=settings.projection),
+            **signal_defines(enc, prec, chroma=settings.chroma, projection=settings.projection,
+                             sh_irradiance=settings.sh_irradiance),
             **enum_define("VARIANCE_SOURCE", settings.variance),
             **enum_define("VARIANCE_SCALE", settings.variance_scale)})
         # The spatial estimate's taps read the G-buffer's packed edges.

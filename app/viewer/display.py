@@ -82,7 +82,7 @@ class Display:
             program = self.programs.program(
                 "viewer/fullscreen.vert", "viewer/display.frag",
                 {**signal_defines(s.encoding, s.precision, chroma=s.chroma,
-                                 projection=s.projection),
+                                 projection=s.projection, sh_irradiance=s.sh_irradiance),
                  **enum_define("DISPLAY_MODE", view.mode)})
             self._vaos[key] = (program, self.ctx.vertex_array(program, []))
         return self._vaos[key]

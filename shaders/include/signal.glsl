@@ -10,12 +10,34 @@
 #include "include/t_projection.glsl"
 #include "include/color.glsl"
 
-// SH L1 irradiance with the clamped-cosine convolution (Ramamoorthi & Hanrahan 2001):
-// E(N) = pi * c0 * Y00 + (2 pi / 3) * c1 . Y1(N) = Y / 4 + (v . N) / 2 in T's units.
-// Quake II RTX writes the same thing, doubled, as Y' = Y*(N.d) + 0.5*Y for one sample.
-vec3 project_SH_irradiance(T L, vec3 N)
+// SH L1 irradiance (ALGORITHM.md section 4d), in T's units (the DC term's irradiance is
+// Y / 4, the linear term's v / 2). The linear one is the clamped-cosine convolution
+// (Ramamoorthi & Hanrahan 2001): E(N) = pi * c0 * Y00 + (2 pi / 3) * c1 . Y1(N)
+// = Y / 4 + (v . N) / 2. Quake II RTX writes the same thing, doubled, as
+// Y' = Y*(N.d) + 0.5*Y for one sample.
+vec3 project_SH_irradiance_linear(T L, vec3 N)
 {
     float luma = max(0.5 * dot(L.v_I.xyz, N) + 0.25 * L.v_I.w, 0.0);
+    return max(T_chroma(L) * luma, vec3(0.0));
+}
+
+// Geomerics' non-linear reconstruction (Hazel 2010, "Reconstructing diffuse lighting from
+// spherical harmonic data"): with r = |v| / Y (the L1 band's share, <= 1 for non-negative
+// samples) and q = (1 + u . N) / 2, E = (Y / 4) (a + (1 - a) (p + 1) q^p), p = 1 + 2r,
+// a = (1 - r) / (1 + r). Its mean over the sphere is Y / 4 for every r, it agrees with the
+// linear one to first order in r, it is never negative, and for one direction (r = 1) it is
+// Y q^3: exact facing the light (the linear one gives 3/4 of it), 1/8 of it at 90 degrees
+// (the linear one 1/4).
+vec3 project_SH_irradiance_nonlinear(T L, vec3 N)
+{
+    float Y = L.v_I.w, length_v = length(L.v_I.xyz);
+    float luma = max(0.25 * Y, 0.0);  // no L1 band (or no light): the DC term alone
+    if (Y > 0.0 && length_v > 0.0) {
+        float r = min(length_v / Y, 1.0);  // filters keep |v| <= Y; rounding may not
+        float q = clamp(0.5 + 0.5 * dot(L.v_I.xyz, N) / length_v, 0.0, 1.0);
+        float p = 1.0 + 2.0 * r, a = (1.0 - r) / (1.0 + r);
+        luma = 0.25 * Y * (a + (1.0 - a) * (p + 1.0) * pow(q, p));
+    }
     return max(T_chroma(L) * luma, vec3(0.0));
 }
 
@@ -24,6 +46,13 @@ vec3 project_SH_irradiance(T L, vec3 N)
 #endif
 #if defined(CHROMA) && CHROMA != CHROMA_DOCUMENT && CHROMA != CHROMA_IRRADIANCE
 #error unknown CHROMA (app/shared.py ENUMS names the values)
+#endif
+#if defined(PROJECTION) && !defined(SH_IRRADIANCE)
+#error a program that projects the signal needs SH_IRRADIANCE (app/passes/signal.py)
+#endif
+#if defined(SH_IRRADIANCE) && SH_IRRADIANCE != SH_IRRADIANCE_NONLINEAR \
+    && SH_IRRADIANCE != SH_IRRADIANCE_LINEAR
+#error unknown SH_IRRADIANCE (app/shared.py ENUMS names the values)
 #endif
 
 #ifdef CHROMA  // programs that encode samples or project the signal
@@ -65,8 +94,10 @@ vec3 signal_irradiance(T s, vec3 ns, vec3 ng)
 {
 #if ENCODING == ENCODING_RGB
     return max(s.v_I.rgb, vec3(0.0));
+#elif ENCODING == ENCODING_SH && SH_IRRADIANCE == SH_IRRADIANCE_LINEAR
+    return project_SH_irradiance_linear(with_document_chroma(s, ng), ns);
 #elif ENCODING == ENCODING_SH
-    return project_SH_irradiance(with_document_chroma(s, ng), ns);
+    return project_SH_irradiance_nonlinear(with_document_chroma(s, ng), ns);
 #else
     return project_irradiance(with_document_chroma(s, ng), ns, ng);
 #endif

@@ -20,6 +20,7 @@ from app.shared import (
     NORMAL_MAP_KINDS,
     PROJECTIONS,
     SAMPLINGS,
+    SH_IRRADIANCES,
     VARIANCE_SCALES,
     VARIANCE_SOURCES,
     WORKGROUP_SIZE,
@@ -93,7 +94,7 @@ def test_a_permutation_cannot_redefine_a_shared_name() -> None:
 
 # An out-of-range value of each enumeration, in a shader that uses it: (program, defines,
 # the file whose #error fires).
-_SIGNAL = {"T_PRECISION_FP32": 0, "PROJECTION": 0, "CHROMA": 0}
+_SIGNAL = {"T_PRECISION_FP32": 0, "PROJECTION": 0, "CHROMA": 0, "SH_IRRADIANCE": 0}
 _UNKNOWN_ENUM_VALUES = {
     "ENCODING": (("resolve/resolve.comp",), {**_SIGNAL, "ENCODING": len(ENCODINGS), "STOCHASTIC": 1,
                                              "HAS_SKY": 0}, "include/encoding_defines.glsl"),
@@ -103,6 +104,10 @@ _UNKNOWN_ENUM_VALUES = {
     "CHROMA": (("resolve/resolve.comp",), {**_SIGNAL, "ENCODING": 0, "STOCHASTIC": 1,
                                            "CHROMA": len(CHROMAS), "HAS_SKY": 0},
                "include/signal.glsl"),
+    "SH_IRRADIANCE": (("resolve/resolve.comp",),
+                      {**_SIGNAL, "ENCODING": 1, "STOCHASTIC": 1,
+                       "SH_IRRADIANCE": len(SH_IRRADIANCES), "HAS_SKY": 0},
+                      "include/signal.glsl"),
     "SAMPLING": (("tests/primary_sampling.comp",), {"SAMPLING": len(SAMPLINGS)},
                  "include/primary_sampling.glsl"),
     "VARIANCE_SOURCE": (("variance/variance_estimate.comp",),

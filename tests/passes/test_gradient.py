@@ -123,8 +123,9 @@ def test_gradient_luma_is_the_signals_luma_signed_at_one_pixel_per_stratum(ctx, 
             normal = renderer.read("normal_geometric")[::-1]
             signal = tmath.T(renderer.read("T_noisy.v_I")[::-1],
                              renderer.read("T_noisy.CoCg")[::-1, :, :2])
-            expected = tmath.signal_irradiance(signal, normal, normal, settings.encoding,
-                                               settings.projection, settings.chroma) @ tmath.LUMA
+            expected = tmath.signal_irradiance(
+                signal, normal, normal, settings.encoding, settings.projection, settings.chroma,
+                sh_irradiance=settings.sh_irradiance) @ tmath.LUMA
             np.testing.assert_allclose(np.abs(luma), expected, rtol=4e-3, atol=1e-4)
             signs = np.signbit(luma)
             per_stratum = signs.reshape(h, GRADIENT_STRATUM, w, GRADIENT_STRATUM).sum(axis=(1, 3))

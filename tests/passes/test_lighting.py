@@ -111,6 +111,7 @@ REACHES = {
     "exposure": (1e-3, {("lighting", "u_exposure"), ("resolve", "u_inverse_exposure")}),
     "projection": ("hemisphere", {(p, "PROJECTION") for p in _PROJECTING_PASSES}),
     "chroma": ("document", {(p, "CHROMA") for p in ("lighting", *_PROJECTING_PASSES)}),
+    "sh_irradiance": ("linear", {(p, "SH_IRRADIANCE") for p in _PROJECTING_PASSES}),
     "precision": ("fp32", {(p, "T_PRECISION_FP32") for p in _SIGNAL_PASSES}),
     "encoding": ("sh", {(p, "ENCODING") for p in _SIGNAL_PASSES}),
     "variance": ("t", {("variance", "VARIANCE_SOURCE")}),

@@ -32,7 +32,8 @@ def _mirror(renderer: Renderer, name: str, encoding: str, projection: str) -> np
     normal, geometric = renderer.read("normal_shading")[..., :3], renderer.read(
         "normal_geometric")[..., :3]
     return tmath.signal_irradiance(tmath.T(v_I, CoCg), normal, geometric, encoding,
-                                   projection, renderer.settings.chroma)
+                                   projection, renderer.settings.chroma,
+                                   sh_irradiance=renderer.settings.sh_irradiance)
 
 
 @pytest.mark.parametrize(("encoding", "projection", "precision"), CASES)

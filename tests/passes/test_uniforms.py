@@ -14,7 +14,8 @@ from app.passes.signal import signal_defines
 def resolve(ctx):
     cache = ProgramCache(ctx)
     yield cache.compute("resolve/resolve.comp", {**signal_defines("t", "fp16", chroma="document",
-                                                                projection="document"),
+                                                                projection="document",
+                                                                sh_irradiance="nonlinear"),
                                                  "STOCHASTIC": 1, "HAS_SKY": 0})
     cache.release()
 
