@@ -12,24 +12,12 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import time
 
 from app.bench.peers import _Svgf
 from app.gl.context import create_context
+from scripts.peers_cpu import cpu_timed
 
 VARIANTS = {"textures": {"atrous_staging": "textures"}, "shared": {"atrous_staging": "shared"}}
-
-
-def _cpu_timed(svgf: _Svgf, cpu: dict[str, float]) -> None:
-    ctx = svgf.renderer.ctx
-    for p in svgf.renderer.passes:
-        def timed(pool, frame, run=p.run, name=p.name) -> None:
-            ctx.finish()
-            start = time.process_time()
-            run(pool, frame)
-            ctx.finish()
-            cpu[name] = (time.process_time() - start) * 1e3
-        p.run = timed
 
 
 def main() -> None:
@@ -39,9 +27,7 @@ def main() -> None:
     args = parser.parse_args()
     ctx = create_context()
     runs = {name: _Svgf(ctx, args.side, **changes) for name, changes in VARIANTS.items()}
-    cpu = {name: {} for name in runs}
-    for name, svgf in runs.items():
-        _cpu_timed(svgf, cpu[name])
+    cpu = {name: cpu_timed(svgf) for name, svgf in runs.items()}
     gl_ms: dict[str, list[dict]] = {name: [] for name in runs}
     cpu_ms: dict[str, list[dict]] = {name: [] for name in runs}
     for _ in range(args.rounds):

@@ -21,13 +21,10 @@ from app.bench.peers import _oidn_inputs, _Svgf
 from app.gl.context import create_context
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--rounds", type=int, default=5)
-    args = parser.parse_args()
-    ctx = create_context()
-    images = _oidn_inputs(ctx, 256)
-    svgf = _Svgf(ctx, 256)
+def cpu_timed(svgf: _Svgf) -> dict[str, float]:
+    """From now on each of `svgf`'s passes, run between glFinish calls, leaves its process
+    CPU ms in the returned dict under its name."""
+    ctx = svgf.renderer.ctx
     cpu: dict[str, float] = {}
     for p in svgf.renderer.passes:
         def timed(pool, frame, run=p.run, name=p.name) -> None:
@@ -37,6 +34,17 @@ def main() -> None:
             ctx.finish()
             cpu[name] = (time.process_time() - start) * 1e3
         p.run = timed
+    return cpu
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rounds", type=int, default=5)
+    args = parser.parse_args()
+    ctx = create_context()
+    images = _oidn_inputs(ctx, 256)
+    svgf = _Svgf(ctx, 256)
+    cpu = cpu_timed(svgf)
 
     def oidn() -> float:
         start = time.process_time()
