@@ -49,14 +49,20 @@ radiance = [{SKY_L}, {SKY_L}, {SKY_L}]
 
 @pytest.mark.parametrize(("encoding", "projection", "factor", "tolerance"), [
     ("t", "hemisphere", 1.0, 0.01), ("t", "quarter", 1.25, 0.02), ("t", "document", 2.0, 0.02),
-    # SH L1 in T's units, E = (v.N)/2 + Y/4 (shaders/include/signal.glsl): exact here.
-    ("sh", "document", 1.0, 0.01),
+    # SH L1 in T's units (shaders/include/signal.glsl, ALGORITHM.md section 4d). Linear,
+    # E = (v.N)/2 + Y/4: exact here. Nonlinear: with Y = 2 pi L and |v| = pi L (r = 1/2) on
+    # N = Ng, E = (Y/4)(a + (1 - a)(p + 1)) with p = 2, a = 1/3: 7/6 pi L, its largest error
+    # in ALGORITHM.md's cases; r's bias from the noise of v counts as for the document's.
+    ("sh", "linear", 1.0, 0.01), ("sh", "nonlinear", 7.0 / 6.0, 0.02),
     ("rgb", "document", 1.0, 0.01)])
 def test_plane_under_constant_sky(ctx, tmp_path, encoding: str, projection: str, factor: float,
                                   tolerance: float) -> None:
+    """`projection` is t's projection, or for sh its sh_irradiance."""
+    sh = encoding == "sh"
     layers = render_layers(ctx, write_scene(tmp_path, SKY_SCENE), accumulate=True,
-                           frames=64, spp=8, encoding=encoding, projection=projection,
-                           precision="fp32")
+                           frames=64, spp=8, encoding=encoding,
+                           projection="document" if sh else projection,
+                           **({"sh_irradiance": projection} if sh else {}), precision="fp32")
     assert (layers["mesh_id"] == 0).all(), "the camera must see only the plane"
     mean = layers["irradiance"].mean(axis=(0, 1))
     expected = factor * math.pi * SKY_L
