@@ -106,6 +106,13 @@ def moments_texels(m: np.ndarray) -> np.ndarray:
     return np.stack([m[..., 0], deviation], -1).astype(np.float32)
 
 
+def decode_variance(texels: np.ndarray, precision: str) -> np.ndarray:
+    """include/moments.glsl fetch_variance: a variance texture's texels as the variance
+    (fp16 stores its fourth root, fp32 the variance)."""
+    t = np.asarray(texels, np.float32)
+    return t ** 4 if precision == "fp16" else t
+
+
 def decode_moments(texels: np.ndarray) -> np.ndarray:
     """fetch_moments: (mean, deviation) (..., 2) -> (E[l], E[l^2])."""
     t = np.asarray(texels, np.float64)

@@ -263,8 +263,8 @@ class Renderer:
             return packing.decode_normal_texels(image)
         if name in ENCODED_MOMENTS:
             return packing.decode_moments(image).astype(np.float32)
-        if self.settings.precision == "fp16" and name in self._variances():
-            return image ** 2  # fp16 holds its square root (include/moments.glsl)
+        if name in self._variances():
+            return packing.decode_variance(image, self.settings.precision)
         return image
 
     def _variances(self) -> set[str]:

@@ -17,7 +17,7 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from app import tmath
+from app import packing, tmath
 from app.passes.base import WINDOW
 from app.paths import SCENE_DIR
 from app.renderer import Renderer
@@ -731,9 +731,8 @@ def test_variance_pass_scales_with_lambda_squared_and_is_never_negative(
         images = {"T_temporal.v_I": v_I, **gbuffer}
         # The document's estimate reads v_I and the mesh id only: fill what the pass declares.
         harness.run(pool, pass_, {k: img for k, img in images.items() if k in pass_.inputs})
-        stored = harness.read(pool, "variance")[..., 0]
-        # fp16 holds the variance's square root (include/moments.glsl)
-        results[lam] = stored ** 2 if precision == "fp16" else stored
+        results[lam] = packing.decode_variance(harness.read(pool, "variance")[..., 0],
+                                               precision)
         pool.release()
     for variance in results.values():
         assert (variance >= 0).all()

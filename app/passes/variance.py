@@ -33,8 +33,9 @@ class VariancePass(Pass):
         enc, prec = settings.encoding, settings.precision
         self.source, self.target = source, target
         self.outputs = {target: Resource(SCALAR_FORMAT[prec], "luminance variance; in fp16 "
-                                         "as its square root (include/moments.glsl): the "
-                                         "variance overflows fp16 for bright light")}
+                                         "as its fourth root (include/moments.glsl): the "
+                                         "variance overflows fp16 for bright light, "
+                                         "the deviation underflows it after filtering")}
         self.images = {"out_variance": target}
         self.ctx = ctx
         self.shader = programs.compute("variance/variance_estimate.comp", {

@@ -26,9 +26,15 @@ vec4 moments_texel(vec2 m) {
 }
 
 // The denoiser's per-pixel scalars (history length, variance) in the signal's precision:
-// r16f for an fp16 signal, where the variance is stored as its square root, the standard
-// deviation (the variance itself overflows fp16 above a deviation of 256); r32f holds the
-// variance as is. Every reader of a variance texture goes through fetch_variance.
+// r16f for an fp16 signal, where the variance is stored as its fourth root; r32f holds the
+// variance as is. The variance itself overflows fp16 above a deviation of 256, and the
+// deviation underflows it: each a-trous step divides a pixel's variance by about the sum of
+// its squared weights, so after a few steps a dark pixel's deviation falls below fp16's
+// smallest normal (6.1e-5) and reads 0, which turns its luminance stop's bound off and lets
+// bright neighbours in (the helmet: the lighting relMSE 1.48x from 1 to 5 steps at 128x128,
+// 1.02x with the fourth root; docs/denoiser.md "Stop 22"). The fourth root stays normal down
+// to a variance of 1.4e-17, with the variance within 4 x 2^-10 relative. Every reader of a
+// variance texture goes through fetch_variance; app/packing.py decode_variance mirrors it.
 #if T_PRECISION_FP32
 #define SCALAR_FORMAT r32f
 #else
@@ -40,7 +46,8 @@ float fetch_variance(sampler2D variance, ivec2 q) {
 #if T_PRECISION_FP32
     return stored;
 #else
-    return stored * stored;
+    float squared = stored * stored;
+    return squared * squared;
 #endif
 }
 
@@ -48,6 +55,6 @@ vec4 variance_texel(float variance) {
 #if T_PRECISION_FP32
     return vec4(variance);
 #else
-    return vec4(min(sqrt(max(variance, 0.0)), T_STORAGE_MAX));
+    return vec4(min(sqrt(sqrt(max(variance, 0.0))), T_STORAGE_MAX));
 #endif
 }

@@ -344,9 +344,11 @@ def test_short_history_uses_the_spatial_estimate_over_its_window(ctx, radius: in
 
 
 def test_fp16_variance_keeps_its_range_and_precision(ctx) -> None:
-    """At fp16 the moments are (mean, deviation) and the variance texture holds the deviation
-    (include/moments.glsl): a variance of 1e6 (past fp16's 65504) and one of 1e-2 next to a
-    mean of 50 (E[l^2] - E[l]^2 of fp16 values would be all rounding) both come through."""
+    """At fp16 the moments are (mean, deviation) and the variance texture holds the variance's
+    fourth root (include/moments.glsl): a variance of 1e6 (past fp16's 65504) and one of 1e-2
+    next to a mean of 50 (E[l^2] - E[l]^2 of fp16 values would be all rounding) both come
+    through, within 6 x fp16's 2^-10 (the moments' deviation squared, the stored fourth root
+    to the fourth power; a conversion to fp16 may truncate)."""
     rng = np.random.default_rng(11)
     gbuffer = _gbuffer(rng)
     h, w = SIZE[::-1]
@@ -361,7 +363,7 @@ def test_fp16_variance_keeps_its_range_and_precision(ctx) -> None:
         "moments": np.stack([mean, mean ** 2 + variance], -1),
         "history_length": np.full((h, w, 1), 8.0), "motion": np.zeros((h, w, 2)),
         **reference.gbuffer_textures(gbuffer, variance_pass.inputs)})
-    deviation = harness.read(pool, "variance")[..., 0]
+    stored = packing.decode_variance(harness.read(pool, "variance")[..., 0], "fp16")
     pool.release()
     surface = gbuffer["position"][..., 3] > 0
-    np.testing.assert_allclose(deviation[surface] ** 2, variance[surface], rtol=2e-3)
+    np.testing.assert_allclose(stored[surface], variance[surface], rtol=6 * 2.0 ** -10)
