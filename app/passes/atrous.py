@@ -81,10 +81,7 @@ class AtrousStep(Pass):
     def run(self, pool: TexturePool, frame: FrameState) -> None:
         set_uniforms(self.shader, self._uniforms, self.compiled_out)
         self.bind(pool)
-        if self._blocks:  # an invocation filters 2x2 pixels (the shader's BLOCK)
-            self.shader.run(-(-pool.size[0] // (2 * WORKGROUP)),
-                            -(-pool.size[1] // (2 * WORKGROUP)))
-        else:
-            self.shader.run(*groups(pool.size))
+        # with blocks an invocation filters 2x2 pixels (the shader's BLOCK)
+        self.shader.run(*groups(pool.size, 2 if self._blocks else 1))
         self.ctx.memory_barrier()
 

@@ -285,9 +285,11 @@ def condition_holds(condition: str, defines: Mapping[str, object]) -> bool:
     return bool(value(ast.parse(condition, mode="eval").body))
 
 
-def groups(size: tuple[int, int]) -> tuple[int, int]:
-    """Workgroups that cover an image of `size`, odd sizes included."""
-    return (size[0] + WORKGROUP - 1) // WORKGROUP, (size[1] + WORKGROUP - 1) // WORKGROUP
+def groups(size: tuple[int, int], block: int = 1) -> tuple[int, int]:
+    """Workgroups that cover an image of `size`, odd sizes included, where each invocation
+    covers `block` x `block` pixels."""
+    cover = block * WORKGROUP
+    return (size[0] + cover - 1) // cover, (size[1] + cover - 1) // cover
 
 
 def texture_bytes(fmt: str, size: tuple[int, int]) -> int:
