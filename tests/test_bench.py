@@ -229,19 +229,19 @@ def test_denoiser_criteria_reads_the_ratios_off_the_rows() -> None:
             **changes: object) -> dict:
         values = {**DEFAULTS, **changes}
         return {**values, "method": method, "final_rel_mse": final,
-                "lighting_rel_mse": lighting}
+                "lighting_rel_mse": lighting, "lighting_rel_mse_trimmed": lighting / 2}
 
     t = {"encoding": "t"}
     rows = [row(**t, lighting=0.4, final=0.02), row("accumulate", encoding="rgb", frames=1,
                                                     lighting=1.0),
             row("oidn", encoding="rgb", frames=1, final=0.01, lighting=float("nan")),
-            row(**t, atrous_iterations=2, lighting=0.3),
+            {**row(**t, atrous_iterations=2, lighting=0.3), "lighting_rel_mse_trimmed": 0.1},
             row(**t, frames=64, final=0.03),
             row(**t, projection="document", lighting=9.0)]  # not the default projection
     table = denoiser_criteria({"scene": rows})
     assert len(table) == 3  # header, rule, the one encoding with a default row
     cells = [c.strip() for c in table[2].strip("|").split("|")]
-    assert cells == ["scene", "t", "0.40 met", "1.33 **not met**", "2.00 **not met**",
+    assert cells == ["scene", "t", "0.40 met", "1.33 **not met**", "2.00", "2.00 **not met**",
                      "1.50 **not met**"]
 
 

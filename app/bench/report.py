@@ -11,6 +11,7 @@ import numpy as np
 
 from app.bench.configs import DEFAULTS
 from app.bench.run import NOISE_MARGIN
+from app.metrics import REL_MSE_TRIM
 from app.reference import Reference
 from app.settings import setting
 
@@ -114,15 +115,29 @@ def _verdict(value: float | None, limit: float, strict: bool = False) -> str:
     return f"{value:.2f} {'met' if met else '**not met**'}"
 
 
+def _step_rise(rows: list[dict], key: str) -> float | None:
+    """The most that `key` of a step count exceeds the smallest of any fewer steps (None
+    for fewer than two step counts, or where a row lacks the key: an older results.csv)."""
+    steps = sorted((int(r["atrous_iterations"]), r.get(key)) for r in rows)
+    if len(steps) < 2 or any(v is None for _, v in steps):
+        return None
+    return max(b / min(a for _, a in steps[:i]) for i, (_, b) in enumerate(steps) if i)
+
+
+def _value(value: float | None) -> str:
+    return "-" if value is None or not np.isfinite(value) else f"{value:.2f}"
+
+
 def denoiser_criteria(results: dict[str, list[dict]]) -> list[str]:
     """Issue 12's criteria, per scene and encoding, from the rows measured: the default's
     denoised lighting against the noisy input (rgb, one frame, no denoiser), the most that
-    more a-trous steps raise it over fewer, the 16-frame final image against the one-frame
-    OIDN peer and (static scenes) 64 frames against 16, these two for the default encoding
-    (the issue's "default configuration")."""
+    more a-trous steps raise it over fewer (and the same on rel_mse_trimmed), the 16-frame
+    final image against the one-frame OIDN peer and (static scenes) 64 frames against 16,
+    these two for the default encoding (the issue's "default configuration")."""
     lines = ["| scene | encoding | lighting: default / noisy (<= 0.5) | a-trous: most a step "
-             "count exceeds a smaller one (<= 1.05) | final 16f / OIDN 1f (<= 1) | "
-             "final 64f / 16f (< 1) |", "|---|---|---|---|---|---|"]
+             "count exceeds a smaller one (<= 1.05) | the same without the largest "
+             f"{REL_MSE_TRIM:.2%} of pixel errors | final 16f / OIDN 1f (<= 1) | "
+             "final 64f / 16f (< 1) |", "|---|---|---|---|---|---|---|"]
     for scene, rows in results.items():
         noisy = next((r for r in rows if r["method"] == "accumulate" and r["frames"] == 1),
                      None)
@@ -132,10 +147,7 @@ def denoiser_criteria(results: dict[str, list[dict]]) -> list[str]:
             default = next((r for r in mine if _is_default(r)), None)
             if default is None:
                 continue
-            steps = sorted((int(r["atrous_iterations"]), r["lighting_rel_mse"]) for r in mine
-                            if _is_default(r, atrous_iterations=r["atrous_iterations"]))
-            rise = max((b / min(a for _, a in steps[:i]) for i, (_, b) in
-                        enumerate(steps) if i), default=float("nan"))
+            steps = [r for r in mine if _is_default(r, atrous_iterations=r["atrous_iterations"])]
             long = next((r for r in mine if _is_default(r, frames=64)), None)
             headline_encoding = encoding == DEFAULTS["encoding"]  # the peer's criteria
 
@@ -143,7 +155,8 @@ def denoiser_criteria(results: dict[str, list[dict]]) -> list[str]:
                 f"| {scene} | {encoding} | "
                 + _verdict(default["lighting_rel_mse"] / noisy["lighting_rel_mse"]
                        if noisy else None, 0.5) + " | "
-                + _verdict(rise if len(steps) > 1 else None, 1.05) + " | "
+                + _verdict(_step_rise(steps, "lighting_rel_mse"), 1.05) + " | "
+                + _value(_step_rise(steps, "lighting_rel_mse_trimmed")) + " | "
                 + _verdict(default["final_rel_mse"] / oidn["final_rel_mse"]
                        if oidn and headline_encoding else None, 1.0) + " | "
                 + _verdict(long["final_rel_mse"] / default["final_rel_mse"]
@@ -196,7 +209,11 @@ def write_report(out: Path, results: dict[str, list[dict]], truths: dict[str, Re
              "encoding's single frame without a denoiser; a step count's rise is against "
              "the smallest error of any smaller step count (only the encodings whose step "
              "counts were measured); animated scenes are measured at the default frame "
-             "count only.", "", *denoiser_criteria(results), ""]
+             "count only. The rise is also given without each image's largest "
+             f"{REL_MSE_TRIM:.2%} of per-pixel errors (at least one pixel; app/metrics.py "
+             "rel_mse_trimmed, no criterion of its own): a heavy-tailed pixel on a dark "
+             "surface can outweigh all others in a relMSE.", "", *denoiser_criteria(results),
+             ""]
     for scene, scene_rows in results.items():
         truth = truths[scene]
         biases = ", ".join(f"{k} {v:.5f}" for k, v in truth.biases().items())

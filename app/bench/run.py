@@ -13,7 +13,7 @@ import numpy as np
 from tqdm import tqdm
 
 from app.bench.configs import DEFAULTS, Config
-from app.metrics import psnr, rel_mse
+from app.metrics import psnr, rel_mse, rel_mse_trimmed
 from app.output import tonemap
 from app.reference import Reference, refine
 from app.renderer import Renderer
@@ -32,6 +32,7 @@ def image_metrics(image: np.ndarray, reference: np.ndarray, covered: np.ndarray)
     display, display_ref = tonemap(image) / 255.0, tonemap(reference) / 255.0
     return {
         "rel_mse": rel_mse(image[covered], reference[covered]),
+        "rel_mse_trimmed": rel_mse_trimmed(image[covered], reference[covered]),
         "psnr": psnr(image[covered], reference[covered]),
         "ssim": float(structural_similarity(display, display_ref, channel_axis=-1,
                                             data_range=1.0)),
@@ -109,12 +110,13 @@ def run_config(ctx, scene: Scene, size, config: Config, flicker_reference: list[
 
 
 def score(rendered: Rendered, truth: Reference) -> dict:
-    """The four metrics on the final image and on the demodulated lighting (NaN for the
+    """image_metrics on the final image and on the demodulated lighting (NaN for the
     peer, which has no lighting of its own)."""
     covered = truth.covered
     lighting = (image_metrics(rendered.irradiance, truth.irradiance, covered)
                 if rendered.irradiance is not None
-                else dict.fromkeys(("rel_mse", "psnr", "ssim", "flip"), float("nan")))
+                else dict.fromkeys(("rel_mse", "rel_mse_trimmed", "psnr", "ssim", "flip"),
+                                   float("nan")))
     return {**rendered.row,
             **{f"final_{k}": v for k, v in image_metrics(rendered.beauty, truth.beauty,
                                                          covered).items()},
