@@ -140,6 +140,10 @@ class Pass:
     # Textures (this pass's outputs or another's) whose content this pass reads next frame:
     # swapped into its history or accumulated in place. They are never aliased.
     carried: frozenset[str] = frozenset()
+    # Output -> an input whose texture it may take (written in place): the pass reads that
+    # input only at the texel it writes, before writing it. app/passes/lifetimes.py applies
+    # it where nothing reads the input after this pass.
+    in_place: Mapping[str, str] = {}
     samplers: Mapping[str, str] = {}
     # Sampler uniform -> a texture that is not the pool's (the scene's own, e.g. albedo
     # textures), bound beside `samplers`.

@@ -7,11 +7,14 @@ reader; after that nothing reads it (next frame's history is the swapped-in part
 its memory is free. A texture read next frame (a pass's `carried`) or by the host after
 the frame (`keep`: the EXR's layers) lives to the frame's end; a carried one is never
 aliased at all. Two textures of one format and size (Resource.scale) whose lifetimes do
-not overlap may share one texture: the later name aliases the earlier.
+not overlap may share one texture: the later name aliases the earlier. A pass that reads an
+input only at the texel it writes may write an output in place of it (Pass.in_place) where
+it is the input's last user: the temporal blend over the noisy signal.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
@@ -54,14 +57,36 @@ def lifetimes(passes: Sequence[Pass], keep: Iterable[str] = ()) -> dict[str, Lif
             for name, (fmt, scale) in formats.items()}
 
 
-def aliases(passes: Sequence[Pass], keep: Iterable[str] = ()) -> dict[str, str]:
-    """Name -> the earlier name whose texture it may use: greedily, in order of first use,
-    each texture takes the first texture of its format and scale whose every user is dead
-    by then."""
+def in_place(passes: Sequence[Pass], keep: Iterable[str] = ()) -> dict[str, str]:
+    """Output -> the input whose texture it takes: a pass's `in_place` pairs whose input
+    this pass is the last to use (not kept, not read next frame) and has its format."""
     spans = lifetimes(passes, keep)
+    return {output: source for index, p in enumerate(passes)
+            for output, source in p.in_place.items()
+            if spans[source].last == index and not spans[source].carried
+            and (spans[source].format, spans[source].scale)
+            == (spans[output].format, spans[output].scale)}
+
+
+def aliases(passes: Sequence[Pass], keep: Iterable[str] = ()) -> dict[str, str]:
+    """Name -> the earlier name whose texture it may use: first the in-place outputs (their
+    input's texture, which nothing else then shares: their lifetimes run on), then greedily,
+    in order of first use, each texture takes the first texture of its format and scale
+    whose every user is dead by then."""
+    spans = lifetimes(passes, keep)
+    taken = in_place(passes, keep)
     users: dict[str, list[Lifetime]] = {}  # a texture's first name -> every user's lifetime
     result: dict[str, str] = {}
-    for name, span in sorted(spans.items(), key=lambda item: item[1].first):
+    # An in-place output comes right after its input (whose first use is the earlier).
+    order = sorted(spans, key=lambda name: spans[taken.get(name, name)].first)
+    for name in order:
+        span = spans[name]
+        if name in taken:
+            owner = result.get(taken[name], taken[name])
+            # Shared by two names alive together: nothing else may join (carried marks it).
+            users[owner].append(dataclasses.replace(span, carried=True))
+            result[name] = owner
+            continue
         owner = None if span.carried else next(
             (o for o, us in users.items()
              if all((u.format, u.scale) == (span.format, span.scale) and not u.carried

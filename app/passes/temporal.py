@@ -19,6 +19,7 @@ from app.passes.gradient import ALPHA, ALPHA_FORMAT
 from app.passes.signal import (
     SCALAR_FORMAT,
     signal_defines,
+    signal_formats,
     signal_inputs,
     signal_outputs,
     signal_uniforms,
@@ -96,6 +97,13 @@ class TemporalPass(Pass):
                    "FIREFLY_CLAMP": int(settings.firefly_clamp > 0.0)}
         self.shader = programs.compute("temporal/temporal_accumulate.comp",
                                        {**defines, "TEMPORAL_FALLBACK": 0})
+        # Without the clamps (their 3x3 of this frame's signal) the blend reads the signal
+        # only at the texel it writes, and the 3x3 search's dispatch re-reads the texels the
+        # first wrote as the signal itself (no history: stored as read): the blend may take
+        # the signal's memory (app/passes/lifetimes.py in_place), 12 bytes a pixel at fp16.
+        if not (defines["HISTORY_CLAMP"] or defines["FIREFLY_CLAMP"]):
+            self.in_place = {f"{target}.{part}": f"{source}.{part}"
+                             for part in signal_formats(enc, prec)}
         # The 3x3 search, over only the pixels the main dispatch lists (indirect dispatch).
         self.fallback = programs.compute("temporal/temporal_accumulate.comp",
                                          {**defines, "TEMPORAL_FALLBACK": 1})

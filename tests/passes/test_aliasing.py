@@ -12,7 +12,7 @@ import pytest
 import app.renderer
 from app.bench.scaling import memory_per_pixel
 from app.passes.base import Pass, Resource, scaled_size
-from app.passes.lifetimes import aliases
+from app.passes.lifetimes import aliases, in_place
 from app.paths import shipped_scene
 from app.renderer import Renderer
 from app.scene import load_scene
@@ -58,6 +58,18 @@ def _read_next_frame(renderer: Renderer) -> set[str]:
     return {n for n in (*READ_NEXT_FRAME, *signals) if n in renderer.pool}
 
 
+def _written_in_place(renderer: Renderer, a: str, b: str, uses: dict[str, set[int]]) -> bool:
+    """Whether a and b are an in-place pair (Pass.in_place, applied): then the output's
+    first use in the frame is the pass that declares it, the input's last."""
+    pairs = in_place(renderer.passes, renderer.kept())
+    if pairs.get(a) != b and pairs.get(b) != a:
+        return False
+    output, source = (a, b) if pairs.get(a) == b else (b, a)
+    index = next(i for i, p in enumerate(renderer.passes) if output in p.in_place)
+    assert max(uses[source]) == index == min(i for i in uses[output] if i >= 0), (a, b)
+    return True
+
+
 def _sharing(renderer: Renderer) -> list[tuple[str, str]]:
     pool = renderer.pool
     names = pool.names
@@ -78,6 +90,8 @@ def test_textures_alive_together_never_share(ctx, case, stage_layers) -> None:
                     assert renderer.pool[name].size == scaled_size(renderer.size,
                                                                    resource.scale), name
             for a, b in shared:
+                if _written_in_place(renderer, a, b, uses):
+                    continue
                 assert a not in carried and b not in carried, (frame, a, b)
                 assert max(uses[a]) < min(uses[b]) or max(uses[b]) < min(uses[a]), (frame, a, b)
             renderer.render(frame / 24.0)
@@ -109,6 +123,25 @@ def test_layers_are_the_same_with_aliasing(ctx, monkeypatch, case, stage_layers)
         np.testing.assert_array_equal(aliased[layer], pixels, err_msg=layer)
 
 
+@pytest.mark.parametrize(("changes", "stage_layers", "in_place_expected"), [
+    ({}, False, True), ({"encoding": "rgb"}, False, True), ({}, True, False),
+    ({"firefly_clamp": 4.0}, False, False), ({"history_clamp": 2.0}, False, False)])
+def test_temporal_blend_takes_the_noisy_signals_memory_only_where_it_may(
+        ctx, changes, stage_layers, in_place_expected) -> None:
+    """The temporal blend writes over this frame's noisy signal (12 bytes a pixel at
+    t/fp16) where nothing reads that after it: not with the EXR's stage layers (the noisy
+    layer), nor with a clamp (its 3x3 of the signal)."""
+    renderer = _renderer(ctx, changes, stage_layers)
+    try:
+        shared = renderer.pool["T_temporal.v_I"].glo == renderer.pool["T_noisy.v_I"].glo
+        assert shared == in_place_expected
+        renderer.run(2)  # the swaps keep the pair on one texture
+        assert (renderer.pool["T_temporal.v_I"].glo
+                == renderer.pool["T_noisy.v_I"].glo) == in_place_expected
+    finally:
+        renderer.release()
+
+
 def _pass(name: str, outputs: dict[str, Resource], reads: tuple[str, ...] = ()) -> Pass:
     p = Pass()
     p.name, p.outputs, p.samplers = name, outputs, {f"u_{t}": t for t in reads}
@@ -127,10 +160,11 @@ def test_only_textures_of_one_format_and_size_share() -> None:
 
 def test_t_fp16_frame_within_issue_15s_memory_target(ctx) -> None:
     """The bench's memory table (docs/memory.md): a t/fp16 frame at most 120 bytes per pixel
-    (114 with the packing) with either temporal filter (A-SVGF's gradients on the stratum
-    grid: docs/memory.md), the signal and the denoiser's own textures 66 with SVGF (issue 15
-    asks 53, out of reach with three signals alive at once: docs/memory.md)."""
+    (108.2 with the temporal blend in place) with either temporal filter (A-SVGF's gradients
+    on the stratum grid: docs/memory.md), the signal and the denoiser's own textures 54
+    with SVGF and 56.2 with A-SVGF (issue 15 asks 53: docs/memory.md, stop 23)."""
     memory = memory_per_pixel(ctx, load_scene(shipped_scene("cornell")))
     for key in ("t/fp16/svgf", "t/fp16/asvgf"):
         assert memory[key]["all_bytes"] <= 120, (key, memory[key])
-    assert memory["t/fp16/svgf"]["denoiser_bytes"] <= 66, memory
+    assert memory["t/fp16/svgf"]["denoiser_bytes"] <= 54, memory
+    assert memory["t/fp16/asvgf"]["denoiser_bytes"] <= 56.3, memory
