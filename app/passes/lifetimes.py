@@ -14,7 +14,6 @@ it is the input's last user: the temporal blend over the noisy signal.
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
@@ -69,8 +68,8 @@ def in_place(passes: Sequence[Pass], keep: Iterable[str] = ()) -> dict[str, str]
 
 
 def aliases(passes: Sequence[Pass], keep: Iterable[str] = ()) -> dict[str, str]:
-    """Name -> the earlier name whose texture it may use: first the in-place outputs (their
-    input's texture, which nothing else then shares: their lifetimes run on), then greedily,
+    """Name -> the earlier name whose texture it may use: an in-place output its input's
+    (right after the input, whose first use is the earlier), and otherwise greedily,
     in order of first use, each texture takes the first texture of its format and scale
     whose every user is dead by then."""
     spans = lifetimes(passes, keep)
@@ -81,10 +80,9 @@ def aliases(passes: Sequence[Pass], keep: Iterable[str] = ()) -> dict[str, str]:
     order = sorted(spans, key=lambda name: spans[taken.get(name, name)].first)
     for name in order:
         span = spans[name]
-        if name in taken:
+        if name in taken:  # alive with its input at one pass: the pair's exception
             owner = result.get(taken[name], taken[name])
-            # Shared by two names alive together: nothing else may join (carried marks it).
-            users[owner].append(dataclasses.replace(span, carried=True))
+            users[owner].append(span)  # a later texture must miss both (and a carried one)
             result[name] = owner
             continue
         owner = None if span.carried else next(
