@@ -572,14 +572,25 @@ def main(argv: list[str] | None = None) -> int:
         _run.check()
         return _main(argv)
     except (Interrupted, KeyboardInterrupt) as exc:
-        signum = exc.signum if isinstance(exc, Interrupted) else signal.SIGINT
-        print(f"tlight: interrupted after {_run.frames} frame{'s' if _run.frames != 1 else ''}"
-              f"; {'wrote ' + _run.written if _run.written else 'nothing written'}",
-              file=sys.stderr)
-        return 128 + int(signum)
+        return _interrupted(exc.signum if isinstance(exc, Interrupted) else signal.SIGINT)
+    except Exception:
+        # A library turned the handler's Interrupted into an error of its own: an extension
+        # module whose initialisation it interrupted raises ImportError ("initialization
+        # failed", OpenEXR's during start-up imports). The signal is what ended the run.
+        if _run.signum is None:
+            raise
+        return _interrupted(_run.signum)
     finally:
         for signum, handler in previous.items():
             signal.signal(signum, handler)
+
+
+def _interrupted(signum: int) -> int:
+    """The one line a signal ends the run with, and its exit status (128 + signum)."""
+    print(f"tlight: interrupted after {_run.frames} frame{'s' if _run.frames != 1 else ''}"
+          f"; {'wrote ' + _run.written if _run.written else 'nothing written'}",
+          file=sys.stderr)
+    return 128 + int(signum)
 
 
 def _in_main_thread() -> bool:

@@ -351,6 +351,42 @@ def test_exr_tools_read_the_layout(ctx, tmp_path) -> None:
         assert pixels.shape == (8, 8, 3) and pixels.max() > 0  # the picture, not zeros
 
 
+def test_a_signal_a_library_turns_into_its_error_still_ends_the_run(tmp_path, capsys,
+                                                                   monkeypatch) -> None:
+    """A SIGINT during an extension module's initialisation (OpenEXR's, in the start-up
+    imports) comes out of the import as ImportError("initialization failed") raised from
+    the handler's Interrupted: still one line and 130, not a traceback (a CI run caught it
+    in test_signals_end_the_run_with_one_line at 0.15 s)."""
+    import app.cli
+    import app.scene
+
+    def load_interrupted_in_an_import(path):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.1)  # the handler runs and raises here
+        except BaseException as exc:  # as an extension module's init reports it
+            raise ImportError("initialization failed") from exc
+
+    monkeypatch.setattr(app.scene, "load_scene", load_interrupted_in_an_import)
+    out = tmp_path / "x.exr"
+    assert app.cli.main(["render", CORNELL, "-o", str(out), "--size", "8x8", "--quiet"]) == 130
+    assert capsys.readouterr().err.strip() == (
+        "tlight: interrupted after 0 frames; nothing written")
+    assert not out.exists()
+
+
+def test_an_error_without_a_signal_is_not_taken_for_one(tmp_path, monkeypatch) -> None:
+    import app.cli
+    import app.scene
+
+    def broken(path):
+        raise ImportError("a missing module")
+
+    monkeypatch.setattr(app.scene, "load_scene", broken)
+    with pytest.raises(ImportError, match="a missing module"):
+        app.cli.main(["render", CORNELL, "-o", str(tmp_path / "x.exr"), "--quiet"])
+
+
 def test_a_signal_a_library_swallows_still_ends_the_run(ctx, tmp_path, capsys,
                                                         monkeypatch) -> None:
     """trimesh catches BaseException while it imports its optional parts, so a Ctrl-C
