@@ -351,30 +351,6 @@ def test_exr_tools_read_the_layout(ctx, tmp_path) -> None:
         assert pixels.shape == (8, 8, 3) and pixels.max() > 0  # the picture, not zeros
 
 
-def test_a_signal_a_library_turns_into_its_error_still_ends_the_run(tmp_path, capsys,
-                                                                   monkeypatch) -> None:
-    """A SIGINT during an extension module's initialisation (OpenEXR's, in the start-up
-    imports) comes out of the import as ImportError("initialization failed") raised from
-    the handler's Interrupted: still one line and 130, not a traceback (a CI run caught it
-    in test_signals_end_the_run_with_one_line at 0.15 s)."""
-    import app.cli
-    import app.scene
-
-    def load_interrupted_in_an_import(path):
-        try:
-            os.kill(os.getpid(), signal.SIGINT)
-            time.sleep(0.1)  # the handler runs and raises here
-        except BaseException as exc:  # as an extension module's init reports it
-            raise ImportError("initialization failed") from exc
-
-    monkeypatch.setattr(app.scene, "load_scene", load_interrupted_in_an_import)
-    out = tmp_path / "x.exr"
-    assert app.cli.main(["render", CORNELL, "-o", str(out), "--size", "8x8", "--quiet"]) == 130
-    assert capsys.readouterr().err.strip() == (
-        "tlight: interrupted after 0 frames; nothing written")
-    assert not out.exists()
-
-
 def test_an_error_without_a_signal_is_not_taken_for_one(tmp_path, monkeypatch) -> None:
     import app.cli
     import app.scene
@@ -387,24 +363,30 @@ def test_an_error_without_a_signal_is_not_taken_for_one(tmp_path, monkeypatch) -
         app.cli.main(["render", CORNELL, "-o", str(tmp_path / "x.exr"), "--quiet"])
 
 
-def test_a_signal_a_library_swallows_still_ends_the_run(ctx, tmp_path, capsys,
-                                                        monkeypatch) -> None:
-    """trimesh catches BaseException while it imports its optional parts, so a Ctrl-C
-    during `import trimesh` used to be lost and the render completed."""
+@pytest.mark.parametrize("library", ["swallows", "raises its own error"])
+def test_a_signal_a_library_catches_still_ends_the_run(ctx, tmp_path, capsys, monkeypatch,
+                                                      library) -> None:
+    """A SIGINT whose Interrupted a library catches still ends the run with one line and 130:
+    trimesh catches BaseException while it imports its optional parts (a Ctrl-C during
+    `import trimesh` used to be lost and the render completed), and an extension module
+    whose initialisation it interrupts raises ImportError("initialization failed") from it
+    (OpenEXR's in the start-up imports: a traceback once in CI's
+    test_signals_end_the_run_with_one_line at 0.15 s)."""
     import app.cli
     import app.scene
 
     load = app.scene.load_scene
 
-    def load_swallowing_a_sigint(path):
+    def load_catching_a_sigint(path):
         try:
             os.kill(os.getpid(), signal.SIGINT)
             time.sleep(0.1)  # the handler runs and raises here
-        except BaseException:  # as trimesh does
-            pass
+        except BaseException as exc:
+            if library != "swallows":
+                raise ImportError("initialization failed") from exc
         return load(path)
 
-    monkeypatch.setattr(app.scene, "load_scene", load_swallowing_a_sigint)
+    monkeypatch.setattr(app.scene, "load_scene", load_catching_a_sigint)
     out = tmp_path / "x.exr"
     assert app.cli.main(["render", CORNELL, "-o", str(out), "--size", "8x8", "--quiet"]) == 130
     assert capsys.readouterr().err.strip() == (
