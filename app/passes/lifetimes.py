@@ -59,7 +59,10 @@ def lifetimes(passes: Sequence[Pass], keep: Iterable[str] = ()) -> dict[str, Lif
 def in_place(passes: Sequence[Pass], keep: Iterable[str] = ()) -> dict[str, str]:
     """Output -> the input whose texture it takes: a pass's `in_place` pairs whose input
     this pass is the last to use (not kept, not read next frame) and has its format."""
-    spans = lifetimes(passes, keep)
+    return _in_place(passes, lifetimes(passes, keep))
+
+
+def _in_place(passes: Sequence[Pass], spans: dict[str, Lifetime]) -> dict[str, str]:
     return {output: source for index, p in enumerate(passes)
             for output, source in p.in_place.items()
             if spans[source].last == index and not spans[source].carried
@@ -73,7 +76,7 @@ def aliases(passes: Sequence[Pass], keep: Iterable[str] = ()) -> dict[str, str]:
     in order of first use, each texture takes the first texture of its format and scale
     whose every user is dead by then."""
     spans = lifetimes(passes, keep)
-    taken = in_place(passes, keep)
+    taken = _in_place(passes, spans)
     users: dict[str, list[Lifetime]] = {}  # a texture's first name -> every user's lifetime
     result: dict[str, str] = {}
     # An in-place output comes right after its input (whose first use is the earlier).
