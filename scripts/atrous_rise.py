@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 
 from app.bench.configs import DEFAULTS, Config
+from app.bench.report import step_rise
 from app.bench.run import run_config
 from app.gl.context import create_context
 from app.metrics import rel_mse
@@ -54,7 +55,8 @@ def main() -> None:
                                    Config(label, "", values), [], 2, time)
                     lighting.append(rel_mse(r.irradiance[covered], ref["irradiance"][covered]))
                     final = rel_mse(r.beauty[covered], ref["beauty"][covered])
-                rise = max(lighting[n] / min(lighting[:n]) for n in steps[1:])
+                rise = step_rise([{"atrous_iterations": n, "lighting": x}
+                                  for n, x in zip(steps, lighting, strict=True)], "lighting")
                 print(f"| {name} | {encoding} | {label} | "
                       f"{' '.join(f'{x:.4f}' for x in lighting)} | {rise:.3f} | {final:.4f} |",
                       flush=True)

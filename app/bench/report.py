@@ -115,7 +115,7 @@ def _verdict(value: float | None, limit: float, strict: bool = False) -> str:
     return f"{value:.2f} {'met' if met else '**not met**'}"
 
 
-def _step_rise(rows: list[dict], key: str) -> float | None:
+def step_rise(rows: list[dict], key: str) -> float | None:
     """The most that `key` of a step count exceeds the smallest of any fewer steps (None
     for fewer than two step counts, or where a row lacks the key: an older results.csv)."""
     steps = sorted((int(r["atrous_iterations"]), r.get(key)) for r in rows)
@@ -155,8 +155,8 @@ def denoiser_criteria(results: dict[str, list[dict]]) -> list[str]:
                 f"| {scene} | {encoding} | "
                 + _verdict(default["lighting_rel_mse"] / noisy["lighting_rel_mse"]
                        if noisy else None, 0.5) + " | "
-                + _verdict(_step_rise(steps, "lighting_rel_mse"), 1.05) + " | "
-                + _value(_step_rise(steps, "lighting_rel_mse_trimmed")) + " | "
+                + _verdict(step_rise(steps, "lighting_rel_mse"), 1.05) + " | "
+                + _value(step_rise(steps, "lighting_rel_mse_trimmed")) + " | "
                 + _verdict(default["final_rel_mse"] / oidn["final_rel_mse"]
                        if oidn and headline_encoding else None, 1.0) + " | "
                 + _verdict(long["final_rel_mse"] / default["final_rel_mse"]
