@@ -1,5 +1,5 @@
 """numpy mirrors of the packed formats: include/octahedral.glsl's unit-vector encoding and
-include/edges.glsl's edge texel (fp32 depth, one word of octahedral normal and mesh class).
+include/edges.glsl's edge texel (the depth in two halves, octahedral normal and mesh class in two).
 Computed in float32 in the shaders' order of operations, so the bits match theirs."""
 
 from __future__ import annotations
@@ -7,7 +7,9 @@ from __future__ import annotations
 import numpy as np
 
 EDGE_NORMAL_LEVELS = np.float32(4095.0)  # 12 bits a coordinate
-EDGE_MESH_CLASSES = 253
+EDGE_MESH_CLASSES = 224
+EDGE_MAX_DEPTH = np.float32(65504.0)  # fp16's largest
+EDGE_HALF_POSITIVE = 30720  # the normal positive halves, 0x0400..0x7BFF
 
 
 def _sign_not_zero(v: np.ndarray) -> np.ndarray:
@@ -33,31 +35,49 @@ def octahedral_decode(e: np.ndarray) -> np.ndarray:
 
 
 def edge_mesh(mesh: np.ndarray) -> np.ndarray:
-    """The class of a mesh id + 1 (position.w; 0: no surface): 1 + (id mod 253), or 0."""
+    """The class of a mesh id + 1 (position.w; 0: no surface): 1 + (id mod 224), or 0."""
     ids = np.asarray(mesh).astype(np.int64)
     return np.where(ids > 0, 1 + (ids - 1) % EDGE_MESH_CLASSES, 0)
 
 
+def _integer_halves(k: np.ndarray) -> np.ndarray:
+    """integer_half: integers k < 61440 as normal, finite halves (float32 values)."""
+    k = np.asarray(k, np.uint32)
+    bits = np.where(k < EDGE_HALF_POSITIVE, 0x0400 + k, 0x8400 + (k - EDGE_HALF_POSITIVE))
+    return bits.astype(np.uint16).view(np.float16).astype(np.float32)
+
+
+def _half_integers(halves: np.ndarray) -> np.ndarray:
+    """half_integer of halves stored as float32 values: the integers back (0 for 0)."""
+    bits = np.asarray(halves, np.float32).astype(np.float16).view(np.uint16).astype(np.int64)
+    return np.maximum((bits & 0x7FFF) - 0x0400, 0) + (bits >> 15) * EDGE_HALF_POSITIVE
+
+
 def pack_edges(depth: np.ndarray, normal: np.ndarray, mesh: np.ndarray) -> np.ndarray:
-    """pack_edge per pixel: (..., 2) float32 from the linear depth (...), the geometric
-    normal (..., 3) and position.w (...)."""
+    """pack_edge per pixel: (..., 4) float32 texels (each channel an fp16 value, as stored)
+    from the linear depth (...), the geometric normal (..., 3) and position.w (...)."""
+    d = np.clip(np.asarray(depth, np.float32), 0.0, EDGE_MAX_DEPTH)
+    high = d.astype(np.float16).astype(np.float32)  # nearest, ties to even: nearest_half
+    low = (d - high).astype(np.float16).astype(np.float32)
     e = octahedral_encode(normal) * np.float32(0.5) + np.float32(0.5)
     q = np.floor(e * EDGE_NORMAL_LEVELS + np.float32(0.5)).astype(np.uint32)
-    bits = q[..., 0] | q[..., 1] << np.uint32(12)
-    word = ((bits & np.uint32(0x7FFFFF)) | (edge_mesh(mesh).astype(np.uint32) + 1) << 23
-            | (bits >> np.uint32(23)) << np.uint32(31))
-    return np.stack([np.asarray(depth, np.float32), word.astype(np.uint32).view(np.float32)], -1)
+    c = edge_mesh(mesh).astype(np.uint32)
+    return np.stack([high, low, _integer_halves(q[..., 0] + 4096 * (c % 15)),
+                     _integer_halves(q[..., 1] + 4096 * (c // 15))], -1)
+
+
+def edge_depths(edges: np.ndarray) -> np.ndarray:
+    """edge_depth: the linear depth (...) of edge texels (..., 4)."""
+    edges = np.asarray(edges, np.float32)
+    return edges[..., 0] + edges[..., 1]
 
 
 def unpack_edges(edges: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """unpack_edge per pixel: (depth, normal (..., 3), mesh class) from (..., 2) float32."""
-    edges = np.ascontiguousarray(edges, np.float32)
-    word = edges[..., 1].view(np.uint32)
-    bits = (word & np.uint32(0x7FFFFF)) | (word >> np.uint32(31)) << np.uint32(23)
-    q = np.stack([bits & np.uint32(0xFFF), bits >> np.uint32(12)], -1).astype(np.float32)
+    """unpack_edge per pixel: (depth, normal (..., 3), mesh class) from (..., 4) texels."""
+    z, w = _half_integers(edges[..., 2]), _half_integers(edges[..., 3])
+    q = np.stack([z & 0xFFF, w & 0xFFF], -1).astype(np.float32)
     normal = octahedral_decode(q / EDGE_NORMAL_LEVELS * np.float32(2.0) - np.float32(1.0))
-    field = ((word >> np.uint32(23)) & np.uint32(0xFF)).astype(np.int64)
-    return edges[..., 0], normal, np.maximum(field, 1) - 1  # a cleared texel: class 0
+    return edge_depths(edges), normal, (z >> 12) + 15 * (w >> 12)
 
 
 NORMAL_HALF_LEVELS = np.float32(32767.0)  # the G-buffer's rg16 normal targets: level 32767

@@ -298,7 +298,7 @@ class Renderer:
             "normal": (read("normal_shading") * surface, ("X", "Y", "Z")),
             "normal_geometric": (read("normal_geometric") * surface, ("X", "Y", "Z")),
             "position": (position[..., :3], ("X", "Y", "Z")),
-            "depth": (read("edges")[..., :1], ("Z",)),  # include/edges.glsl: x is the depth
+            "depth": (packing.edge_depths(read("edges"))[..., None], ("Z",)),
             # GL keeps y up; the layer is in the EXR's row order (y down), so that this
             # frame's pixel (x, y) saw last frame at (x + 0.5 + X, y + 0.5 + Y)
             "motion": (read("motion") * np.array([1.0, -1.0], np.float32), None),

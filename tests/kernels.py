@@ -97,7 +97,7 @@ def run_items(ctx: moderngl.Context, programs: ProgramCache, shader: str, items:
 @dataclass
 class Packing:
     encoded: np.ndarray  # octahedral_encode: (n, 2)
-    texels: np.ndarray  # pack_edge: (n, 2) float32 (depth i + 0.5, the word's bits)
+    texels: np.ndarray  # pack_edge: (n, 4) float32 (the depth's two halves, the word's two)
     normals: np.ndarray  # unpack_edge's normal: (n, 3)
     mesh: np.ndarray  # unpack_edge's mesh class: (n,)
     normal_texels: np.ndarray  # normal_texel, the G-buffer's: (n, 2)
@@ -106,14 +106,14 @@ class Packing:
 
 
 def run_packing(ctx: moderngl.Context, programs: ProgramCache, normals: np.ndarray,
-                mesh: np.ndarray, values: np.ndarray) -> Packing:
-    """shaders/tests/packing.comp on n normals (n, 3), position.w values (n,) and values
-    to round (n, 3)."""
+                mesh: np.ndarray, values: np.ndarray, depth: np.ndarray) -> Packing:
+    """shaders/tests/packing.comp on n normals (n, 3), position.w values (n,), values
+    to round (n, 3) and depths (n,)."""
     n = len(normals)
     items = np.zeros((n, 2, 4), np.float32)
-    items[:, 0, :3], items[:, 0, 3], items[:, 1, :3] = normals, mesh, values
-    out = run_items(ctx, programs, "tests/packing.comp", items, 5)
-    return Packing(out[:, 0, :2].copy(), out[:, 0, 2:].copy(), out[:, 1, :3].copy(),
+    items[:, 0, :3], items[:, 0, 3], items[:, 1, :3], items[:, 1, 3] = normals, mesh, values, depth
+    out = run_items(ctx, programs, "tests/packing.comp", items, 6)
+    return Packing(out[:, 0, :2].copy(), out[:, 5].copy(), out[:, 1, :3].copy(),
                    out[:, 1, 3].astype(np.int64), out[:, 2, :2].copy(), out[:, 3, :3].copy(),
                    out[:, 4, :3].copy())
 

@@ -44,29 +44,51 @@ def test_edge_normal_error_is_at_most_0_06_degrees() -> None:
     assert 0.015 < error.mean() < 0.025
 
 
-def test_edge_word_is_a_normal_finite_float_and_keeps_the_mesh_class() -> None:
+def _depths(n: int, seed: int) -> np.ndarray:
+    """Linear depths from fp16's subnormals to past its range, log-uniform, and its limits."""
+    rng = np.random.default_rng(seed)
+    special = np.array([0.0, 6e-8, 6.1e-5, 0.5, 1.0, 2047.5, 2048.0, 65504.0, 1e6])
+    return np.concatenate([special, np.exp(rng.uniform(np.log(1e-4), np.log(6e4), n))])
+
+
+def test_edge_depth_is_within_2_to_the_minus_21() -> None:
+    """Two halves: the nearest fp16 value and the nearest of the rest (fp32 is 2^-24);
+    clamped to fp16's 65504. Below 0.125 the rest is a subnormal half: 2^-25 at most."""
+    depth = _depths(100_000, 10).astype(np.float32)
+    up = np.tile([0.0, 0.0, 1.0], (len(depth), 1))
+    decoded = packing.unpack_edges(packing.pack_edges(depth, up, np.ones(len(depth))))[0]
+    expected = np.minimum(depth.astype(np.float64), 65504.0)
+    normal = expected >= 0.125
+    error = np.abs(decoded - expected)
+    assert (error[normal] <= expected[normal] * 2.0 ** -21).all()
+    assert (error[~normal] <= 2.0 ** -25 * (1 + 1e-6)).all()
+
+
+def test_edge_halves_are_normal_finite_floats_and_keep_the_mesh_class() -> None:
     normals = _normals(1000, 3)
-    mesh = np.resize(np.array([0.0, 1.0, 2.0, 253.0, 254.0, 255.0, 506.0, 70000.0]),
+    mesh = np.resize(np.array([0.0, 1.0, 2.0, 15.0, 16.0, 224.0, 225.0, 226.0, 449.0, 70000.0]),
                      len(normals))
     texels = packing.pack_edges(np.full(len(normals), 2.5), normals, mesh)
-    exponent = (texels[:, 1].view(np.uint32) >> 23) & 0xFF
-    assert exponent.min() >= 1 and exponent.max() <= 254
+    exponent = (texels[:, 2:].astype(np.float16).view(np.uint16) >> 10) & 0x1F
+    assert exponent.min() >= 1 and exponent.max() <= 30  # no subnormal, infinity or NaN
     assert np.isfinite(texels).all()
     depth, _, classes = packing.unpack_edges(texels)
     np.testing.assert_array_equal(depth, 2.5)
-    expected = np.where(mesh > 0, 1 + (mesh.astype(np.int64) - 1) % 253, 0)
+    expected = np.where(mesh > 0, 1 + (mesh.astype(np.int64) - 1) % 224, 0)
     np.testing.assert_array_equal(classes, expected)
-    assert set(classes[mesh == 254.0]) == {1}  # 253 apart: one class
-    # a texel the G-buffer cleared (no surface) reads as class 0, as the shader's unpack_edge
-    assert packing.unpack_edges(np.zeros((1, 2), np.float32))[2][0] == 0
+    assert set(classes[mesh == 225.0]) == {1}  # 224 apart: one class
+    # a texel the G-buffer cleared (no surface) reads as depth 0, class 0, as unpack_edge
+    cleared = packing.unpack_edges(np.zeros((1, 4), np.float32))
+    assert cleared[0][0] == 0 and cleared[2][0] == 0
 
 
 def test_shader_packs_edges_as_numpy_does(ctx, programs) -> None:
     normals = _normals(4000, 4).astype(np.float32)
-    mesh = np.resize(np.array([0.0, 1.0, 7.0, 253.0, 254.0, 1000.0]), len(normals))
-    gpu = run_packing(ctx, programs, normals, mesh, np.zeros_like(normals))
+    mesh = np.resize(np.array([0.0, 1.0, 7.0, 224.0, 225.0, 1000.0]), len(normals))
+    depth = _depths(len(normals), 12)[:len(normals)].astype(np.float32)
+    gpu = run_packing(ctx, programs, normals, mesh, np.zeros_like(normals), depth)
     np.testing.assert_allclose(gpu.encoded, packing.octahedral_encode(normals), atol=1e-6)
-    texels = packing.pack_edges(np.arange(len(normals)) + 0.5, normals, mesh)
+    texels = packing.pack_edges(depth, normals, mesh)
     np.testing.assert_array_equal(gpu.texels.view(np.uint32), texels.view(np.uint32))
     _, decoded, classes = packing.unpack_edges(texels)
     np.testing.assert_allclose(gpu.normals, decoded, atol=1e-6)
@@ -124,7 +146,8 @@ def test_nearest_float_is_within_half_a_step(bits, min_step) -> None:
 def test_shader_rounds_floats_as_numpy_does(ctx, programs) -> None:
     normals = _normals(5000, 8)[:5000]
     values = _values(len(normals), 9)
-    gpu = run_packing(ctx, programs, normals, np.ones(len(normals)), values)
+    gpu = run_packing(ctx, programs, normals, np.ones(len(normals)), values,
+                      np.ones(len(normals)))
     np.testing.assert_array_equal(gpu.half, packing.nearest_float(values, (10, 10, 10),
                                                                   (-24, -24, -24)))
     np.testing.assert_array_equal(gpu.r11g11b10, packing.nearest_float(values, (6, 6, 5),

@@ -16,6 +16,7 @@ from app.passes.base import (
     groups,
     set_uniforms,
 )
+from app.passes.gbuffer import EDGES_FORMAT
 from app.passes.signal import signal_defines, signal_inputs, signal_outputs, signal_uniforms
 from app.passes.temporal import SCALAR_FORMAT
 from app.settings import RenderSettings
@@ -48,7 +49,7 @@ class AtrousStep(Pass):
         self.variance_source, self.variance_target = variance_source, variance_target
         # The taps' depth, normal and mesh in one texel (the G-buffer's `edges`); the
         # depth derivative and the history length (luma_stop_own's) only at the centre.
-        gbuffer = {"depth_derivative": "r16f", "edges": "rg32f"}
+        gbuffer = {"depth_derivative": "r16f", "edges": EDGES_FORMAT}
         self.inputs = {**signal_inputs(source, enc, prec), variance_source: SCALAR_FORMAT[prec],
                        "history_length": SCALAR_FORMAT[prec], **gbuffer}
         self.samplers = {**signal_uniforms("in", source, enc), "in_variance": variance_source,

@@ -15,6 +15,8 @@ from app.shared import enum_define
 # The targets that hold a unit vector as include/octahedral.glsl's normal_texel: the host
 # reads them decoded (Renderer.read, app/packing.py).
 OCTAHEDRAL_NORMALS = ("normal_geometric", "normal_shading")
+# include/edges.glsl's texel, read by the temporal, variance, a-trous and gradient passes.
+EDGES_FORMAT = "rgba16f"
 
 
 class GBufferPass(Pass):
@@ -36,12 +38,13 @@ class GBufferPass(Pass):
                              "resolve: 6 and 5 mantissa bits, rounded to the nearest by the "
                              "shader (llvmpipe truncated: 0.5-1.1% dark on average), within "
                              "0.8% (red, green) and 1.6% (blue)"),
-        "edges": Resource("rg32f", "what the edge stops and the reprojection read of a tap, "
-                          "in one fetch (include/edges.glsl): the fp32 view depth (the "
-                          "depth stop divides far depth differences by a small derivative; "
-                          "the EXR's depth layer) and one word of the geometric normal "
-                          "(octahedral, 12 bits a coordinate: within 0.06 degrees) and a "
-                          "mesh class (id mod 253)"),
+        "edges": Resource(EDGES_FORMAT, "what the edge stops and the reprojection read of a "
+                          "tap, in one fetch (include/edges.glsl): the view depth as two "
+                          "halves (within 2^-21 of it: the depth stop divides far depth "
+                          "differences by a small derivative; the EXR's depth layer), the "
+                          "geometric normal (octahedral, 12 bits a coordinate: within 0.06 "
+                          "degrees) and a mesh class (id mod 224) as two; half floats, not "
+                          "rg32f, so that an rgba16f signal can take last frame's"),
         "depth_derivative": Resource("r16f", "the view depth's screen derivative, the depth "
                                      "stop's scale (temporal, variance, a-trous centres): "
                                      "a relative 2^-11, rounded by the shader, is far finer "

@@ -32,6 +32,7 @@ from app.passes.base import (
     scaled_size,
     set_uniforms,
 )
+from app.passes.gbuffer import EDGES_FORMAT
 from app.passes.signal import SCALAR_FORMAT
 from app.shared import GRADIENT_ATROUS_STEPS, GRADIENT_STRATUM
 
@@ -59,7 +60,7 @@ class GradientPass(Pass):
         self.atrous = programs.compute("gradient/gradient_atrous.comp", {})
         self.shader = self.samples
         self.inputs = {GRADIENT_LUMA: LUMA_FORMAT[precision], "motion": "rg16f",
-                       "position": "rgba32f", "previous_edges": "rg32f"}
+                       "position": "rgba32f", "previous_edges": EDGES_FORMAT}
         self.history = {f"{GRADIENT_LUMA}_history": Resource(
             LUMA_FORMAT[precision], f"last frame's gradient_luma ({LUMA_REASON})")}
         # |delta luma| and max luma are at most the lumas' 60000 (fp16's range) and need

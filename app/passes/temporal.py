@@ -15,6 +15,7 @@ from app.passes.base import (
     groups,
     set_uniforms,
 )
+from app.passes.gbuffer import EDGES_FORMAT
 from app.passes.gradient import ALPHA, ALPHA_FORMAT
 from app.passes.signal import (
     SCALAR_FORMAT,
@@ -29,7 +30,7 @@ from app.shared import SSBO_BINDINGS
 
 # The G-buffer targets this frame's pixel is read from; last frame's depth, normal and mesh
 # are the G-buffer's edges then, swapped into this pass's history (previous_edges).
-_GBUFFER = {"edges": "rg32f", "depth_derivative": "r16f", "normal_geometric": "rg16",
+_GBUFFER = {"edges": EDGES_FORMAT, "depth_derivative": "r16f", "normal_geometric": "rg16",
             "position": "rgba32f"}
 
 
@@ -67,7 +68,7 @@ class TemporalPass(Pass):
             **signal_outputs("T_history", enc, prec, "last frame's filtered signal"),
             "moments_history": Resource(MOMENTS_FORMAT[prec], "as moments"),
             "history_length_history": Resource(SCALAR_FORMAT[prec], "as history_length"),
-            "previous_edges": Resource("rg32f", "last frame's G-buffer edges, for "
+            "previous_edges": Resource(EDGES_FORMAT, "last frame's G-buffer edges, for "
                                        "reprojection"),
         }
         self.samplers = {**signal_uniforms("current", source, enc),

@@ -7,6 +7,7 @@ import moderngl
 
 from app.gl.shaders import ProgramCache
 from app.passes.base import FrameState, Pass, Resource, TexturePool, groups, set_uniforms
+from app.passes.gbuffer import EDGES_FORMAT
 from app.passes.signal import signal_defines, signal_inputs
 from app.passes.temporal import MOMENTS_FORMAT, SCALAR_FORMAT
 from app.settings import RenderSettings
@@ -44,7 +45,7 @@ class VariancePass(Pass):
             **enum_define("VARIANCE_SOURCE", settings.variance),
             **enum_define("VARIANCE_SCALE", settings.variance_scale)})
         # The spatial estimate's taps read the G-buffer's packed edges.
-        gbuffer = {"depth_derivative": "r16f", "edges": "rg32f", "position": "rgba32f"}
+        gbuffer = {"depth_derivative": "r16f", "edges": EDGES_FORMAT, "position": "rgba32f"}
         self.declare_reads(
             {"temporal_v_I": f"{source}.v_I", "moments_in": "moments",
              "history_length_in": "history_length", "gb_motion": "motion",

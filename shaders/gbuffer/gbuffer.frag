@@ -49,7 +49,7 @@ layout(location = 1) out vec2 out_normal_geometric;  // octahedral (normal_texel
 layout(location = 2) out vec2 out_normal_shading;
 layout(location = 3) out vec4 out_albedo;
 layout(location = 4) out vec3 out_emission;       // r11f_g11f_b10f
-layout(location = 5) out vec2 out_edges;          // include/edges.glsl: view depth, normal, mesh
+layout(location = 5) out vec4 out_edges;          // include/edges.glsl: view depth, normal, mesh
 layout(location = 6) out float out_depth_derivative;  // of the view depth, in screen space
 layout(location = 7) out vec2 out_motion;          // pixels from here to the previous frame
 

@@ -39,7 +39,7 @@ uniform sampler2D history_v_I;
 uniform sampler2D history_CoCg;
 uniform sampler2D history_moments;
 uniform sampler2D history_length_in;
-uniform sampler2D gb_edges;  // this frame's depth (.x; include/edges.glsl)
+uniform sampler2D gb_edges;  // this frame's depth (edge_depth; include/edges.glsl)
 uniform sampler2D gb_depth_derivative;
 uniform sampler2D gb_normal_geometric;
 uniform sampler2D gb_position;
@@ -143,7 +143,7 @@ void temporal(ivec2 pixel, ivec2 size) {
                 neighbours += 1.0;
             }
 #endif
-    vec2 depth = vec2(texelFetch(gb_edges, pixel, 0).x,
+    vec2 depth = vec2(edge_depth(texelFetch(gb_edges, pixel, 0)),
                       texelFetch(gb_depth_derivative, pixel, 0).x);
     T history = init_T();
     vec2 moments = vec2(0.0);

@@ -159,12 +159,12 @@ def test_only_textures_of_one_format_and_size_share() -> None:
 
 
 def test_t_fp16_frame_within_issue_15s_memory_target(ctx) -> None:
-    """The bench's memory table (docs/memory.md): a t/fp16 frame at most 120 bytes per pixel
-    (108.2 with the temporal blend in place) with either temporal filter (A-SVGF's gradients
-    on the stratum grid: docs/memory.md), the signal and the denoiser's own textures 54
-    with SVGF and 56.2 with A-SVGF (issue 15 asks 53: docs/memory.md, stop 23)."""
+    """Issue 15's memory targets in the bench's table (docs/memory.md): with either temporal
+    filter (A-SVGF's gradients on the stratum grid), a t/fp16 frame at most 120 bytes per
+    pixel and the signal and the denoiser's own textures at most 53 (96 and 46 with SVGF,
+    100.2 and 48.2 with A-SVGF: the a-trous ping-pong's second signal in previous_edges'
+    memory, docs/memory.md "Edges in half floats")."""
     memory = memory_per_pixel(ctx, load_scene(shipped_scene("cornell")))
     for key in ("t/fp16/svgf", "t/fp16/asvgf"):
         assert memory[key]["all_bytes"] <= 120, (key, memory[key])
-    assert memory["t/fp16/svgf"]["denoiser_bytes"] <= 54, memory
-    assert memory["t/fp16/asvgf"]["denoiser_bytes"] <= 56.3, memory
+        assert memory[key]["denoiser_bytes"] <= 53, (key, memory[key])
