@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from app import tmath
+from app import packing, tmath
 from app.gl.context import create_context
 from app.metrics import rel_mse
 from app.renderer import Renderer
@@ -198,7 +198,7 @@ def atrous_step(sig: tmath.T, variance: np.ndarray, g: dict, step: int, s,
     that comes from taps in lit_taps."""
     ng = g["normal_geometric"][..., :3]
     mesh = g["position"][..., 3]
-    depth, ddepth = g["edges"][..., 0], g["depth_derivative"][..., 0]
+    depth, ddepth = packing.edge_depths(g["edges"]), g["depth_derivative"][..., 0]
     lp = signal_luma(sig, ng, s)
     phi_l = s.sigma_l * np.sqrt(np.maximum(blur3(variance), 0.0) + 1e-10)
     phi_z = np.maximum(ddepth, 1e-8) * s.sigma_z * step

@@ -253,7 +253,7 @@ def stored_derivative(gbuffer: dict[str, np.ndarray]) -> np.ndarray:
 
 
 def pack_edges(gbuffer: dict[str, np.ndarray]) -> np.ndarray:
-    """include/edges.glsl's pack_edge per pixel, (H, W, 2) float32 (app/packing.py); a
+    """include/edges.glsl's pack_edge per pixel, (H, W, 4) float32 (app/packing.py); a
     G-buffer read back from a render has its own (packed from the unrounded normal)."""
     if "edges" in gbuffer:
         return np.asarray(gbuffer["edges"], np.float32)

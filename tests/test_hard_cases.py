@@ -777,7 +777,7 @@ def test_any_size_renders_with_correct_edges(ctx, monkeypatch,
     border[[0, -1], :] = True
     border[:, [0, -1]] = True
     # (the numpy G-buffer: the packed edges as rendered, their depth beside the derivative)
-    gbuffer = {"linear_depth": np.concatenate([inputs["edges"][..., :1],
+    gbuffer = {"linear_depth": np.concatenate([packing.edge_depths(inputs["edges"])[..., None],
                                                inputs["depth_derivative"]], -1),
                **{k: inputs[k] for k in ("edges", "normal_geometric", "position")}}
     expected, _, _ = reference.atrous_step(
