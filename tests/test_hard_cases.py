@@ -23,7 +23,7 @@ from app.paths import SCENE_DIR
 from app.renderer import Renderer
 from app.scene import load_scene
 from app.settings import default, setting
-from app.shared import MAX_HISTORY, PRECISIONS
+from app.shared import CHROMAS, MAX_HISTORY, PRECISIONS, PROJECTIONS
 from tests.helpers import render_layers, write_scene
 from tests.kernels import run_hard_cases
 
@@ -429,6 +429,34 @@ def _rectify_items(rng: np.random.Generator, n: int) -> np.ndarray:
     items[:, 5, :3] = rng.normal(size=(n, 3))
     items[:, 5, :3] /= np.linalg.norm(items[:, 5, :3], axis=1, keepdims=True)
     return items
+
+
+@pytest.mark.parametrize("projection", PROJECTIONS)
+@pytest.mark.parametrize("chroma", CHROMAS)
+def test_signal_luma_is_the_projections_luma_on_the_geometric_normal(
+        ctx, programs, projection: str, chroma: str) -> None:
+    """signal_luma (include/signal.glsl, the guide of the moments and the edge stops; a
+    closed form for the hemisphere projections with the irradiance chroma) against the
+    numpy luma of the projection on N = Ng, over random T with chroma out of the ratio's
+    bounds (a quarter at 8x) and v.Ng of either sign."""
+    from app.shared import enum_define
+    from tests.kernels import run_t_kernel
+    n = 4096
+    items = _rectify_items(np.random.default_rng(13), n)
+    items[: n // 4, 1, :2] *= 8.0
+    defines = {**enum_define("ENCODING", "t"), **enum_define("PROJECTION", projection),
+               **enum_define("CHROMA", chroma),
+               **enum_define("SH_IRRADIANCE", default("sh_irradiance"))}
+    _, _, out = run_t_kernel(ctx, programs, "tests/rectify_cases.comp", items, rows=1,
+                             outputs=2, fp32=True, stages=(defines,))
+    L = tmath.T(items[:, 0].astype(np.float32).astype(np.float64),
+                items[:, 1, :2].astype(np.float32).astype(np.float64))
+    ng = items[:, 5, :3].astype(np.float32).astype(np.float64)
+    expected = tmath.signal_irradiance(L, ng, ng, "t", projection, chroma,
+                                       sh_irradiance=default("sh_irradiance")) @ tmath.LUMA
+    Y = items[:, 0, 3]
+    error = np.abs(out[:, 0, 0] - expected)
+    assert (error <= 1e-4 * expected + 1e-6 * Y).all(), (error / (expected + Y)).max()
 
 
 @pytest.mark.parametrize("projection", ["hemisphere_ring", "document"])

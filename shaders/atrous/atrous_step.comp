@@ -164,7 +164,7 @@ float own_variance_bound(Tap p, float history_length) {
 // A pixel's filter state: its centre, its stops' scales and its sums.
 struct Filter {
     Tap p;
-    float phi_luma, phi_depth;
+    float inverse_phi_luma, inverse_phi_depth;  // edge_stopping_weight's
     T sum;
     float weight_sum, variance_sum;
 };
@@ -177,8 +177,9 @@ Filter start_filter(ivec2 pixel, ivec2 size) {
     float variance = valid ? min(blurred_variance(pixel, size),
                                  own_variance_bound(f.p, texelFetch(in_history_length, pixel, 0).x))
                            : 0.0;
-    f.phi_luma = u_sigma_l * sqrt(max(variance, 0.0) + 1e-10);
-    f.phi_depth = max(depth_derivative, 1e-8) * u_sigma_z * float(u_step);
+    f.inverse_phi_luma = 1.0 / (u_sigma_l * sqrt(max(variance, 0.0) + 1e-10));
+    f.inverse_phi_depth = u_sigma_z > 0.0
+        ? 1.0 / (max(depth_derivative, 1e-8) * u_sigma_z * float(u_step)) : 0.0;
     f.sum = init_T();
     f.weight_sum = f.variance_sum = 0.0;
     return f;
@@ -188,9 +189,10 @@ Filter start_filter(ivec2 pixel, ivec2 size) {
 void add_tap(inout Filter f, Tap tap, int dx, int dy) {
     float w = KERNEL[abs(dx)] * KERNEL[abs(dy)];
     if (dx != 0 || dy != 0)
-        w *= edge_stopping_weight(f.p.depth, tap.depth, f.phi_depth * length(vec2(dx, dy)),
-                                  f.p.normal, tap.normal, u_sigma_n, f.p.luma, tap.luma,
-                                  f.phi_luma);
+        w *= edge_stopping_weight(f.p.depth, tap.depth,
+                                  f.inverse_phi_depth / length(vec2(dx, dy)), f.p.normal,
+                                  tap.normal, u_sigma_n, f.p.luma, tap.luma,
+                                  f.inverse_phi_luma);
     accumulate_T(f.sum, tap.signal, w);
     f.weight_sum += w;
     f.variance_sum += w * w * tap.variance;

@@ -79,11 +79,14 @@ T encode_sample(vec3 value, vec3 dir, vec3 ns, vec3 ng)
 // its Y times its cosine to Ng, whose sum is v.Ng); it is scaled by Y to read so, and kept
 // within the ratios non-negative RGB can have (|Co| <= 4Y, |Cg| <= 2Y), which only a
 // spatial filter mixing different Ng can leave. ALGORITHM.md section 4c.
+const vec2 CHROMA_RATIO_BOUND = vec2(4.0, 2.0);  // |Co| <= 4Y, |Cg| <= 2Y
+
 T with_document_chroma(T s, vec3 ng)
 {
 #if CHROMA == CHROMA_IRRADIANCE
     float v_n = dot(s.v_I.xyz, ng);
-    vec2 ratio = v_n > 0.0 ? clamp(s.CoCg / v_n, vec2(-4.0, -2.0), vec2(4.0, 2.0)) : vec2(0.0);
+    vec2 ratio = v_n > 0.0 ? clamp(s.CoCg / v_n, -CHROMA_RATIO_BOUND, CHROMA_RATIO_BOUND)
+                           : vec2(0.0);
     s.CoCg = ratio * s.v_I.w;
 #endif
     return s;
@@ -108,6 +111,20 @@ vec3 signal_irradiance(T s, vec3 ns, vec3 ng)
 // re-project it at resolve; rgb has that detail baked in already.
 float signal_luma(T s, vec3 ng)
 {
+#if ENCODING == ENCODING_T && CHROMA == CHROMA_IRRADIANCE \
+    && PROJECTION == PROJECTION_HEMISPHERE_RING
+    // The same value in closed form: on N = Ng the ring projection gives max(v.Ng, 0)
+    // times the chroma in both its models (include/t_projection.glsl, ALGORITHM.md section
+    // 4b; the plain hemisphere projection gives more where its u falls under the surface),
+    // and the irradiance chroma's
+    // ratio CoCg / v.Ng (section 4c) times v.Ng is CoCg, clamped to the ratio's bounds
+    // scaled by v.Ng. No square root, length or division: the a-trous steps project every
+    // tap they read (10% of a step on llvmpipe, docs/bench/atrous_kernel.md "Stop 24").
+    float v_n = max(dot(s.v_I.xyz, ng), 0.0);
+    vec2 bound = CHROMA_RATIO_BOUND * v_n;
+    return luma(max(T_rgb(T(vec4(s.v_I.xyz, v_n), clamp(s.CoCg, -bound, bound))), vec3(0.0)));
+#else
     return luma(signal_irradiance(s, ng, ng));
+#endif
 }
 #endif

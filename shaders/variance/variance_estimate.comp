@@ -70,8 +70,10 @@ float spatial_moment_variance(ivec2 pixel, ivec2 size) {
             vec2 m = fetch_moments(moments_in, q);
             float phi_depth = max(depth_derivative, 1e-8) * u_sigma_z * length(vec2(dx, dy));
             // Luminance is not trusted yet (that is what is being estimated): a wide phi.
-            float w = edge_stopping_weight(p.depth, e.depth, phi_depth, p.normal, e.normal,
-                                           u_sigma_n, centre.x, m.x, 10.0 * (centre.x + 1e-4));
+            float w = edge_stopping_weight(p.depth, e.depth,
+                                           phi_depth > 0.0 ? 1.0 / phi_depth : 0.0, p.normal,
+                                           e.normal, u_sigma_n, centre.x, m.x,
+                                           1.0 / (10.0 * (centre.x + 1e-4)));
             sum += w * m;
             weight_sum += w;
         }
