@@ -174,6 +174,14 @@ def test_peers_quick_measures_every_key_in_one_run(tmp_path, capsys) -> None:
     if report["embree_agreement"] is not None:
         assert min(report["embree_agreement"].values()) >= 0.99, report["embree_agreement"]
     assert "tlight bench --peers --quick" in table
+    # Each ratio is per round (paired), then the median: one round gives the medians' ratio.
+    for pair, ratio in report["ratios"].items():
+        mine, theirs = pair.split("/")
+        if ratio is None:
+            assert report[mine] is None or report[theirs] is None
+            continue
+        assert ratio["per_round"] == [pytest.approx(report[mine] / report[theirs])]
+        assert f"- {mine} / {theirs} = {ratio['median']:.2f} (the median of the rounds'" in table
     # The memory line is the bench's memory table's t/fp16 row.
     memory = report["memory_per_pixel"]
     assert 0 < memory["signal_bytes"] < memory["denoiser_bytes"] < memory["all_bytes"]
@@ -183,6 +191,24 @@ def test_peers_quick_measures_every_key_in_one_run(tmp_path, capsys) -> None:
     assert text.startswith("intro\n<!-- peers:begin -->") and text.endswith("rest\n")
     assert "old" not in text and "| key | median | unit |" in text
     assert all(line in text for line in table.splitlines()[2:] if line)
+
+
+def test_peers_ratios_are_paired_within_each_round() -> None:
+    """A machine whose speed halves between rounds: the paired ratio stays 0.5 where the
+    ratio of the two medians does not; a skipped peer gives no ratio."""
+    from app.bench.peers import paired_ratios
+
+    def round_(svgf: float, oidn: float) -> dict[str, dict[str, float]]:
+        values = {"svgf_ms": svgf, "oidn_ms": oidn, "closest_mrays": 1.0, "shadow_mrays": 1.0}
+        return {k: {"value": v, "load": 0.0} for k, v in values.items()}
+
+    rounds = [round_(50, 100), round_(100, 200), round_(100, 200), round_(50, 100),
+              round_(51, 200)]
+    ratios = paired_ratios(rounds, {"embree_closest_mrays": "x", "embree_shadow_mrays": "x"})
+    assert ratios["svgf_ms/oidn_ms"]["median"] == 0.5
+    assert ratios["svgf_ms/oidn_ms"]["per_round"] == [0.5, 0.5, 0.5, 0.5, 51 / 200]
+    assert ratios["closest_mrays/embree_closest_mrays"] is None
+    assert ratios["shadow_mrays/embree_shadow_mrays"] is None
 
 
 def test_peers_without_the_optional_peers_skips_them_with_the_reason(tmp_path, capsys,

@@ -75,7 +75,7 @@ class PeerPlan:
 
     @classmethod
     def of(cls, quick: bool) -> PeerPlan:
-        return cls(64, 1, 2, 32) if quick else cls(256, 3, 5, 256)
+        return cls(64, 1, 2, 32) if quick else cls(256, 5, 5, 256)
 
 
 def _missing(module: str) -> str | None:
@@ -260,7 +260,7 @@ def run_peers(ctx, out: Path, quick: bool, command: str, readme: Path | None = N
         "closest_hit_fraction": float((hits["closest"] >= 0).mean()),
         "shadow_blocked_fraction": float((hits["shadow"] == 0).mean()),
         "embree_agreement": agreement, "units": KEYS, "skipped": skipped,
-        **results, "per_round": rounds,
+        **results, "ratios": paired_ratios(rounds, skipped), "per_round": rounds,
     }
     out.mkdir(parents=True, exist_ok=True)
     (out / "peers.json").write_text(json.dumps(report, indent=1) + "\n")
@@ -271,10 +271,33 @@ def run_peers(ctx, out: Path, quick: bool, command: str, readme: Path | None = N
     return out / "peers.md"
 
 
+# The ratios issue 15 states its targets in, each tlight's figure over its peer's.
+RATIOS = (("svgf_ms", "oidn_ms"), ("closest_mrays", "embree_closest_mrays"),
+          ("shadow_mrays", "embree_shadow_mrays"))
+
+
+def paired_ratios(rounds: list[dict[str, dict[str, float]]], skipped: dict[str, str]
+                  ) -> dict[str, dict[str, object] | None]:
+    """Per RATIOS pair, the ratio in each round (the two measured back to back, so a
+    change of the machine's speed between rounds cancels: docs/bench/atrous_kernel.md
+    "Stop 24") and their median; None where a peer was skipped."""
+    ratios: dict[str, dict[str, object] | None] = {}
+    for mine, theirs in RATIOS:
+        if mine in skipped or theirs in skipped:
+            ratios[f"{mine}/{theirs}"] = None
+            continue
+        each = [r[mine]["value"] / r[theirs]["value"] for r in rounds]
+        ratios[f"{mine}/{theirs}"] = {"median": statistics.median(each), "per_round": each}
+    return ratios
+
+
 def _ratio(report: dict, mine: str, theirs: str) -> str:
-    if report[mine] is None or report[theirs] is None:
+    ratio = report["ratios"][f"{mine}/{theirs}"]
+    if ratio is None:
         return "-"
-    return f"{report[mine] / report[theirs]:.2f}"
+    each = ", ".join(f"{r:.2f}" for r in ratio["per_round"])
+    return (f"{ratio['median']:.2f} (the median of the rounds' {each}; of the medians "
+            f"{report[mine] / report[theirs]:.2f})")
 
 
 def peers_table(report: dict) -> list[str]:
@@ -294,11 +317,8 @@ def peers_table(report: dict) -> list[str]:
                            for r in report["per_round"])
         lines.append(f"| {key} | {report[key]:.3g} | {unit} | {rounds} |")
     agreement, memory = report["embree_agreement"], report["memory_per_pixel"]
-    lines += ["", f"- svgf_ms / oidn_ms = {_ratio(report, 'svgf_ms', 'oidn_ms')}",
-              f"- closest_mrays / embree_closest_mrays = "
-              f"{_ratio(report, 'closest_mrays', 'embree_closest_mrays')}",
-              f"- shadow_mrays / embree_shadow_mrays = "
-              f"{_ratio(report, 'shadow_mrays', 'embree_shadow_mrays')}",
+    lines += ["", *(f"- {mine} / {theirs} = {_ratio(report, mine, theirs)}"
+                    for mine, theirs in RATIOS),
               f"- closest hits: {report['closest_hit_fraction']:.1%} of the rays; shadow rays "
               f"blocked: {report['shadow_blocked_fraction']:.1%}",
               "- the same hits as Embree (same triangle or both miss; same blocked or not): "
