@@ -14,6 +14,7 @@ round. A variant may compile a uniform out (an ablated weight): setting it is sk
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -39,8 +40,9 @@ def _lenient() -> None:
         return strict_uniform(program, name) if name in program else _Unused()
 
     base.set_uniforms, base.uniform = set_uniforms, uniform
-    import app.passes.atrous as atrous
-    atrous.set_uniforms = set_uniforms
+    for name, module in list(sys.modules.items()):  # the passes imported it by name
+        if name.startswith("app.passes.") and getattr(module, "set_uniforms", None) is strict_set:
+            module.set_uniforms = set_uniforms
 
 
 def main() -> None:

@@ -23,6 +23,7 @@
 // estimate) then rely on the depth and normal tests alone, as SVGF without mesh ids. A
 // texel the G-buffer cleared (no surface: all zero) reads as depth 0, class 0.
 #include "include/octahedral.glsl"
+#include "include/float_rounding.glsl"
 
 struct Edge {
     float depth;
@@ -43,10 +44,8 @@ float edge_mesh(float mesh) {
 // x >= 0 (at most 65504) to the nearest fp16 value, exactly (a driver's conversion of it
 // is then exact too, whether it rounds or truncates).
 float nearest_half(float x) {
-    int e;
-    frexp(x, e);  // x = m 2^e, m in [0.5, 1): fp16 keeps 11 bits of m
-    float step = ldexp(1.0, max(e - 11, -24));
-    return x == 0.0 ? 0.0 : roundEven(x / step) * step;
+    float step = float_step(vec3(x), ivec3(10), ivec3(-24)).x;
+    return roundEven(x / step) * step;
 }
 
 // The integer k < 61440 as a normal, finite half.
