@@ -436,7 +436,7 @@ def _rectify_items(rng: np.random.Generator, n: int) -> np.ndarray:
 def test_signal_luma_is_the_projections_luma_on_the_geometric_normal(
         ctx, programs, projection: str, chroma: str) -> None:
     """signal_luma (include/signal.glsl, the guide of the moments and the edge stops; a
-    closed form for the hemisphere projections with the irradiance chroma) against the
+    closed form for hemisphere_ring with the irradiance chroma) against the
     numpy luma of the projection on N = Ng, over random T with chroma out of the ratio's
     bounds (a quarter at 8x) and v.Ng of either sign."""
     from app.shared import enum_define
