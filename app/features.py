@@ -10,7 +10,13 @@ from dataclasses import dataclass, field
 from app.passes.signal import signal_defines
 from app.scene import Scene
 from app.settings import RenderSettings
-from app.shared import SAMPLING_DEFENSIVE, enum_define
+from app.shared import (
+    GUIDE_RINGS,
+    GUIDE_SECTORS,
+    GUIDED_SAMPLINGS,
+    SAMPLING_DEFENSIVE,
+    enum_define,
+)
 
 
 class PlanError(ValueError):
@@ -106,12 +112,17 @@ _SAMPLING_REASONS = {
               "shipped scenes guided measured 0.94-1.25x cosine's single-frame accuracy at "
               "equal samples but 0.81-1.12x at equal time (below 0.95x on 3), its guide with "
               "next-event estimation 0.78-1.17x, uniform 0.63-1.57x (better on Normalmap "
-              "alone) (ALGORITHM.md section 6)",
+              "alone), guided_histogram 0.90-1.74x at equal samples but 0.55-1.28x at equal "
+              "time (ALGORITHM.md section 6)",
     "uniform": "uniform around Ng at the primary hit (pdf 1/(2 pi)): Y's samples do not "
                "blow up at grazing angles",
     "guided": "a vMF lobe fitted to the last frames' {guide} (kappa from "
               f"|v|/Y) + at least {SAMPLING_DEFENSIVE:.0%} cosine, divided by the mixture's "
               "full pdf; cosine where there is no history (first frame, disocclusion)",
+    "guided_histogram": f"a {GUIDE_RINGS} x {GUIDE_SECTORS} histogram of the last frames' "
+                        "{guide} over bins of equal cosine measure, "
+                        f"{SAMPLING_DEFENSIVE:.0%} cosine mixed in, divided by its pdf; "
+                        "cosine where there is no history (first frame, disocclusion)",
 }
 # What --sampling-guide fits guided's lobe to, in that line.
 _GUIDE_SOURCES = {"hemisphere": "hemisphere samples (next-event estimation's left out)",
@@ -191,7 +202,7 @@ def plan_frame(scene: Scene, settings: RenderSettings, accumulate: bool = False,
         "SPP": settings.spp,
         **enum_define("SAMPLING", sampling),
         # --sampling-guide all: the guide holds next-event estimation's samples too
-        "GUIDE_NEE": int(sampling == "guided" and settings.sampling_guide == "all"),
+        "GUIDE_NEE": int(sampling in GUIDED_SAMPLINGS and settings.sampling_guide == "all"),
         # the gradient samples' luma is the temporal pass's (signal_luma): it projects
         **signal_defines(settings.encoding, settings.precision, chroma=settings.chroma,
                          projection=settings.projection if gradients else None,

@@ -95,11 +95,14 @@ class RenderSettings:
                                   "linear, the clamped-cosine convolution of Quake II RTX "
                                   "(ALGORITHM.md section 4d)", choices=SH_IRRADIANCES)
     sampling: str = _setting("cosine", "the primary hit's hemisphere rays (sky, first "
-                             "bounce): cosine or uniform around Ng, or guided: a vMF lobe "
+                             "bounce): cosine or uniform around Ng, guided: a vMF lobe "
                              "fitted to the last frames' hemisphere samples (a T of "
-                             "them) and at least half cosine (ALGORITHM.md section 6); "
-                             "deeper bounces stay cosine", choices=SAMPLINGS)
-    sampling_guide: str = _setting("hemisphere", "what --sampling guided's lobe is fitted "
+                             "them) and at least half cosine, or guided_histogram: a 4 x 4 "
+                             "histogram of them over bins of equal cosine measure and half "
+                             "cosine (ALGORITHM.md section 6); deeper bounces stay cosine",
+                             choices=SAMPLINGS)
+    sampling_guide: str = _setting("hemisphere", "what --sampling guided's lobe (and "
+                                   "guided_histogram's bins) is fitted "
                                    "to: hemisphere, the hemisphere rays' samples alone "
                                    "(the sun, area lights and environment sampled by "
                                    "next-event estimation left out), or all, every sample "

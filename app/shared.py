@@ -32,7 +32,7 @@ ENUMS: dict[str, tuple[str, ...]] = {
     "ATROUS_KERNEL": ("5x5", "3x3"),
     "NORMAL_MAP": ("none", "bumps", "texture"),
     # the primary hit's hemisphere rays (shaders/include/primary_sampling.glsl)
-    "SAMPLING": ("cosine", "uniform", "guided"),
+    "SAMPLING": ("cosine", "uniform", "guided", "guided_histogram"),
     # what the viewer's display.frag draws (app/viewer/display.py VIEWS pick one each)
     "DISPLAY_MODE": ("final", "signal", "albedo", "normal", "direction", "ambient_fraction",
                      "variance", "history_length", "motion"),
@@ -50,6 +50,7 @@ ATROUS_KERNELS = ENUMS["ATROUS_KERNEL"]
 TEMPORAL_FILTERS = ("svgf", "asvgf")
 NORMAL_MAP_KINDS = ENUMS["NORMAL_MAP"]
 SAMPLINGS = ENUMS["SAMPLING"]
+GUIDED_SAMPLINGS = ("guided", "guided_histogram")  # those that read last frame's guide
 DISPLAY_MODES = ENUMS["DISPLAY_MODE"]
 PRECISIONS = ("fp16", "fp32")  # T storage; GLSL sees T_PRECISION_FP32 = 0 or 1
 
@@ -111,6 +112,19 @@ GRADIENT_MIN_HISTORY = 2.0
 SAMPLING_DEFENSIVE = 0.5
 SAMPLING_KAPPA_MAX = 64.0
 SAMPLING_GUIDE_FRAMES = 32.0
+# --sampling guided_histogram (ALGORITHM.md section 6): GUIDE_RINGS x GUIDE_SECTORS bins of
+# equal cosine measure (16: four rgba16f texels), the shares' posterior mean under
+# SAMPLING_GUIDE_PRIOR pseudo-samples of effective sample size, at least SAMPLING_DEFENSIVE
+# of the histogram even (cosine), and where the shading normal leans from Ng by more than
+# acos(SAMPLING_TILT_COS) = 1 degree, SAMPLING_UNIFORM_SHARE of the samples uniform on the
+# hemisphere, which bounds their weight L cos_s / pdf (cosine's is not there).
+# The shape from scripts/guide_study.py (4 x 4 and 2 x 8 fit the animated scene's sky alike,
+# 8 x 8 learns too slowly from 144 samples), the shares from docs/bench/sampling.md (stop 25).
+GUIDE_RINGS = 4
+GUIDE_SECTORS = 4
+SAMPLING_GUIDE_PRIOR = 16.0
+SAMPLING_UNIFORM_SHARE = 0.25
+SAMPLING_TILT_COS = 0.99985
 # The Y of YCoCg: irradiance_to_T's luma weights for (R, G, B).
 LUMA = (0.25, 0.5, 0.25)
 # The sRGB transfer curve (IEC 61966-2-1): linear segment below the thresholds, else a power.
@@ -173,7 +187,9 @@ def glsl_defines() -> dict[str, int | float | str]:
         "ASVGF_ALPHA_MIN": ASVGF_ALPHA_MIN, "GRADIENT_MIN_HISTORY": GRADIENT_MIN_HISTORY,
         "GRADIENT_RATIO_MAX": GRADIENT_RATIO_MAX,
         "SAMPLING_DEFENSIVE": SAMPLING_DEFENSIVE, "SAMPLING_KAPPA_MAX": SAMPLING_KAPPA_MAX,
-        "SAMPLING_GUIDE_FRAMES": SAMPLING_GUIDE_FRAMES,
+        "SAMPLING_GUIDE_FRAMES": SAMPLING_GUIDE_FRAMES, "GUIDE_RINGS": GUIDE_RINGS,
+        "GUIDE_SECTORS": GUIDE_SECTORS, "SAMPLING_GUIDE_PRIOR": SAMPLING_GUIDE_PRIOR,
+        "SAMPLING_UNIFORM_SHARE": SAMPLING_UNIFORM_SHARE, "SAMPLING_TILT_COS": SAMPLING_TILT_COS,
         "LUMA_WEIGHTS": _vec3(LUMA),
         "SRGB_DECODE_THRESHOLD": SRGB_DECODE_THRESHOLD,
         "SRGB_ENCODE_THRESHOLD": SRGB_ENCODE_THRESHOLD,

@@ -75,6 +75,8 @@ def main() -> None:
     parser.add_argument("--kappa-max", type=float, nargs="+",
                         default=[shared.SAMPLING_KAPPA_MAX])
     parser.add_argument("--sampling-guide", default="hemisphere")
+    parser.add_argument("--sampling", nargs="+", default=["guided"],
+                        choices=shared.GUIDED_SAMPLINGS)
     parser.add_argument("--reference-spp", type=int, default=1024)
     parser.add_argument("--seed", type=int, default=100)
     parser.add_argument("--cache", type=Path, default=Path("docs/bench/cache"))
@@ -97,11 +99,12 @@ def main() -> None:
         for defensive, kappa_max in itertools.product(args.defensive, args.kappa_max):
             set_constant("SAMPLING_DEFENSIVE", defensive)
             set_constant("SAMPLING_KAPPA_MAX", kappa_max)
-            guided = noisy_error(ctx, scene, args, truth, time, sampling="guided",
-                                 sampling_guide=args.sampling_guide)
-            print(f"| {name} | guided, defensive {defensive:g}, kappa max {kappa_max:g}, "
-                  f"guide {args.guide_frames:g} frames | {guided:.4g} | "
-                  f"{cosine / guided:.2f} |", flush=True)
+            for which in args.sampling:
+                guided = noisy_error(ctx, scene, args, truth, time, sampling=which,
+                                     sampling_guide=args.sampling_guide)
+                print(f"| {name} | {which}, defensive {defensive:g}, kappa max "
+                      f"{kappa_max:g}, guide {args.guide_frames:g} frames | {guided:.4g} | "
+                      f"{cosine / guided:.2f} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -8,8 +8,10 @@ signal is the irradiance estimate itself) and per seed (--seeds, averaged); scor
 last frame's demodulated irradiance (relMSE, epsilon 0.01, on pixels with geometry) at
 three stages: the noisy input (one frame, 1 spp), after the temporal pass, and after SVGF.
 The lighting pass is timed apart with the renderer's GL timer queries: the samplings in
-turn, --timing-rounds times, each --frames frames; per sampling the fastest round's median
-frame (the first of each run left out): on a shared CPU other work only ever adds time.
+turn, --timing-rounds times, each --frames frames, each run's median frame (the first left
+out); per sampling cosine's fastest round times the median over rounds of its ratio to
+cosine's in the same round (paired: this machine's speed changes between rounds, by up to
+1.6x, more than within one).
 --timing-only does just that, on the scene's encoding, with the rays traced per frame.
 "Equal time" scales the noisy relMSE by that time over cosine's (relMSE ~ 1/samples where
 noise dominates).
@@ -24,7 +26,7 @@ normal as the luma it stops on), the estimate the variance pass's output (the bl
 mean's, variance_scale mean) averaged over the seeds; reported: the median over pixels of
 estimate / true, the median of |log2(estimate / true)| and the share of pixels whose
 estimate is 0. The truth's own relative error is sqrt(2 / (seeds - 1)).
-Variants: the three --sampling strategies, and guided_all (--sampling guided
+Variants: the four --sampling strategies, and guided_all (--sampling guided
 --sampling-guide all: the guide holds next-event estimation's samples too).
 
     .venv/bin/python scripts/bench_sampling.py [--out docs/bench] [--size 64]
@@ -176,12 +178,15 @@ def timing(ctx, scene, args: argparse.Namespace, encoding: str
             _, ms, rays[which] = run(ctx, scene, args.size, args.frames, encoding=encoding,
                                      **VARIANTS[which])
             times[which].append(ms)
-    return {which: (min(times[which]), rays[which]) for which in args.variants}
+    fastest = min(times["cosine"])
+    return {which: (fastest * float(np.median(np.divide(times[which], times["cosine"]))),
+                    rays[which]) for which in args.variants}
 
 
 def timing_table(ctx, args: argparse.Namespace) -> None:
-    lines = [f"# Lighting pass per --sampling ({args.size}x{args.size}, fastest of "
-             f"{args.timing_rounds} rounds' median frame; {describe(ctx)})", "", command(), "",
+    lines = [f"# Lighting pass per --sampling ({args.size}x{args.size}, cosine's fastest of "
+             f"{args.timing_rounds} rounds' median frame times the median of each round's "
+             f"ratio to it; {describe(ctx)})", "", command(), "",
              "| scene | sampling | lighting ms | x cosine's | rays per frame |",
              "|---|---|---|---|---|"]
     results: dict[str, dict[str, float]] = {}

@@ -410,11 +410,12 @@ def test_importance_sampling_converges_to_the_hemisphere_rays_image(ctx) -> None
     assert noise["mis"] < 0.5 * noise["hemisphere"], noise
 
 
-@pytest.mark.parametrize("sampling", ["uniform", "guided"])
+@pytest.mark.parametrize("sampling", ["uniform", "guided", "guided_histogram"])
 def test_importance_sampling_with_other_hemisphere_strategies_converges(ctx, sampling) -> None:
     """The MIS weights use the full pdf of whichever strategy --sampling selects (for guided,
-    the mixture of its lobe and cosine): with uniform or guided hemisphere rays the image is
-    still the cosine rays' alone (tests/data/scenes/environment.toml)."""
+    the mixture of its lobe and cosine; for guided_histogram, its bins'): with uniform or
+    guided hemisphere rays the image is still the cosine rays' alone
+    (tests/data/scenes/environment.toml)."""
     settings = {"accumulate": True, "jitter": False, "frames": 48, "spp": 4}
     mis = render_layers(ctx, TEST_SCENE, environment_sampling="mis", sampling=sampling,
                         seed=5, **settings)

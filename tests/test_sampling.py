@@ -22,8 +22,12 @@ from app.scene import load_scene
 from app.shared import (
     ASVGF_ALPHA_MIN,
     GRADIENT_MIN_HISTORY,
+    GUIDED_SAMPLINGS,
     LUMA,
+    SAMPLING_DEFENSIVE,
+    SAMPLING_GUIDE_PRIOR,
     SAMPLING_KAPPA_MAX,
+    SAMPLING_UNIFORM_SHARE,
     SAMPLINGS,
 )
 from tests.helpers import write_scene
@@ -50,14 +54,46 @@ GUIDE_TS = {
     "clamped": (np.array([*(0.9999 * _tilted(10.0)), 1.0]), 0.0, 1.0),
     "noise": (np.array([*(0.5 * _tilted(30.0)), 1.0]), 2.0, 8.0),  # |v|^2 = m2 / n
 }
+# Histograms as the lighting pass fits them, from bins' means (16) of n samples whose mean
+# y^2 is m2, at a pixel of shading normal N: none (cosine), every sample in one bin of the
+# outer ring with y = 3 (n_eff = n), one sample in 48 with y = 144 in it (the same mean,
+# n_eff = 3: the prior's), a spread of every bin, one with negative means (next-event
+# samples under the horizon with --sampling-guide all), which count as 0, and the last two
+# where N leans 10 degrees from Ng (the uniform share mixed in; cosine with it).
+_SPREAD = np.random.default_rng(5).random(sampling.GUIDE_BINS) ** 3
+HISTOGRAM_TS = {
+    "none": (np.zeros(sampling.GUIDE_BINS), 0.0, 1.0, NG),
+    "one_bin": (np.eye(sampling.GUIDE_BINS)[13] * 3.0, 9.0, 144.0, NG),
+    "one_bin_rare": (np.eye(sampling.GUIDE_BINS)[13] * 3.0, 3.0 * 144.0, 144.0, NG),
+    "spread": (_SPREAD, 1.5 * _SPREAD.sum() ** 2, 60.0, NG),
+    "negative": (_SPREAD - 0.3, 1.5 * _SPREAD.sum() ** 2, 60.0, NG),
+    "spread_tilted": (_SPREAD, 1.5 * _SPREAD.sum() ** 2, 60.0, _tilted(10.0)),
+    "none_tilted": (np.zeros(sampling.GUIDE_BINS), 0.0, 1.0, _tilted(10.0)),
+}
 CASES = [("cosine", "none"), ("uniform", "none"),
-         *(("guided", name) for name in GUIDE_TS)]
+         *(("guided", name) for name in GUIDE_TS),
+         *(("guided_histogram", name) for name in HISTOGRAM_TS)]
 
 
-def run_kernel(ctx, programs, which: str, guide: tuple, u: np.ndarray,
+def numpy_guide(which: str, name: str) -> sampling.Guide | sampling.HistogramGuide:
+    """The numpy mirror's guide for a case."""
+    if which == "guided_histogram":
+        bins, m2, n, shading = HISTOGRAM_TS[name]
+        return dataclasses.replace(sampling.guide_from_bins(bins, m2, n),
+                                   uniform_share=sampling.guide_uniform_share(shading, NG))
+    return sampling.guide_from_mean(*GUIDE_TS[name])
+
+
+def _axis(g: sampling.Guide | sampling.HistogramGuide) -> np.ndarray:
+    """Where a case's density is concentrated: the lobe's axis, else Ng."""
+    return g.axis if isinstance(g, sampling.Guide) and g.lobe > 0 else NG
+
+
+def run_kernel(ctx, programs, which: str, name: str, u: np.ndarray,
                dirs: np.ndarray) -> dict[str, np.ndarray]:
     """The shader's directions for u (n, 3), their pdf, the pdf at dirs (n, 3), and the
-    guide it fitted to `guide` (mean, m2, samples)."""
+    guide it fitted to case `name`: guided's (mean, m2, samples) lobe, guided_histogram's
+    (means, samples) bin probabilities (n >= 16) and the bin of each of dirs."""
     n = len(u)
     items = np.zeros((n, 2, 4), np.float32)
     items[:, 0, :3], items[:, 1, :3] = u, dirs
@@ -69,16 +105,24 @@ def run_kernel(ctx, programs, which: str, guide: tuple, u: np.ndarray,
         result.bind_to_storage_buffer(1)
         program["count"] = n
         program["u_ng"] = tuple(NG)
-        program["u_T"] = tuple(float(x) for x in guide[0])
-        program["u_moment"], program["u_samples"] = guide[1], guide[2]
+        if which == "guided_histogram":
+            bins, program["u_moment"], program["u_samples"], shading = HISTOGRAM_TS[name]
+            program["u_bins"] = tuple(float(x) for x in bins)  # column-major: bin order
+            program["u_shading"] = tuple(float(x) for x in shading)
+        elif which == "guided":
+            t = GUIDE_TS[name]
+            program["u_T"] = tuple(float(x) for x in t[0])
+            program["u_moment"], program["u_samples"] = t[1], t[2]
         program.run((n + 63) // 64)
         ctx.memory_barrier()
         out = np.frombuffer(result.read(), np.float32).reshape(n, 3, 4).astype(np.float64)
     finally:
         source.release()
         result.release()
-    return {"dir": out[:, 0, :3], "pdf": out[:, 0, 3], "pdf_at": out[:, 1, 0],
-            "lobe": out[0, 1, 1], "axis": out[0, 2, :3], "kappa": out[0, 2, 3]}
+    common = {"dir": out[:, 0, :3], "pdf": out[:, 0, 3], "pdf_at": out[:, 1, 0]}
+    if which == "guided_histogram":
+        return {**common, "p": out[:sampling.GUIDE_BINS, 1, 1], "bin_at": out[:, 2, 0]}
+    return {**common, "lobe": out[0, 1, 1], "axis": out[0, 2, :3], "kappa": out[0, 2, 3]}
 
 
 def _sphere_grid(axis: np.ndarray, nz: int, nphi: int) -> tuple[np.ndarray, float]:
@@ -96,7 +140,7 @@ def test_guide_fit_is_the_stated_estimator(ctx, programs) -> None:
     R (1 - defensive), axis v/|v|; no lobe where |v| is noise alone."""
     u = np.full((1, 3), 0.5)
     for name, t in GUIDE_TS.items():
-        out = run_kernel(ctx, programs, "guided", t, u, np.array([NG]))
+        out = run_kernel(ctx, programs, "guided", name, u, np.array([NG]))
         expected = sampling.guide_from_mean(*t)
         assert out["lobe"] == pytest.approx(expected.lobe, rel=1e-5, abs=1e-7), name
         assert out["kappa"] == pytest.approx(expected.kappa, rel=1e-4, abs=1e-7), name
@@ -109,6 +153,33 @@ def test_guide_fit_is_the_stated_estimator(ctx, programs) -> None:
     assert sampling.guide_from_mean(*GUIDE_TS["noise"]).lobe == 0.0
 
 
+def test_histogram_fit_is_the_stated_estimator(ctx, programs) -> None:
+    """The bins' probabilities: the shares max(mean, 0) / sum weighted by n_eff / (n_eff +
+    prior) of 1 - defensive, the rest even (cosine), n_eff = min(n Y^2 / m2, n); cosine's
+    1/16 without a positive mean; and the shader's bin of a direction is numpy's."""
+    rng = np.random.default_rng(4)
+    dirs = rng.normal(size=(4000, 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    dirs = dirs[dirs @ NG > 1e-3]
+    for name in HISTOGRAM_TS:
+        out = run_kernel(ctx, programs, "guided_histogram", name, np.full((len(dirs), 3), 0.5),
+                         dirs)
+        expected = numpy_guide("guided_histogram", name).p
+        np.testing.assert_allclose(out["p"], expected, rtol=1e-5, atol=1e-7, err_msg=name)
+        assert expected.sum() == pytest.approx(1.0)
+        assert (expected >= SAMPLING_DEFENSIVE / sampling.GUIDE_BINS - 1e-12).all()
+        np.testing.assert_array_equal(out["bin_at"], sampling.guide_bin(dirs, NG))
+    np.testing.assert_allclose(numpy_guide("guided_histogram", "none").p, 1 / 16)
+    assert numpy_guide("guided_histogram", "spread").uniform_share == 0.0
+    assert numpy_guide("guided_histogram", "spread_tilted").uniform_share == \
+        SAMPLING_UNIFORM_SHARE
+    for name, evidence in (("one_bin", 144.0), ("one_bin_rare", 3.0)):
+        learned = (1 - SAMPLING_DEFENSIVE) * evidence / (evidence + SAMPLING_GUIDE_PRIOR)
+        p = numpy_guide("guided_histogram", name).p
+        assert p[13] == pytest.approx(learned + (1 - learned) / 16), name
+        assert p[0] == pytest.approx((1 - learned) / 16), name
+
+
 @pytest.mark.parametrize(("which", "guide"), CASES)
 def test_shader_is_its_numpy_mirror(ctx, programs, which, guide) -> None:
     """Directions for the same uniform numbers, and pdfs, agree to fp32 rounding."""
@@ -116,8 +187,8 @@ def test_shader_is_its_numpy_mirror(ctx, programs, which, guide) -> None:
     u = rng.random((4000, 3))
     dirs = rng.normal(size=(4000, 3))
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
-    out = run_kernel(ctx, programs, which, GUIDE_TS[guide], u, dirs)
-    g = sampling.guide_from_mean(*GUIDE_TS[guide])
+    out = run_kernel(ctx, programs, which, guide, u, dirs)
+    g = numpy_guide(which, guide)
     expected_dirs = sampling.primary_hemisphere_direction(which, NG, g, u.astype(np.float32))
     np.testing.assert_allclose(out["dir"], expected_dirs, atol=2e-4)
     np.testing.assert_allclose(out["pdf_at"], sampling.primary_hemisphere_pdf(which, dirs, NG, g),
@@ -130,13 +201,12 @@ def test_shader_is_its_numpy_mirror(ctx, programs, which, guide) -> None:
 def test_pdf_integrates_to_one_over_the_sphere(ctx, programs, which, guide) -> None:
     """Midpoint quadrature of the shader's pdf on a (cos, phi) grid around the lobe's axis
     (Ng's without a lobe): 1 to 1e-3, and 0 below Ng's horizon except for the lobe."""
-    g = sampling.guide_from_mean(*GUIDE_TS[guide])
-    axis = g.axis if g.lobe > 0 else NG
-    dirs, cell = _sphere_grid(axis, 2048, 128)
-    out = run_kernel(ctx, programs, which, GUIDE_TS[guide], np.zeros((len(dirs), 3)), dirs)
+    g = numpy_guide(which, guide)
+    dirs, cell = _sphere_grid(_axis(g), 2048, 128)
+    out = run_kernel(ctx, programs, which, guide, np.zeros((len(dirs), 3)), dirs)
     assert float(out["pdf_at"].sum() * cell) == pytest.approx(1.0, abs=1e-3)
     below = dirs @ NG < 0
-    if g.lobe == 0.0:
+    if not isinstance(g, sampling.Guide) or g.lobe == 0.0:
         assert (out["pdf_at"][below] == 0.0).all()
     else:
         np.testing.assert_allclose(out["pdf_at"][below], g.lobe * sampling.vmf_pdf(
@@ -156,9 +226,9 @@ def test_samples_follow_the_pdf(ctx, programs, which, guide) -> None:
     midpoints, d omega = 4 s ds dphi): chi-square below its p = 0.001 quantile, bins of fewer
     than 5 expected pooled; no direction where the pdf is 0."""
     n = 200_000
-    g = sampling.guide_from_mean(*GUIDE_TS[guide])
-    axis = g.axis if g.lobe > 0 else NG
-    out = run_kernel(ctx, programs, which, GUIDE_TS[guide],
+    g = numpy_guide(which, guide)
+    axis = _axis(g)
+    out = run_kernel(ctx, programs, which, guide,
                      np.random.default_rng(11).random((n, 3)), np.zeros((n, 3)))
     local = out["dir"] @ sampling.basis_around(axis)  # (t, b, axis) components
     ns, nphi, sub_s, sub_phi = 32, 16, 16, 8
@@ -254,36 +324,65 @@ def test_every_sampling_converges_to_cosines_image(ctx, name) -> None:
         assert means[which] == pytest.approx(means[COSINE], rel=5e-3), which
 
 
+@pytest.mark.parametrize("which", GUIDED_SAMPLINGS)
 @pytest.mark.parametrize("guide", ("hemisphere", "all"))
 def test_the_guide_holds_next_event_estimation_only_with_sampling_guide_all(
-        ctx, guide) -> None:
+        ctx, which, guide) -> None:
     """A plane under a constant sky and a sun 53 degrees from its normal: the hemisphere
-    rays see the sky alone, so the guide of their samples has the mean of a cosine lobe,
-    Y = pi L and v = (2/3) Y along the normal; with --sampling-guide all the sun's
+    rays see the sky alone, so guided's guide of their samples has the mean of a cosine
+    lobe, Y = pi L and v = (2/3) Y along the normal, and guided_histogram's bins pi L / 16
+    each (the bins' cosine measures are equal); with --sampling-guide all the sun's
     next-event samples join it, adding E cos to Y and E cos along the sun (the shadow ray
-    always reaches it)."""
+    always reaches it), or to the sun's bin."""
     scene = load_scene(TEST_SCENES / "sunlit_plane.toml")
-    settings = dataclasses.replace(scene.settings, sampling_guide=guide, spp=4)
+    settings = dataclasses.replace(scene.settings, sampling=which, sampling_guide=guide,
+                                   spp=4)
     renderer = Renderer(ctx, scene, settings)
     try:
         assert renderer.plan.lighting_defines["GUIDE_NEE"] == (guide == "all")
         renderer.run(32)
-        mean = renderer.read("sampling_guide")[renderer.read("position")[..., 3] > 0]
+        surface = renderer.read("position")[..., 3] > 0
+        if which == "guided":
+            mean = renderer.read("sampling_guide")[surface]
+        else:
+            mean = np.concatenate([renderer.read(f"sampling_guide_bins{i}")[surface]
+                                   for i in range(4)], -1)
         exposure = renderer.exposure
     finally:
         renderer.release()
     sky = math.pi * 0.2 * exposure
     sun_direction = np.array([0.8, 0.6, 0.0])
-    sun_cos = sun_direction[1]
-    wanted = np.array([0.0, 2.0 / 3.0 * sky, 0.0, sky])
-    if guide == "all":
-        wanted += 5.0 * sun_cos * exposure * np.array([*sun_direction, 1.0])
+    ng = np.array([0.0, 1.0, 0.0])
+    sun = 5.0 * sun_direction @ ng * exposure if guide == "all" else 0.0
+    if which == "guided":
+        wanted = np.array([0.0, 2.0 / 3.0 * sky, 0.0, sky]) + sun * np.array([*sun_direction,
+                                                                               1.0])
+        atol = 0.02 * wanted[3]
+    else:
+        # The sun's disc lies on the edge of two sectors: its share goes to the bins of
+        # the directions within its angular radius, the others hold the sky's alone.
+        radius = math.radians(scene.sun.angular_radius_deg)
+        phi = np.linspace(0.0, 2 * np.pi, 64, endpoint=False)
+        edge = np.stack([math.sin(radius) * np.cos(phi), math.sin(radius) * np.sin(phi),
+                         np.full(64, math.cos(radius))], -1) @ sampling.basis_around(
+            sun_direction).T
+        sun_bins = np.unique(sampling.guide_bin(np.vstack([edge, sun_direction]), ng))
+        found = mean.mean(axis=0)
+        assert found.sum() == pytest.approx(sky + sun, rel=0.02)
+        assert found[sun_bins].sum() == pytest.approx(
+            sun + sky * len(sun_bins) / sampling.GUIDE_BINS, rel=0.02)
+        others = np.setdiff1d(np.arange(sampling.GUIDE_BINS), sun_bins)
+        mean, wanted = found[None, others], np.full(len(others), sky / sampling.GUIDE_BINS)
+        # a bin's samples are a binomial share of 32 x 4 x 256 (2.2% deviation)
+        atol = 0.1 * sky / sampling.GUIDE_BINS
     # 32 frames x 4 samples per pixel, averaged over the pixels
-    np.testing.assert_allclose(mean.mean(axis=0), wanted, atol=0.02 * wanted[3])
+    np.testing.assert_allclose(mean.mean(axis=0), wanted, atol=atol)
 
 
-def test_guided_keeps_asvgf_gradients_exact_where_nothing_changed(ctx, tmp_path) -> None:
-    """A-SVGF's gradient pixels re-shade with last frame's random numbers; under guided they
+@pytest.mark.parametrize("which", GUIDED_SAMPLINGS)
+def test_guided_keeps_asvgf_gradients_exact_where_nothing_changed(ctx, tmp_path, which
+                                                                  ) -> None:
+    """A-SVGF's gradient pixels re-shade with last frame's random numbers; under a guide they
     and next frame's gradient pixels sample unguided, so on a still scene the re-shade is
     last frame's sample exactly and every stratum's alpha is the floor (a guide that moved
     between the two frames would move their directions). The switch-off scene of
@@ -292,10 +391,10 @@ def test_guided_keeps_asvgf_gradients_exact_where_nothing_changed(ctx, tmp_path)
     history of GRADIENT_MIN_HISTORY frames it needs)."""
     text = SWITCH_OFF + '[sky]\ntype = "constant"\nradiance = [0.3, 0.3, 0.3]\n'
     scene = load_scene(write_scene(tmp_path, text))
-    renderer = Renderer(ctx, scene, dataclasses.replace(scene.settings, sampling="guided"),
+    renderer = Renderer(ctx, scene, dataclasses.replace(scene.settings, sampling=which),
                         keep={ALPHA})  # read after each frame
     try:
-        assert renderer.plan.lighting_defines["SAMPLING"] == SAMPLINGS.index("guided")
+        assert renderer.plan.lighting_defines["SAMPLING"] == SAMPLINGS.index(which)
         alphas = []
         for frame in range(5):
             renderer.render(frame / 60.0)
@@ -309,14 +408,15 @@ def test_guided_keeps_asvgf_gradients_exact_where_nothing_changed(ctx, tmp_path)
         np.testing.assert_array_equal(alpha, ASVGF_ALPHA_MIN)
 
 
-def test_guided_in_chunks_keeps_its_guide_and_mean(ctx, monkeypatch) -> None:
+@pytest.mark.parametrize("which", GUIDED_SAMPLINGS)
+def test_guided_in_chunks_keeps_its_guide_and_mean(ctx, monkeypatch, which) -> None:
     """Where a frame's samples take several dispatches (llvmpipe's loop budget; forced here:
     chunks of 3 of 16), every dispatch is guided by last frame's guide and the first one's
     samples extend it: the guide keeps its frames, and the last frame's mean irradiance is
     the single dispatch's within noise (3%, as tests/passes/test_sample_budget.py)."""
     scene = load_scene(SCENE_DIR / "cornell.toml")
     settings = dict(width=32, height=32, spp=16, frames=4, denoise="none", encoding="rgb",
-                    sampling="guided")
+                    sampling=which)
 
     def last_frame() -> tuple[np.ndarray, np.ndarray, int]:
         renderer = Renderer(ctx, scene, dataclasses.replace(scene.settings, **settings))

@@ -67,31 +67,45 @@ class LightingPass(Pass):
     compiled_out = {"u_poison": "POISON == 0",
                     "u_ray_offset_floor": "HEMISPHERE_RAYS == 0 and NUM_AREA_LIGHTS == 0 "
                                      "and HAS_SUN == 0",
-                    "gb_normal_shading": "ENCODING != ENCODING_RGB",  # rgb projects on it
+                    # rgb projects on it, guided_histogram's uniform share looks at it
+                    "gb_normal_shading": "ENCODING != ENCODING_RGB "
+                                         "and SAMPLING != SAMPLING_GUIDED_HISTOGRAM",
                     "u_last_chunk": "CHUNKED == 0",
-                    "gb_motion": "GRADIENT_SAMPLES == 0 and SAMPLING != SAMPLING_GUIDED",
+                    "gb_motion": "GRADIENT_SAMPLES == 0 and SAMPLING != SAMPLING_GUIDED "
+                                 "and SAMPLING != SAMPLING_GUIDED_HISTOGRAM",
                     "history_length_previous": "GRADIENT_SAMPLES == 0",
-                    **dict.fromkeys(("guide_history", "guide_surface_history",
-                                     "guide_moment_history", "u_guide_reset",
+                    **dict.fromkeys(("guide_surface_history", "u_guide_reset",
                                      "u_guide_distance", "u_guide_samples"),
-                                    "SAMPLING != SAMPLING_GUIDED")}
+                                    "SAMPLING != SAMPLING_GUIDED "
+                                    "and SAMPLING != SAMPLING_GUIDED_HISTOGRAM")}
     # Partial sums between the dispatches of one frame's samples (only when there are
     # several): fp32, since a sum of many samples in fp16 would lose the later ones.
     PARTIAL = "lighting_partial"
     # A-SVGF's gradient samples (GRADIENT_SAMPLES; shaders/lighting/lighting.comp).
     GRADIENT_LUMA = gradient.GRADIENT_LUMA
-    # --sampling guided: the guide this frame writes (image out_<key>), and last frame's,
-    # <texture>_history, that it reads (sampler <key>_history): key -> texture, resource.
-    GUIDE = {
-        "guide": ("sampling_guide", Resource(
-            "rgba32f", "per pixel the running mean of its primary hemisphere samples' "
-            "(y dir, y), y = luma(L cos / pdf), and with --sampling-guide all its next-event "
-            "samples' too: the next frame's sampling guide")),
+    # --sampling guided and guided_histogram: the guide this frame writes (image
+    # out_<key>), and last frame's, <texture>_history, that it reads (sampler
+    # <key>_history): sampling -> key -> texture, resource.
+    _GUIDE_COMMON = {"guide_surface": ("sampling_guide_surface", Resource(
+        "rgba32f", "the guide's surface point and frames (fp32: a world position)")),
         "guide_moment": ("sampling_guide_moment", Resource(
-            "r32f", "the running mean of each sample index's |y dir|^2 (the guide's noise, "
-            "which its fit subtracts)")),
-        "guide_surface": ("sampling_guide_surface", Resource(
-            "rgba32f", "the guide's surface point and frames (fp32: a world position)")),
+            "r32f", "the running mean of each sample index's square, |y dir|^2 (guided) or "
+            "y^2 (guided_histogram): the guide's noise, which its fit takes into account"))}
+    GUIDES = {
+        "guided": {
+            "guide": ("sampling_guide", Resource(
+                "rgba32f", "per pixel the running mean of its primary hemisphere samples' "
+                "(y dir, y), y = luma(L cos / pdf), and with --sampling-guide all its "
+                "next-event samples' too: the next frame's sampling guide")),
+            **_GUIDE_COMMON},
+        "guided_histogram": {
+            **{f"guide_bins{i}": (f"sampling_guide_bins{i}", Resource(
+                "rgba16f", f"per pixel the running means of y = luma(L cos / pdf) of its "
+                "primary hemisphere samples (and with --sampling-guide all its next-event "
+                f"samples) in bins {4 * i}-{4 * i + 3}: the next frame's sampling guide "
+                "(halves: a bin's mean of pre-exposed values is a few units)"))
+               for i in range(4)},
+            **_GUIDE_COMMON},
     }
 
     def __init__(self, ctx: moderngl.Context, programs: ProgramCache, scene: GpuScene,
@@ -104,13 +118,14 @@ class LightingPass(Pass):
         if self.gradient_samples:
             self.outputs = {**self.outputs, self.GRADIENT_LUMA: Resource(
                 gradient.LUMA_FORMAT[settings.precision], gradient.LUMA_REASON)}
-        self.guided = defines.get("SAMPLING") == enum_value("SAMPLING", "guided")
-        if self.guided:
-            self.outputs = {**self.outputs, **dict(self.GUIDE.values())}
+        self.guide = next((textures for sampling, textures in self.GUIDES.items()
+                           if defines.get("SAMPLING") == enum_value("SAMPLING", sampling)), {})
+        if self.guide:
+            self.outputs = {**self.outputs, **dict(self.guide.values())}
             self.history = {f"{name}_history": Resource(r.format, f"last frame's {name}")
-                            for name, r in self.GUIDE.values()}
+                            for name, r in self.guide.values()}
             # this frame's guide is next frame's history (begin_frame swaps it in)
-            self.carried = frozenset(name for name, _ in self.GUIDE.values())
+            self.carried = frozenset(name for name, _ in self.guide.values())
         self._guide_reset = True
         self.ctx = ctx
         self.scene = scene
@@ -125,7 +140,7 @@ class LightingPass(Pass):
                             "gb_motion": "motion",
                             "history_length_previous": "history_length_history",
                             **{f"{key}_history": f"{name}_history"
-                               for key, (name, _) in self.GUIDE.items()}},
+                               for key, (name, _) in self.guide.items()}},
                            {**self._GBUFFER, "motion": "rg16f",
                             "history_length_history": SCALAR_FORMAT[settings.precision]})
         self.counter = ctx.buffer(reserve=4)
@@ -168,17 +183,15 @@ class LightingPass(Pass):
         self.images = signal_uniforms("out", self.target, self.encoding)
         if self._defines.get("GRADIENT_SAMPLES"):
             self.images |= {"out_gradient_luma": self.GRADIENT_LUMA}
-        if self.guided:
-            self.images |= {f"out_{key}": name for key, (name, _) in self.GUIDE.items()}
+        self.images |= {f"out_{key}": name for key, (name, _) in self.guide.items()}
         if chunked:
             self.images |= signal_uniforms("partial", self.PARTIAL, self.encoding)
 
     def begin_frame(self, pool: TexturePool, reset: bool) -> None:
         # Last frame's guide becomes the history this frame's samples are guided by.
         self._guide_reset = reset
-        if self.guided:
-            for name, _ in self.GUIDE.values():
-                pool.swap(f"{name}_history", name)
+        for name, _ in self.guide.values():
+            pool.swap(f"{name}_history", name)
 
     @property
     def chunks(self) -> int:

@@ -11,8 +11,8 @@
 // app/passes/gradient.py): every pixel also writes the luma of its samples, and one pixel
 // per GRADIENT_STRATUM^2 stratum takes its samples with the random numbers that the pixel
 // it reprojects to used last frame (its samples this frame are the re-shade). SAMPLING
-// (include/primary_sampling.glsl): the primary hit's hemisphere strategy; guided reads its
-// guide from last frame (ALGORITHM.md section 6).
+// (include/primary_sampling.glsl): the primary hit's hemisphere strategy; guided and
+// guided_histogram read their guide from last frame (ALGORITHM.md section 6).
 layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 
 #include "include/t_storage.glsl"
@@ -38,20 +38,32 @@ layout(local_size_x = WORKGROUP_SIZE, local_size_y = WORKGROUP_SIZE) in;
 uniform sampler2D gb_position;  // units set by name (app/passes/base.py bind)
 uniform sampler2D gb_normal_geometric;
 uniform sampler2D gb_normal_shading;  // rgb projects samples on it
-#if GRADIENT_SAMPLES || SAMPLING == SAMPLING_GUIDED
+#if GRADIENT_SAMPLES || SAMPLING_IS_GUIDED
 uniform sampler2D gb_motion;
 #endif
-#if SAMPLING == SAMPLING_GUIDED
+#if SAMPLING_IS_GUIDED
 // The guide (app/passes/lighting.py): per pixel, a running mean over at most
-// SAMPLING_GUIDE_FRAMES frames of its primary hemisphere samples' (y dir, y) with y =
-// luma(L cos / pdf) (next-event estimation's left out unless GUIDE_NEE: its lights are
-// sampled already), of each sample index's |y dir|^2, and where it was taken. Last frame's,
-// reprojected, guides this frame's samples.
-uniform sampler2D guide_history;          // (v, Y) of the mean, pre-exposed
-uniform sampler2D guide_moment_history;   // mean |y dir|^2
-uniform sampler2D guide_surface_history;  // (position, frames in the mean; 0: none)
-layout(rgba32f) writeonly uniform image2D out_guide;
+// SAMPLING_GUIDE_FRAMES frames of its primary hemisphere samples' y = luma(L cos / pdf)
+// (next-event estimation's left out unless GUIDE_NEE: its lights are sampled already) and
+// where it was taken; guided keeps (y dir, y) and each sample index's |y dir|^2,
+// guided_histogram y per bin (the mat4 of include/primary_sampling.glsl) and each sample
+// index's y^2. Last frame's, reprojected, guides this frame's samples.
+uniform sampler2D guide_moment_history;   // the mean |y dir|^2, or y^2
 layout(r32f) writeonly uniform image2D out_guide_moment;
+#if SAMPLING == SAMPLING_GUIDED
+uniform sampler2D guide_history;          // (v, Y) of the mean, pre-exposed
+layout(rgba32f) writeonly uniform image2D out_guide;
+#else
+uniform sampler2D guide_bins0_history;  // bins 0-3, pre-exposed; guide_bins1 4-7, ...
+uniform sampler2D guide_bins1_history;
+uniform sampler2D guide_bins2_history;
+uniform sampler2D guide_bins3_history;
+layout(rgba16f) writeonly uniform image2D out_guide_bins0;
+layout(rgba16f) writeonly uniform image2D out_guide_bins1;
+layout(rgba16f) writeonly uniform image2D out_guide_bins2;
+layout(rgba16f) writeonly uniform image2D out_guide_bins3;
+#endif
+uniform sampler2D guide_surface_history;  // (position, frames in the mean; 0: none)
 layout(rgba32f) writeonly uniform image2D out_guide_surface;
 uniform bool u_guide_reset;      // first frame or camera cut: there is no last frame
 uniform float u_guide_distance;  // how far last frame's point may be from this one's
@@ -311,17 +323,25 @@ void store_partial(ivec2 pixel, T accum) {
 }
 #endif
 
-// A sample's share of the guide: (y dir, y) with y = luma(L cos / pdf), the irradiance's
-// integrand, bounded (at most pi L / (1 - lobe)) where T's L / pdf is not (ALGORITHM.md 6).
-void guide_add(inout vec4 share, vec3 value, vec3 dir, vec3 ng) {
+// A sample's share of the guide, y = luma(L cos / pdf), the irradiance's integrand, bounded
+// (at most pi L / (1 - lobe), or pi L / SAMPLING_DEFENSIVE) where T's L / pdf is not
+// (ALGORITHM.md 6): guided's (y dir, y) in column 0, guided_histogram's y in dir's bin.
+void guide_add(inout mat4 share, vec3 value, vec3 dir, vec3 ng) {
     float y = dot(LUMA_WEIGHTS, value) * dot(dir, ng) * u_exposure;
-    if (!isnan(y) && !isinf(y)) share += vec4(dir * y, y);
+    if (isnan(y) || isinf(y)) return;
+#if SAMPLING == SAMPLING_GUIDED_HISTOGRAM
+    int b = guide_bin(dir, ng);
+    share[b / 4][b % 4] += y;
+#else
+    share[0] += vec4(dir * y, y);
+#endif
 }
 
-// This dispatch's u_sample_count samples at `origin`, added to accum, the guide's share of
-// each sample index (guide_add) summed in `hemisphere` and its squared length |y dir|^2 in
-// `squares` (the guide's input); false when the loop budget ended the loop early.
-bool shade(inout T accum, vec3 origin, vec3 ng, Rng rng, Guide guide, inout vec4 hemisphere,
+// This dispatch's u_sample_count samples at `origin`, added to accum, and the guide's share
+// of each sample index (guide_add) summed in `hemisphere`, its square (guided: |y dir|^2,
+// guided_histogram: y^2) in `squares` (the guide's input); false when the loop budget ended
+// the loop early.
+bool shade(inout T accum, vec3 origin, vec3 ng, Rng rng, Guide guide, inout mat4 hemisphere,
            inout float squares) {
         // One iteration more than the samples, which only notes that the loop got there:
         // a loop budget spent during any sample's tracing ends this loop before it.
@@ -335,7 +355,7 @@ bool shade(inout T accum, vec3 origin, vec3 ng, Rng rng, Guide guide, inout vec4
             // This sample index's share of the guide, (y dir, y): its hemisphere ray's, and
             // with GUIDE_NEE (--sampling-guide all) its next-event estimation's too, so that
             // the guide follows last frame's whole T (ALGORITHM.md section 6).
-            vec4 share = vec4(0.0);
+            mat4 share = mat4(0.0);
 #if NUM_AREA_LIGHTS > 0
             if (area_light_sample(origin, ng, rng, dir, value)) {
                 add_sample(accum, value, dir);
@@ -358,8 +378,8 @@ bool shade(inout T accum, vec3 origin, vec3 ng, Rng rng, Guide guide, inout vec4
 #endif
 #if HEMISPHERE_RAYS
             vec3 u = vec3(rng_next(rng), rng_next(rng), 0.0);
-#if SAMPLING == SAMPLING_GUIDED
-            u.z = rng_next(rng);  // the mixture's component
+#if SAMPLING_IS_GUIDED
+            u.z = rng_next(rng);  // the mixture's component, the histogram's bin
 #endif
             dir = primary_hemisphere_direction(ng, guide, u);
             // Below the horizon (the lobe may go there) the sample is a zero, counted.
@@ -370,8 +390,13 @@ bool shade(inout T accum, vec3 origin, vec3 ng, Rng rng, Guide guide, inout vec4
                 guide_add(share, value, dir, ng);
             }
 #endif
+#if SAMPLING == SAMPLING_GUIDED_HISTOGRAM
+            float y = dot(share * vec4(1.0), vec4(1.0));  // the sum of its bins
+            squares += y * y;
+#else
+            squares += dot(share[0].xyz, share[0].xyz);
+#endif
             hemisphere += share;
-            squares += dot(share.xyz, share.xyz);
         }
         return completed;
 }
@@ -391,16 +416,50 @@ bool gradient_pixel(ivec2 pixel, uint frame) {
 #endif
 
 #if SAMPLING == SAMPLING_GUIDED
+mat4 load_guide(ivec2 tap) {
+    return mat4(texelFetch(guide_history, tap, 0), vec4(0.0), vec4(0.0), vec4(0.0));
+}
+
+void store_guide(ivec2 pixel, mat4 mean) {
+    imageStore(out_guide, pixel, mean[0]);
+}
+
+Guide guide_from(mat4 mean, float moment, float n) {
+    return guide_from_mean(mean[0], moment, n);
+}
+#elif SAMPLING == SAMPLING_GUIDED_HISTOGRAM
+// 16 bins in four rgba16f texels (moderngl 5.13 cannot set a uimage2D's unit, which two
+// rgba32ui texels of packed halves would need).
+mat4 load_guide(ivec2 tap) {
+    return mat4(texelFetch(guide_bins0_history, tap, 0), texelFetch(guide_bins1_history, tap, 0),
+                texelFetch(guide_bins2_history, tap, 0), texelFetch(guide_bins3_history, tap, 0));
+}
+
+void store_guide(ivec2 pixel, mat4 mean) {
+    // at most the largest half: a larger mean would be stored as infinite
+    const vec4 HALF_MAX = vec4(65504.0);
+    imageStore(out_guide_bins0, pixel, min(mean[0], HALF_MAX));
+    imageStore(out_guide_bins1, pixel, min(mean[1], HALF_MAX));
+    imageStore(out_guide_bins2, pixel, min(mean[2], HALF_MAX));
+    imageStore(out_guide_bins3, pixel, min(mean[3], HALF_MAX));
+}
+
+Guide guide_from(mat4 mean, float moment, float n) {
+    return guide_from_bins(mean, moment, n);
+}
+#endif
+
+#if SAMPLING_IS_GUIDED
 // Last frame's guide around the pixel q this one reprojects to (nearest): q's own mean and
 // frames (frames = 0 where there is none: first frame, off-screen, disocclusion, a point that
 // moved further than u_guide_distance), which this frame's samples extend; and the 3x3
-// around q pooled, each tap weighted by its frames, which the lobe is fitted to (nine times
-// the samples: a mean of few samples has a mean resultant length near 1 whatever the light).
-// own_moment, pooled_moment and pooled_frames likewise for y^2.
-void guide_history_at(ivec2 pixel, vec3 position, out vec4 own, out float own_moment,
-                      out float own_frames, out vec4 pooled, out float pooled_moment,
+// around q pooled, each tap weighted by its frames, which the guide is fitted to (nine times
+// the samples: a mean of few samples has a mean resultant length near 1 whatever the light,
+// and a histogram of few samples has empty bins).
+void guide_history_at(ivec2 pixel, vec3 position, out mat4 own, out float own_moment,
+                      out float own_frames, out mat4 pooled, out float pooled_moment,
                       out float pooled_frames) {
-    own = pooled = vec4(0.0);
+    own = pooled = mat4(0.0);
     own_moment = own_frames = pooled_moment = pooled_frames = 0.0;
     if (u_guide_reset) return;
     ivec2 q = ivec2(floor(vec2(pixel) + 0.5 + texelFetch(gb_motion, pixel, 0).xy));
@@ -412,7 +471,7 @@ void guide_history_at(ivec2 pixel, vec3 position, out vec4 own, out float own_mo
             vec4 surface = texelFetch(guide_surface_history, tap, 0);
             if (!(surface.w > 0.0) || distance(surface.xyz, position) > u_guide_distance)
                 continue;
-            vec4 mean = texelFetch(guide_history, tap, 0);
+            mat4 mean = load_guide(tap);
             float moment = texelFetch(guide_moment_history, tap, 0).x;
             pooled += mean * surface.w;
             pooled_moment += moment * surface.w;
@@ -435,10 +494,10 @@ void main() {
     if (u_sample_begin > 0u) accum = load_partial(pixel);
 #endif
     bool completed = true;
-    vec4 hemisphere = vec4(0.0);  // this dispatch's hemisphere samples, summed
+    mat4 hemisphere = mat4(0.0);  // this dispatch's samples' shares of the guide, summed
     float squares = 0.0;
-#if SAMPLING == SAMPLING_GUIDED
-    vec4 guide_mean = vec4(0.0);
+#if SAMPLING_IS_GUIDED
+    mat4 guide_mean = mat4(0.0);
     float guide_moment = 0.0, guide_frames = 0.0;
 #endif
 #if GRADIENT_SAMPLES
@@ -471,8 +530,8 @@ void main() {
         if (gradient) rng = rng_init(uvec2(previous), u_frame - 1u, u_seed);
 #endif
         Guide guide = NO_GUIDE;
-#if SAMPLING == SAMPLING_GUIDED
-        vec4 pooled;
+#if SAMPLING_IS_GUIDED
+        mat4 pooled;
         float pooled_moment, pooled_frames;
         guide_history_at(pixel, position.xyz, guide_mean, guide_moment, guide_frames, pooled,
                          pooled_moment, pooled_frames);
@@ -487,8 +546,11 @@ void main() {
 #endif
         // (the pooled sums as means, of frames x u_guide_samples samples)
         if (!unguided && pooled_frames > 0.0)
-            guide = guide_from_mean(pooled / pooled_frames, pooled_moment / pooled_frames,
-                                    pooled_frames * u_guide_samples);
+            guide = guide_from(pooled * (1.0 / pooled_frames), pooled_moment / pooled_frames,
+                               pooled_frames * u_guide_samples);
+#endif
+#if SAMPLING == SAMPLING_GUIDED_HISTOGRAM
+        guide.uniform_share = guide_uniform_share(shading_normal, ng);  // guided or not
 #endif
         completed = shade(accum, origin, ng, rng, guide, hemisphere, squares);
     }
@@ -500,13 +562,13 @@ void main() {
         imageStore(out_gradient_luma, pixel, vec4(gradient_luma_texel(own, gradient)));
     }
 #endif
-#if SAMPLING == SAMPLING_GUIDED
+#if SAMPLING_IS_GUIDED
     if (u_sample_begin == 0u) {  // the first dispatch's samples update the guide
         float frames = position.w > 0.0 ? min(guide_frames + 1.0, SAMPLING_GUIDE_FRAMES) : 0.0;
         float blend = frames > 0.0 ? 1.0 / frames : 0.0;
-        imageStore(out_guide, pixel, frames > 0.0 ? mix(guide_mean, hemisphere
-                                                        / float(u_sample_count), blend)
-                                                  : vec4(0.0));
+        store_guide(pixel, frames > 0.0 ? guide_mean + (hemisphere * (1.0 / float(u_sample_count))
+                                                        - guide_mean) * blend
+                                        : mat4(0.0));
         imageStore(out_guide_moment, pixel, vec4(frames > 0.0 ? mix(guide_moment, squares
                                                  / float(u_sample_count), blend) : 0.0));
         imageStore(out_guide_surface, pixel, vec4(position.xyz, frames));

@@ -21,11 +21,12 @@ SIZE = 24
 CHANGES = {"t_fp16": {}, "sh_fp32": {"encoding": "sh", "precision": "fp32"},
            "rgb": {"encoding": "rgb"}, "feedback_atrous": {"feedback": "atrous"},
            "asvgf": {"temporal": "asvgf"}, "one_step": {"atrous_iterations": 1},
-           "guided": {"sampling": "guided"}}
-# What the temporal, gradient and lighting (--sampling guided) passes read next frame,
-# whatever the settings.
+           "guided": {"sampling": "guided"}, "guided_histogram": {"sampling": "guided_histogram"}}
+# What the temporal, gradient and lighting (--sampling guided, guided_histogram) passes read
+# next frame, whatever the settings.
 READ_NEXT_FRAME = ("moments", "history_length", "edges", "gradient_luma", "sampling_guide",
-                   "sampling_guide_moment", "sampling_guide_surface")
+                   "sampling_guide_moment", "sampling_guide_surface",
+                   *(f"sampling_guide_bins{i}" for i in range(4)))
 
 
 def _renderer(ctx, changes: dict, stage_layers: bool, accumulate: bool = False) -> Renderer:
