@@ -15,6 +15,7 @@ from app.shared import (
     GUIDE_SECTORS,
     GUIDED_SAMPLINGS,
     SAMPLING_DEFENSIVE,
+    SAMPLING_UNIFORM_SHARE,
     enum_define,
 )
 
@@ -120,9 +121,11 @@ _SAMPLING_REASONS = {
               f"|v|/Y) + at least {SAMPLING_DEFENSIVE:.0%} cosine, divided by the mixture's "
               "full pdf; cosine where there is no history (first frame, disocclusion)",
     "guided_histogram": f"a {GUIDE_RINGS} x {GUIDE_SECTORS} histogram of the last frames' "
-                        "{guide} over bins of equal cosine measure, "
-                        f"{SAMPLING_DEFENSIVE:.0%} cosine mixed in, divided by its pdf; "
-                        "cosine where there is no history (first frame, disocclusion)",
+                        "{guide} over bins of equal cosine measure, at least "
+                        f"{SAMPLING_DEFENSIVE:.0%} cosine, and {SAMPLING_UNIFORM_SHARE:.0%} "
+                        "uniform where the shading normal leans from Ng (bounded weights), "
+                        "divided by the full pdf; the bins even where there is no history "
+                        "(first frame, disocclusion)",
 }
 # What --sampling-guide fits guided's lobe to, in that line.
 _GUIDE_SOURCES = {"hemisphere": "hemisphere samples (next-event estimation's left out)",
