@@ -5,7 +5,10 @@ animated scenes moving at i / fps) on a few seeds; a guide's heavy-tailed sample
 mean swing by tens of percent between seeds. This runs the same frame for --seeds seeds per
 variant and prints the mean relMSE (against the bench's ground truth, cached in --cache),
 its standard error and cosine's over it. A variant is a sampling, optionally followed by
-app/shared.py constants to compile in instead (as scripts/bench_guide_bound.py sets them):
+app/shared.py constants to compile in instead (as scripts/bench_guide_bound.py sets them).
+--still holds an animated scene at the last frame's time for all the frames (a guide of the
+same age without motion); --temporal picks the temporal filter (A-SVGF's gradient pixels
+take unguided samples, ALGORITHM.md section 6):
 
     PYTHONPATH=. .venv/bin/python scripts/sampling_seeds.py animated --seeds 12 \
         --variants guided guided_histogram guided_histogram,SAMPLING_UNIFORM_SHARE=0
@@ -35,11 +38,13 @@ def noisy_errors(ctx, scene, args: argparse.Namespace, truth, sampling: str) -> 
     errors = []
     for seed in range(1, args.seeds + 1):
         settings = dataclasses.replace(scene.settings, width=args.size, height=args.size,
-                                       spp=1, seed=seed, sampling=sampling)
+                                       spp=1, seed=seed, sampling=sampling,
+                                       temporal=args.temporal)
         renderer = Renderer(ctx, scene, settings, jitter=False)
         try:
             for index in range(args.frames):
-                renderer.render(index / fps if scene.animated else 0.0)
+                shown = args.frames - 1 if args.still else index
+                renderer.render(shown / fps if scene.animated else 0.0)
             noisy = renderer.project_signal("T_noisy")
             errors.append(rel_mse(noisy[truth.covered], truth.irradiance[truth.covered]))
         finally:
@@ -55,6 +60,8 @@ def main() -> None:
     parser.add_argument("--size", type=int, default=64)
     parser.add_argument("--frames", type=int, default=16)
     parser.add_argument("--seeds", type=int, default=12)
+    parser.add_argument("--still", action="store_true")
+    parser.add_argument("--temporal", default="asvgf", choices=("svgf", "asvgf"))
     parser.add_argument("--reference-spp", type=int, default=1024)
     parser.add_argument("--cache", type=Path, default=Path("docs/bench/cache"))
     args = parser.parse_args()
