@@ -6,9 +6,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from app.shared import FP16_MAX
+
 EDGE_NORMAL_LEVELS = np.float32(4095.0)  # 12 bits a coordinate
 EDGE_MESH_CLASSES = 224
-EDGE_MAX_DEPTH = np.float32(65504.0)  # fp16's largest
+EDGE_MAX_DEPTH = np.float32(FP16_MAX)
 EDGE_HALF_POSITIVE = 30720  # the normal positive halves, 0x0400..0x7BFF
 
 

@@ -72,6 +72,7 @@ RAY_OFFSET_FLOOR = 2.0 ** -21
 # Largest |component| written to T storage, and the relative rounding of stored values, per
 # precision: fp16 tops out at 65504 (ALGORITHM.md section 3), its ulp is 2^-11; fp32's 2^-24.
 T_STORAGE_MAX = {"fp16": 60000.0, "fp32": 1e30}
+FP16_MAX = 65504.0  # fp16's largest finite value: what a half texture's writes clamp to
 T_STORAGE_ULP = {"fp16": 4.88e-4, "fp32": 5.96e-8}
 # |v| is kept this far (relative) below Y, so that any fp32 evaluation of length(v), which
 # may round differently by an ulp or two, still finds Y - |v| >= 0.
@@ -178,6 +179,7 @@ def glsl_defines() -> dict[str, int | float | str]:
         "BVH_TEXTURE_WIDTH": BVH_TEXTURE_WIDTH,
         "RAY_OFFSET_ULPS": RAY_OFFSET_ULPS,
         **{f"T_STORAGE_MAX_{p.upper()}": v for p, v in T_STORAGE_MAX.items()},
+        "FP16_MAX": FP16_MAX,
         **{f"T_STORAGE_ULP_{p.upper()}": v for p, v in T_STORAGE_ULP.items()},
         "T_LENGTH_MARGIN": T_LENGTH_MARGIN, "MAX_HISTORY": MAX_HISTORY,
         "LUMA_STOP_RELATIVE": LUMA_STOP_RELATIVE,

@@ -119,7 +119,7 @@ void main() {
     // r16f: rounded to the nearest half as the emission (a truncating driver would store
     // the value below), within its range.
     float derivative = max(abs(dFdx(v_view_depth)), abs(dFdy(v_view_depth)));
-    out_depth_derivative = nearest_float(vec3(min(derivative, 65504.0)), ivec3(10),
+    out_depth_derivative = nearest_float(vec3(min(derivative, FP16_MAX)), ivec3(10),
                                          ivec3(-24)).x;
 #if MOTION_VECTORS
     vec2 ndc = v_clip.xy / v_clip.w;

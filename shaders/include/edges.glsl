@@ -33,7 +33,6 @@ struct Edge {
 
 const float EDGE_NORMAL_LEVELS = 4095.0;  // 12 bits a coordinate
 const uint EDGE_MESH_CLASSES = 224u;
-const float EDGE_MAX_DEPTH = 65504.0;  // fp16's largest
 const uint EDGE_HALF_POSITIVE = 30720u;  // the normal positive halves, 0x0400..0x7BFF
 
 // The class of a mesh id + 1 (position.w; 0: no surface).
@@ -55,7 +54,7 @@ float integer_half(uint k) {
 }
 
 vec4 pack_edge(float depth, vec3 normal, float mesh) {
-    float d = clamp(depth, 0.0, EDGE_MAX_DEPTH);
+    float d = clamp(depth, 0.0, FP16_MAX);
     float high = nearest_half(d), rest = d - high;  // exact in fp32
     float low = sign(rest) * nearest_half(abs(rest));
     uvec2 q = uvec2(floor((octahedral_encode(normal) * 0.5 + 0.5) * EDGE_NORMAL_LEVELS

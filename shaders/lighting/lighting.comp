@@ -437,11 +437,10 @@ mat4 load_guide(ivec2 tap) {
 
 void store_guide(ivec2 pixel, mat4 mean) {
     // at most the largest half: a larger mean would be stored as infinite
-    const vec4 HALF_MAX = vec4(65504.0);
-    imageStore(out_guide_bins0, pixel, min(mean[0], HALF_MAX));
-    imageStore(out_guide_bins1, pixel, min(mean[1], HALF_MAX));
-    imageStore(out_guide_bins2, pixel, min(mean[2], HALF_MAX));
-    imageStore(out_guide_bins3, pixel, min(mean[3], HALF_MAX));
+    imageStore(out_guide_bins0, pixel, min(mean[0], vec4(FP16_MAX)));
+    imageStore(out_guide_bins1, pixel, min(mean[1], vec4(FP16_MAX)));
+    imageStore(out_guide_bins2, pixel, min(mean[2], vec4(FP16_MAX)));
+    imageStore(out_guide_bins3, pixel, min(mean[3], vec4(FP16_MAX)));
 }
 
 Guide guide_from(mat4 mean, float moment, float n) {

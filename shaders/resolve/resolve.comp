@@ -68,7 +68,7 @@ void main() {
     }
 #elif !T_PRECISION_FP32
     // fp16's largest (a sun is not inf), rounded as include/float_rounding.glsl says
-    beauty = nearest_float(min(beauty, vec3(65504.0)), ivec3(10), ivec3(-24));
+    beauty = nearest_float(min(beauty, vec3(FP16_MAX)), ivec3(10), ivec3(-24));
 #endif
     imageStore(out_beauty, pixel, vec4(beauty, 1.0));
 #if RUNNING_MEAN
