@@ -145,6 +145,11 @@ def guide_from_bins(mean: np.ndarray, m2: float, n: float) -> HistogramGuide:
     return HistogramGuide(w * (learned / total) + (1.0 - learned) / GUIDE_BINS)
 
 
+def _histogram(guide: Guide | HistogramGuide) -> HistogramGuide:
+    """guided_histogram's guide: the one given, or cosine's bins for none (NO_GUIDE)."""
+    return guide if isinstance(guide, HistogramGuide) else NO_HISTOGRAM
+
+
 def primary_hemisphere_pdf(sampling: str, dirs: np.ndarray, ng: np.ndarray,
                            guide: Guide | HistogramGuide = NO_GUIDE) -> np.ndarray:
     """The strategy's full pdf (solid angle) of every direction on the sphere."""
@@ -158,10 +163,10 @@ def primary_hemisphere_pdf(sampling: str, dirs: np.ndarray, ng: np.ndarray,
         lobe = vmf_pdf(dirs, guide.axis, guide.kappa) if guide.lobe > 0.0 else 0.0
         return guide.lobe * lobe + (1.0 - guide.lobe) * cosine
     if sampling == "guided_histogram":
-        p = guide.p if isinstance(guide, HistogramGuide) else NO_HISTOGRAM.p
-        share = guide.uniform_share if isinstance(guide, HistogramGuide) else 0.0
-        histogram = cosine * GUIDE_BINS * p[guide_bin(dirs, ng)]
-        return np.where(cosine > 0.0, (1.0 - share) * histogram + share / (2 * np.pi), 0.0)
+        h = _histogram(guide)
+        histogram = cosine * GUIDE_BINS * h.p[guide_bin(dirs, ng)]
+        return np.where(cosine > 0.0, (1.0 - h.uniform_share) * histogram
+                        + h.uniform_share / (2 * np.pi), 0.0)
     raise ValueError(f"sampling {sampling!r}: expected one of {SAMPLINGS}")
 
 
@@ -179,10 +184,10 @@ def primary_hemisphere_direction(sampling: str, ng: np.ndarray, guide: Guide | H
         lobe = sample_vmf(guide.axis, guide.kappa, u[..., :2])
         return np.where((u[..., 2] < guide.lobe)[..., None], lobe, sample_cosine(ng, u[..., :2]))
     if sampling == "guided_histogram":
-        p = guide.p if isinstance(guide, HistogramGuide) else NO_HISTOGRAM.p
-        share = guide.uniform_share if isinstance(guide, HistogramGuide) else 0.0
+        h = _histogram(guide)
+        share = h.uniform_share
         pick = (u[..., 2] - share) / (1.0 - share)
-        p32 = p.astype(np.float32).reshape(GUIDE_RINGS, GUIDE_SECTORS)
+        p32 = h.p.astype(np.float32).reshape(GUIDE_RINGS, GUIDE_SECTORS)
         below = np.cumsum(p32.sum(1, dtype=np.float32), dtype=np.float32)
         ring = (below[:3] <= pick[..., None]).sum(-1)
         start = np.where(ring > 0, below[np.maximum(ring - 1, 0)], np.float32(0.0))
