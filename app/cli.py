@@ -173,6 +173,13 @@ def build_parser() -> argparse.ArgumentParser:
                        help="instead: SVGF against OIDN, tlight's rays against Embree's, and "
                             "the time to the first pixel, in interleaved rounds: peers.json "
                             "and peers.md (app/bench/peers.py defines each figure)")
+    bench.add_argument("--events", action="store_true",
+                       help="instead: the temporal filter when a light switches off and an "
+                            "object moves, svgf against asvgf (lag, ghost, flicker, the "
+                            "temporal part's GPU time) on one scene (default dynamic; "
+                            "--reference-spp: the truth's samples per half, default 128, 32 "
+                            "with --quick): events.json and events.md "
+                            "(app/bench/events.py defines each figure)")
     bench.add_argument("--backend", choices=("egl", "osmesa", "auto"), default="auto",
                        help="headless GL: EGL, OSMesa, or auto (EGL, else OSMesa; default)")
 
@@ -519,20 +526,29 @@ def command_bench(args: argparse.Namespace, argv: list[str] | None) -> int:
     from app.scene import load_scene
 
     command = "tlight bench " + " ".join(argv if argv is not None else sys.argv[2:])
+    if args.peers and args.events:
+        raise UsageError("--peers and --events: one benchmark at a time")
     if args.peers:
         return _bench_peers(args, command.strip())
+    if args.events:
+        return _bench_events(args, argv, command.strip())
     scenes = [_scene_path(p) for p in args.scenes] or (
         [shipped_scene("cornell")] if args.quick else [shipped_scene(n)
                                                         for n in SHIPPED_SCENES])
     for path in scenes:
         load_scene(path)  # bad scenes fail before anything renders
-    size = (64, 64) if args.quick and "--size" not in (argv or sys.argv) else args.size
+    size = _bench_size(args, argv)
     _check_writable(args.out / "report.md")
     ctx = create_context(args.backend)
     report = run_bench(ctx, scenes, size, args.out, args.quick, command.strip(), args.readme,
                        args.reference_spp, args.max_reference_spp)
     print(f"wrote {report}, {args.out / 'results.csv'} and one plot per scene", file=sys.stderr)
     return 0
+
+
+def _bench_size(args: argparse.Namespace, argv: list[str] | None) -> tuple[int, int]:
+    """--size, or 64x64 for --quick unless --size was given."""
+    return (64, 64) if args.quick and "--size" not in (argv or sys.argv) else args.size
 
 
 def _bench_peers(args: argparse.Namespace, command: str) -> int:
@@ -556,6 +572,36 @@ def _bench_peers(args: argparse.Namespace, command: str) -> int:
     finally:
         ctx.release()
     print(f"wrote {report} and {args.out / 'peers.json'}", file=sys.stderr)
+    return 0
+
+
+def _bench_events(args: argparse.Namespace, argv: list[str] | None, command: str) -> int:
+    """`tlight bench --events`: one scene with a light that switches off and a moving mesh."""
+    from app.bench.events import EventsError, run_events, scene_events
+    from app.gl.context import create_context
+    from app.paths import shipped_scene
+    from app.scene import load_scene
+
+    for flag, given in (("--max-reference-spp", args.max_reference_spp),
+                        ("--readme", args.readme)):
+        if given:
+            raise UsageError(f"--events: {flag} is not used by the events benchmark")
+    if len(args.scenes) > 1:
+        raise UsageError("--events: one scene at a time")
+    scene = load_scene(_scene_path(args.scenes[0]) if args.scenes else shipped_scene("dynamic"))
+    size = _bench_size(args, argv)
+    spp = args.reference_spp or (32 if args.quick else 128)
+    try:
+        scene_events(scene)
+    except EventsError as exc:
+        raise UsageError(str(exc)) from None
+    _check_writable(args.out / "events.md")
+    ctx = create_context(args.backend)
+    try:
+        report = run_events(ctx, scene, size, args.out, spp, 1 if args.quick else 3, command)
+    finally:
+        ctx.release()
+    print(f"wrote {report} and {args.out / 'events.json'}", file=sys.stderr)
     return 0
 
 

@@ -41,7 +41,7 @@ def image_metrics(image: np.ndarray, reference: np.ndarray, covered: np.ndarray)
     }
 
 
-def _flicker(frames: list[np.ndarray], references: list[np.ndarray]) -> float:
+def temporal_flicker(frames: list[np.ndarray], references: list[np.ndarray]) -> float:
     """Mean frame-to-frame change of the result minus that of the reference sequence,
     relative to the reference's mean."""
     def mean_change(sequence: list[np.ndarray]) -> float:
@@ -105,7 +105,7 @@ def run_config(ctx, scene: Scene, size, config: Config, flicker_reference: list[
            "bytes_per_pixel": memory,
            "passes_ms": json.dumps({k: round(v, 3) for k, v in per_pass.items()})}
     if flicker_reference and config.frames == DEFAULTS["frames"] and not accumulate:
-        row["flicker"] = _flicker(kept, flicker_reference)
+        row["flicker"] = temporal_flicker(kept, flicker_reference)
     return Rendered(row, beauty, irradiance)
 
 
