@@ -28,7 +28,7 @@ from app.passes.signal import (
 from app.ray_offset import ray_offset_floor
 from app.scene import Scene
 from app.settings import RenderSettings
-from app.shared import SSBO_BINDINGS, enum_value
+from app.shared import GUIDED_SAMPLINGS, SSBO_BINDINGS, enum_value
 from app.tmath import LUMA
 
 
@@ -60,6 +60,10 @@ class SampleBudgetError(RuntimeError):
     invocation is too small for a sample of this scene (one line naming the setting)."""
 
 
+# The shader condition of a sampling that reads no guide.
+_UNGUIDED = " and ".join(f"SAMPLING != SAMPLING_{s.upper()}" for s in GUIDED_SAMPLINGS)
+
+
 class LightingPass(Pass):
     name = "lighting"
     _GBUFFER = {"position": "rgba32f", "normal_geometric": "rg16", "normal_shading": "rg16"}
@@ -71,13 +75,11 @@ class LightingPass(Pass):
                     "gb_normal_shading": "ENCODING != ENCODING_RGB "
                                          "and SAMPLING != SAMPLING_GUIDED_HISTOGRAM",
                     "u_last_chunk": "CHUNKED == 0",
-                    "gb_motion": "GRADIENT_SAMPLES == 0 and SAMPLING != SAMPLING_GUIDED "
-                                 "and SAMPLING != SAMPLING_GUIDED_HISTOGRAM",
+                    "gb_motion": f"GRADIENT_SAMPLES == 0 and {_UNGUIDED}",
                     "history_length_previous": "GRADIENT_SAMPLES == 0",
                     **dict.fromkeys(("guide_surface_history", "u_guide_reset",
                                      "u_guide_distance", "u_guide_samples"),
-                                    "SAMPLING != SAMPLING_GUIDED "
-                                    "and SAMPLING != SAMPLING_GUIDED_HISTOGRAM")}
+                                    _UNGUIDED)}
     # Partial sums between the dispatches of one frame's samples (only when there are
     # several): fp32, since a sum of many samples in fp16 would lose the later ones.
     PARTIAL = "lighting_partial"
