@@ -148,10 +148,11 @@ class RenderSettings:
     alpha: float = _setting(0.2, "temporal blend floor for the signal, as in the SVGF paper "
                             "(asvgf: where the gradient has no sample)",
                             bounds=Bounds(0.0, 1.0, low_open=True))
-    alpha_motion: float = _setting(0.5, "temporal blend floor where the pixel moved: its "
-                                   "history is resampled at a sub-pixel shift, which "
-                                   "spreads it over the pixel (0: alpha's; asvgf: the "
-                                   "gradient's alpha around it may raise it)",
+    alpha_motion: float = _setting(0.5, "temporal blend floor where the pixel moved, at an "
+                                   "image 128 pixels high (times sqrt(128 / height) on a "
+                                   "taller one): its history is resampled at a sub-pixel "
+                                   "shift, which spreads it over the pixel (0: alpha's; "
+                                   "asvgf: the gradient's alpha around it may raise it)",
                                    bounds=UNIT_INTERVAL)
     temporal: str = _setting("asvgf", "temporal blend floor: svgf, the constant alpha; asvgf, "
                              "a per-pixel alpha from temporal gradients (A-SVGF, HPG 2018): "

@@ -34,6 +34,21 @@ _GBUFFER = {"edges": EDGES_FORMAT, "depth_derivative": "r16f", "normal_geometric
             "position": "rgba32f"}
 
 
+# The image height that `alpha_motion` is stated at. A moving pixel's history is resampled
+# at a sub-pixel shift each frame, a blur of a fixed fraction of a pixel; the features of a
+# taller image span more pixels, so the same blur costs them less and a longer history pays
+# (the animated scene's optimum: 0.5 at 96 and 128 pixels, about 0.35 at 192 and 256;
+# docs/denoiser.md, "The moving pixel's floor by image size").
+ALPHA_MOTION_HEIGHT = 128
+
+
+def motion_floor(alpha_motion: float, height: int) -> float:
+    """The blend floor where the pixel moved in an image `height` pixels high: alpha_motion,
+    times sqrt(ALPHA_MOTION_HEIGHT / height) above ALPHA_MOTION_HEIGHT (unchanged at and
+    below it). From the texture pool's size when the pass runs, so a resize follows."""
+    return alpha_motion * min(1.0, ALPHA_MOTION_HEIGHT / height) ** 0.5
+
+
 # The moments in the signal's precision (include/moments.glsl), and the names that hold
 # them encoded (the test harness decodes them).
 MOMENTS_FORMAT = {"fp16": "rg16f", "fp32": "rg32f"}
@@ -109,8 +124,8 @@ class TemporalPass(Pass):
         self.fallback = programs.compute("temporal/temporal_accumulate.comp",
                                          {**defines, "TEMPORAL_FALLBACK": 1})
         self._fallback_pixels: moderngl.Buffer | None = None
+        self._alpha_motion = settings.alpha_motion
         self._uniforms = {"u_alpha": settings.alpha, "u_alpha_moments": settings.alpha_moments,
-                          "u_alpha_motion": settings.alpha_motion,
                           "u_history_clamp": settings.history_clamp,
                           "u_firefly_clamp": settings.firefly_clamp,
                           "u_moments_nearest": settings.moments_reprojection == "nearest",
@@ -150,7 +165,9 @@ class TemporalPass(Pass):
         pixels = self._pixel_list(pool.size)
         pixels.bind_to_storage_buffer(SSBO_BINDINGS["TEMPORAL_FALLBACK"])
         for shader in (self.shader, self.fallback):
-            set_uniforms(shader, {**self._uniforms, "u_reset": self._reset},
+            set_uniforms(shader, {**self._uniforms, "u_reset": self._reset,
+                                  "u_alpha_motion": motion_floor(self._alpha_motion,
+                                                                 pool.size[1])},
                          self.compiled_out)
         self.bind(pool)
         self.shader.run(*groups(pool.size))

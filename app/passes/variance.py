@@ -9,7 +9,7 @@ from app.gl.shaders import ProgramCache
 from app.passes.base import FrameState, Pass, Resource, TexturePool, groups, set_uniforms
 from app.passes.gbuffer import EDGES_FORMAT
 from app.passes.signal import signal_defines, signal_inputs
-from app.passes.temporal import MOMENTS_FORMAT, SCALAR_FORMAT
+from app.passes.temporal import MOMENTS_FORMAT, SCALAR_FORMAT, motion_floor
 from app.settings import RenderSettings
 from app.shared import ASVGF_ALPHA_MIN, enum_define
 
@@ -57,14 +57,16 @@ class VariancePass(Pass):
         # the gradient acts; svgf's `alpha` would overstate a long history's variance up
         # to 7x and open the luminance stop (docs/denoiser.md, "A-SVGF as the default").
         floor = ASVGF_ALPHA_MIN if settings.temporal == "asvgf" else settings.alpha
+        self._alpha_motion = settings.alpha_motion
         self._uniforms = {"u_sigma_n": settings.sigma_n, "u_sigma_z": settings.sigma_z,
-                          "u_alpha": floor, "u_alpha_motion": settings.alpha_motion,
+                          "u_alpha": floor,
                           "u_motion_scale": settings.variance_motion_scale,
                           "u_fallback_radius": settings.variance_fallback_radius,
                           "u_history_boost": settings.variance_history_boost}
 
     def run(self, pool: TexturePool, frame: FrameState) -> None:
-        set_uniforms(self.shader, self._uniforms, self.compiled_out)
+        set_uniforms(self.shader, {**self._uniforms, "u_alpha_motion": motion_floor(
+            self._alpha_motion, pool.size[1])}, self.compiled_out)
         self.bind(pool)
         self.shader.run(*groups(pool.size))
         self.ctx.memory_barrier()

@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from app import packing
 from app.gl.shaders import ProgramCache
-from app.passes.temporal import TemporalPass
+from app.passes.temporal import TemporalPass, motion_floor
+from app.renderer import Renderer
+from app.scene import load_scene
 from app.settings import RenderSettings
 from app.shared import MAX_HISTORY
 from tests import reference
@@ -126,6 +129,32 @@ def test_alpha_motion_is_the_floor_where_the_pixel_moved(ctx) -> None:
     assert changed[:, 4:].sum() >= 10 and not changed[:, :4].any()
     for key in ("v_I", "CoCg", "moments", "history_length"):
         np.testing.assert_allclose(gpu[key], ref[key], rtol=1e-5, atol=1e-5, err_msg=key)
+
+
+def test_motion_floor_is_alpha_motion_up_to_128_pixels_high_then_falls_as_sqrt() -> None:
+    assert [motion_floor(0.5, h) for h in (9, 64, 128)] == [0.5, 0.5, 0.5]
+    np.testing.assert_allclose([motion_floor(0.5, h) for h in (256, 512, 720)],
+                               [0.5 / 2 ** 0.5, 0.25, 0.5 * (128 / 720) ** 0.5])
+
+
+def test_the_moving_pixels_floor_follows_the_image_height_through_a_resize(ctx) -> None:
+    """The temporal and variance passes' u_alpha_motion is motion_floor of the image they
+    run on: a renderer resized from 64 to 512 pixels high halves it."""
+    scene = load_scene(Path(__file__).parents[1] / "data" / "scenes" / "sunlit_plane.toml")
+    settings = dataclasses.replace(scene.settings, width=16, height=64, alpha_motion=0.6)
+    renderer = Renderer(ctx, scene, settings)
+    try:
+        seen = []
+        for height in (64, 512):
+            if height != renderer.size[1]:
+                renderer.resize(16, height)
+            renderer.render(0.0)
+            seen.append({p.name: p.shader["u_alpha_motion"].value for p in renderer.passes
+                         if p.name in ("temporal", "variance")})
+    finally:
+        renderer.release()
+    assert seen[0] == pytest.approx({"temporal": 0.6, "variance": 0.6})
+    assert seen[1] == pytest.approx({"temporal": 0.3, "variance": 0.3})
 
 
 def test_disocclusion_restarts_history(ctx) -> None:
