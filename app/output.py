@@ -172,6 +172,17 @@ def write_result(exr: Path, layers: Layers, rgb8: np.ndarray, render_id: str,
     return png
 
 
+def write_text(path: Path, text: str) -> None:
+    """`text` to `path` atomically (temporary then rename): a crash or a reader never sees
+    half a report."""
+    tmp = _temporary(path)
+    try:
+        tmp.write_text(text)
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
 def write_exr(path: Path, layers: Layers, render_id: str | None = None) -> None:
     """One EXR, atomically (temporary then rename). layers: name -> ((H, W, C) float32,
     channel names or None for the default names)."""

@@ -411,7 +411,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.readme is None:
         print("\n".join(settings_table()))
     else:
-        args.readme.write_text(readme_with_table(args.readme.read_text()))
+        from app.output import write_text
+
+        write_text(args.readme, readme_with_table(args.readme.read_text()))
     return 0
 
 

@@ -20,6 +20,7 @@ from app.bench.configs import DEFAULTS, configurations
 from app.bench.report import update_readme, write_report
 from app.bench.run import FLICKER_FRAMES, converge, run_config, score
 from app.bench.scaling import scaling
+from app.output import write_text
 from app.reference import Reference, reference
 from app.scene import load_scene
 
@@ -66,7 +67,7 @@ def run_bench(ctx, scenes: list[Path], size: tuple[int, int], out: Path, quick: 
         results[name] = [score(r, truths[name]) for r in rendered]
     progress.close()
     scaling_results = scaling(ctx, quick, out)
-    (out / "scaling.json").write_text(json.dumps(scaling_results, indent=1))
+    write_text(out / "scaling.json", json.dumps(scaling_results, indent=1))
     head = write_report(out, results, truths, scaling_results, size,
                         ctx.info["GL_RENDERER"], command, threshold=0.05)
     if readme is not None:

@@ -57,6 +57,7 @@ from app.bench.report import update_readme
 from app.bench.scaling import DENOISER_PASSES, frame_memory
 from app.bvh import build_bvh
 from app.gl.context import describe
+from app.output import write_text
 from app.paths import shipped_scene
 from app.renderer import Renderer
 from app.scene import load_scene
@@ -263,9 +264,9 @@ def run_peers(ctx, out: Path, quick: bool, command: str, readme: Path | None = N
         **results, "ratios": paired_ratios(rounds, skipped), "per_round": rounds,
     }
     out.mkdir(parents=True, exist_ok=True)
-    (out / "peers.json").write_text(json.dumps(report, indent=1) + "\n")
+    write_text(out / "peers.json", json.dumps(report, indent=1) + "\n")
     table = peers_table(report)
-    (out / "peers.md").write_text("\n".join(table) + "\n")
+    write_text(out / "peers.md", "\n".join(table) + "\n")
     if readme is not None:
         update_readme(readme, table[2:], command, section="peers")  # no title line
     return out / "peers.md"
