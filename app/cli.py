@@ -592,13 +592,14 @@ def _bench_events(args: argparse.Namespace, argv: list[str] | None, command: str
     size = _bench_size(args, argv)
     spp = args.reference_spp or (32 if args.quick else 128)
     try:
-        scene_events(scene)
+        events = scene_events(scene)
     except EventsError as exc:
         raise UsageError(str(exc)) from None
     _check_writable(args.out / "events.md")
     ctx = create_context(args.backend)
     try:
-        report = run_events(ctx, scene, size, args.out, spp, 1 if args.quick else 3, command)
+        report = run_events(ctx, scene, events, size, args.out, spp, 1 if args.quick else 3,
+                            command)
     finally:
         ctx.release()
     print(f"wrote {report} and {args.out / 'events.json'}", file=sys.stderr)

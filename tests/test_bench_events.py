@@ -16,6 +16,7 @@ from app.bench import events
 from app.cli import main
 from app.paths import shipped_scene
 from app.scene import load_scene
+from app.shared import TEMPORAL_FILTERS
 
 
 def test_the_dynamic_scene_events_come_from_its_keyframes() -> None:
@@ -117,7 +118,7 @@ def test_events_bench_writes_its_report_from_the_runs(tmp_path) -> None:
     assert data["events"] == {"frames": 18, "switch": 9, "moving": [2]}
     assert data["truth_spp"] == 8  # two halves of --reference-spp 4
     assert set(data["results"]) == {f"{e}/{t}" for e in ("t", "sh", "rgb")
-                                    for t in events.TEMPORALS}
+                                    for t in TEMPORAL_FILTERS}
     for s in data["results"].values():
         assert len(s["relmse"]) == 18 and all(map(math.isfinite, s["relmse"]))
         assert all(g["pixels"] > 0 for g in s["ghost"].values())
@@ -130,4 +131,5 @@ def test_events_bench_writes_its_report_from_the_runs(tmp_path) -> None:
     lag = data["results"]["t/asvgf"]["lag"]
     assert re.search(rf"\| lag after the switch <= 4 frames \| {lag} frames \|", report)
     assert f"{cost['ratio']:.2f}x" in report
-    assert not list(out.glob("*.partial"))
+    # Nothing half-written is left: no temporary beside the outputs.
+    assert sorted(p.name for p in out.iterdir()) == ["cache", "events.json", "events.md"]

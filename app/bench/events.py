@@ -44,13 +44,13 @@ from tqdm import tqdm
 
 from app.bench.run import temporal_flicker
 from app.metrics import rel_mse
+from app.output import write_text
 from app.reference import SPP_PER_FRAME, cache_key
 from app.renderer import Renderer
 from app.scene import Scene
-from app.shared import ENCODINGS
+from app.shared import ENCODINGS, TEMPORAL_FILTERS
 from app.tmath import LUMA
 
-TEMPORALS = ("svgf", "asvgf")
 STEADY_FRAMES = 8
 FLICKER_FRAMES = 16
 LAG_TOLERANCE = 1.2
@@ -239,13 +239,13 @@ def temporal_cost(ctx, scene: Scene, events: Events, size: tuple[int, int],
             "ratio": medians["asvgf"] / medians["svgf"]}
 
 
-def run_events(ctx, scene: Scene, size: tuple[int, int], out: Path, spp: int, rounds: int,
-               command: str) -> Path:
-    events = scene_events(scene)
+def run_events(ctx, scene: Scene, events: Events, size: tuple[int, int], out: Path, spp: int,
+               rounds: int, command: str) -> Path:
+    """events: scene_events(scene), which the caller checks before it opens a context."""
     truth, noise = truths(ctx, scene, events, size, spp, out / "cache")
     results = {}
     for encoding in tqdm(ENCODINGS, desc="configurations", unit="encoding"):
-        for temporal in TEMPORALS:
+        for temporal in TEMPORAL_FILTERS:
             results[f"{encoding}/{temporal}"] = score(
                 render(ctx, scene, events, size, encoding=encoding, temporal=temporal),
                 truth, events)
@@ -254,16 +254,10 @@ def run_events(ctx, scene: Scene, size: tuple[int, int], out: Path, spp: int, ro
             "renderer": ctx.info["GL_RENDERER"], "truth_spp": 2 * truth_spp(spp),
             "truth_noise": noise,
             "events": dataclasses.asdict(events), "results": results, "temporal_cost": cost}
-    _write(out / "events.json", json.dumps(data, indent=1))
+    write_text(out / "events.json", json.dumps(data, indent=1))
     report = out / "events.md"
-    _write(report, events_report(data))
+    write_text(report, events_report(data))
     return report
-
-
-def _write(path: Path, text: str) -> None:
-    temporary = path.with_name(path.name + ".partial")
-    temporary.write_text(text)
-    temporary.replace(path)
 
 
 def criteria(data: dict) -> list[tuple[str, str, bool | None]]:
